@@ -1,0 +1,51 @@
+#!/usr/bin/env bash
+# Installs every tool the project needs on a fresh Debian 12 machine with rustup.
+# Idempotent: each step checks first and is skipped when the right version is present.
+set -euo pipefail
+
+log() { printf '\033[1;34m[install]\033[0m %s\n' "$*" >&2; }
+
+# Versions that build on rustc 1.95 (see ../shared/toolchain.md).
+WASM_BINDGEN_VERSION=0.2.130
+TRUNK_VERSION=0.21.14
+WASM_PACK_VERSION=0.15.1
+
+export PATH="$HOME/.cargo/bin:$PATH"
+
+if ! rustup target list --installed | grep -qx wasm32-unknown-unknown; then
+  log "adding rust target wasm32-unknown-unknown"
+  rustup target add wasm32-unknown-unknown
+fi
+for comp in rustfmt clippy; do
+  if ! rustup component list --installed | grep -q "^$comp"; then
+    log "adding rustup component $comp"
+    rustup component add "$comp"
+  fi
+done
+
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+if ! command -v chromium >/dev/null || ! command -v chromedriver >/dev/null; then
+  log "installing chromium and chromium-driver (apt)"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium chromium-driver >/dev/null
+fi
+
+installed_version() { # prints the version cargo-install recorded for a crate, or nothing
+  cargo install --list 2>/dev/null | awk -v c="$1" '$1 == c { gsub(/[v:]/, "", $2); print $2 }'
+}
+
+if [ "$(installed_version wasm-bindgen-cli)" != "$WASM_BINDGEN_VERSION" ]; then
+  log "installing wasm-bindgen-cli $WASM_BINDGEN_VERSION (about 5 min cold)"
+  # Not --locked: its lock file names a webpki-roots version the registry does not serve.
+  cargo install wasm-bindgen-cli --version "$WASM_BINDGEN_VERSION" --force
+fi
+if [ "$(installed_version trunk)" != "$TRUNK_VERSION" ]; then
+  log "installing trunk $TRUNK_VERSION (about 12 min cold)"
+  cargo install --locked trunk --version "$TRUNK_VERSION" --force
+fi
+if [ "$(installed_version wasm-pack)" != "$WASM_PACK_VERSION" ]; then
+  log "installing wasm-pack $WASM_PACK_VERSION (about 4 min cold)"
+  cargo install --locked wasm-pack --version "$WASM_PACK_VERSION" --force
+fi
+log "tools ready"

@@ -43,10 +43,7 @@ impl Scene {
 
     /// Parses and validates a JSON scene.
     pub fn from_json(text: &str) -> Result<Scene, DecodeError> {
-        let scene: Scene = serde_json::from_str(text)?;
-        if scene.version != SCENE_FORMAT_VERSION {
-            return Err(DecodeError::UnsupportedVersion { found: scene.version, supported: SCENE_FORMAT_VERSION });
-        }
+        let scene = json_unvalidated(text)?;
         scene.validate()?;
         Ok(scene)
     }
@@ -65,6 +62,14 @@ impl Scene {
 
     /// Decodes and validates a binary scene. Never panics on any input.
     pub fn from_binary(bytes: &[u8]) -> Result<Scene, DecodeError> {
+        let scene = Scene::from_binary_unvalidated(bytes)?;
+        scene.validate()?;
+        Ok(scene)
+    }
+
+    /// Decodes a binary scene without [`Scene::validate`], for tools that report every problem
+    /// of a broken scene (`inspect`). Structural corruption is still an error.
+    pub fn from_binary_unvalidated(bytes: &[u8]) -> Result<Scene, DecodeError> {
         if bytes.len() < 4 {
             return Err(DecodeError::Truncated("shorter than the magic bytes"));
         }
@@ -81,21 +86,35 @@ impl Scene {
         let payload = miniz_oxide::inflate::decompress_to_vec_with_limit(&bytes[8..], MAX_DECODED_BYTES)
             .map_err(|e| DecodeError::Corrupt(format!("deflate stream: {e}")))?;
         let wire: Wire = postcard::from_bytes(&payload).map_err(|e| DecodeError::Corrupt(format!("postcard: {e}")))?;
-        let scene = wire.into_scene(version)?;
+        wire.into_scene(version)
+    }
+
+    /// Decodes and validates either encoding: binary when the bytes start with
+    /// [`BINARY_MAGIC`], else JSON.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Scene, DecodeError> {
+        let scene = Scene::from_bytes_unvalidated(bytes)?;
         scene.validate()?;
         Ok(scene)
     }
 
-    /// Decodes either encoding: binary when the bytes start with [`BINARY_MAGIC`], else JSON.
-    pub fn from_bytes(bytes: &[u8]) -> Result<Scene, DecodeError> {
+    /// [`Scene::from_bytes`] without [`Scene::validate`].
+    pub fn from_bytes_unvalidated(bytes: &[u8]) -> Result<Scene, DecodeError> {
         if bytes.starts_with(&BINARY_MAGIC) {
-            Scene::from_binary(bytes)
+            Scene::from_binary_unvalidated(bytes)
         } else {
             let text = std::str::from_utf8(bytes)
                 .map_err(|e| DecodeError::Corrupt(format!("neither a binary scene nor UTF-8 JSON: {e}")))?;
-            Scene::from_json(text)
+            json_unvalidated(text)
         }
     }
+}
+
+fn json_unvalidated(text: &str) -> Result<Scene, DecodeError> {
+    let scene: Scene = serde_json::from_str(text)?;
+    if scene.version != SCENE_FORMAT_VERSION {
+        return Err(DecodeError::UnsupportedVersion { found: scene.version, supported: SCENE_FORMAT_VERSION });
+    }
+    Ok(scene)
 }
 
 /// Columnar wire form of a scene. Float columns are XOR-delta coded and byte-shuffled.

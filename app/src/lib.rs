@@ -1,0 +1,14 @@
+//! The Scene Transformer analysis app (Leptos, client-side rendered).
+//!
+//! [`App`] lists the server's scenes ([`components::ScenePicker`]), draws the chosen one on a
+//! canvas ([`components::MapView`], drawing in [`draw`], world-to-screen mapping in [`view`]) and
+//! plays it with a timeline ([`components::Timeline`]). Talking to the server is [`api`]'s job;
+//! components never fetch by themselves.
+
+pub mod api;
+pub mod components;
+pub mod draw;
+pub mod palette;
+pub mod view;
+
+pub use components::App;

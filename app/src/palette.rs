@@ -1,0 +1,35 @@
+//! Colours of the map, shared by the drawing and the legend.
+
+use model::scene::{AgentKind, PolylineFamily, SignalState};
+
+pub const BACKGROUND: &str = "#14171c";
+pub const AV: &str = "#e8457c";
+pub const PREDICTED_OUTLINE: &str = "#ffffff";
+
+pub fn agent(kind: AgentKind) -> &'static str {
+    match kind {
+        AgentKind::Vehicle => "#4c9be8",
+        AgentKind::Pedestrian => "#f0a030",
+        AgentKind::Cyclist => "#50c878",
+        AgentKind::Other => "#a0a0a0",
+    }
+}
+
+pub fn polyline(family: PolylineFamily) -> &'static str {
+    match family {
+        PolylineFamily::Lane => "#3a4250",
+        PolylineFamily::RoadLine => "#c8c8b4",
+        PolylineFamily::RoadEdge => "#6b7380",
+        PolylineFamily::Stop => "#d04040",
+        PolylineFamily::Area => "#5a6270",
+    }
+}
+
+pub fn signal(state: Option<SignalState>) -> &'static str {
+    match state {
+        Some(SignalState::Go | SignalState::ArrowGo) => "#30d050",
+        Some(SignalState::Caution | SignalState::ArrowCaution | SignalState::FlashingCaution) => "#f0c020",
+        Some(SignalState::Stop | SignalState::ArrowStop | SignalState::FlashingStop) => "#f03030",
+        Some(SignalState::Unknown) | None => "#707070",
+    }
+}

@@ -1,0 +1,98 @@
+//! `scene-transformer generate`: synthetic scenes to a directory, with an optional statistics report.
+
+use crate::scene_files::{Encoding, write_index, write_scene};
+use anyhow::Context;
+use data::synthetic::{self, GeneratorConfig, Layout, Split};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct GenerateArgs {
+    /// Seed of the scene stream; the same seed, split and index always give the same scene.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Number of scenes.
+    #[arg(long, default_value_t = 100)]
+    count: u64,
+    /// Index of the first scene in the stream.
+    #[arg(long, default_value_t = 0)]
+    start: u64,
+    /// Split (disjoint scene streams).
+    #[arg(long, default_value = "train")]
+    split: Split,
+    /// Only this layout (default: all layouts in turn).
+    #[arg(long, value_parser = parse_layout)]
+    layout: Option<Layout>,
+    /// Output directory (created if missing). Without it nothing is written (useful with --stats).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Encoding of the written files.
+    #[arg(long, value_enum, default_value = "binary")]
+    encoding: Encoding,
+    /// Print the ground-truth statistics report (collisions, acceleration, jerk, yielding, routes).
+    #[arg(long)]
+    stats: bool,
+    /// Print the statistics as JSON instead of a table.
+    #[arg(long, requires = "stats")]
+    json: bool,
+    /// Write the fixed default set the app opens with (ignores --seed, --count, --split, --layout).
+    #[arg(long)]
+    defaults: bool,
+}
+
+fn parse_layout(s: &str) -> Result<Layout, String> {
+    Layout::ALL.iter().copied().find(|l| l.as_str() == s).ok_or_else(|| {
+        let names: Vec<_> = Layout::ALL.iter().map(|l| l.as_str()).collect();
+        format!("unknown layout {s:?}; expected one of {}", names.join(", "))
+    })
+}
+
+pub fn run(args: GenerateArgs) -> anyhow::Result<()> {
+    if args.out.is_none() && !args.stats {
+        anyhow::bail!("nothing to do: give --out DIR to write scenes, or --stats for the report");
+    }
+    if let Some(out) = &args.out {
+        std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    }
+    let config = GeneratorConfig { layout: args.layout, ..GeneratorConfig::default() };
+    let total = if args.defaults { synthetic::default_scenes().len() as u64 } else { args.count };
+    let bar = ProgressBar::new(total).with_style(
+        ProgressStyle::with_template("{spinner} generating [{bar:40}] {pos}/{len} scenes, {per_sec}, eta {eta}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    let scenes: Vec<_> = if args.defaults {
+        synthetic::default_scenes()
+    } else {
+        (args.start..args.start + args.count)
+            .map(|index| {
+                let scene = synthetic::generate(&config, args.seed, args.split, index);
+                bar.inc(1);
+                scene
+            })
+            .collect()
+    };
+    let mut summaries = Vec::with_capacity(scenes.len());
+    if let Some(out) = &args.out {
+        bar.set_position(0);
+        for scene in &scenes {
+            write_scene(out, scene, args.encoding)?;
+            summaries.push(scene.summary());
+            bar.inc(1);
+        }
+        write_index(out, &summaries)?;
+    }
+    bar.finish_and_clear();
+    if let Some(out) = &args.out {
+        eprintln!("wrote {} scenes to {}", scenes.len(), out.display());
+    }
+    if args.stats {
+        let stats = synthetic::stats(&scenes);
+        if args.json {
+            println!("{}", serde_json::to_string_pretty(&stats)?);
+        } else {
+            println!("{stats}");
+        }
+    }
+    Ok(())
+}

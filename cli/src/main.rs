@@ -1,0 +1,29 @@
+//! `scene-transformer`: the native command line of the project.
+
+mod generate;
+mod inspect;
+mod scene_files;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "scene-transformer", version, about = "Scene Transformer: data, training and evaluation")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Generate deterministic synthetic driving scenes.
+    Generate(generate::GenerateArgs),
+    /// Print a JSON summary of a scene file or a directory of scenes, with validation errors.
+    Inspect(inspect::InspectArgs),
+}
+
+fn main() -> anyhow::Result<()> {
+    match Cli::parse().command {
+        Command::Generate(args) => generate::run(args),
+        Command::Inspect(args) => inspect::run(args),
+    }
+}

@@ -1,0 +1,129 @@
+//! [`SceneStore`]: every scene the server serves, decoded and validated once at start-up: the
+//! defaults embedded in the binary (`static/scenes`) and every `--scenes DIR`.
+
+use include_dir::{Dir, include_dir};
+use model::Scene;
+use model::scene::SceneSummary;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// The default scenes, embedded at build time.
+static DEFAULT_SCENES: Dir<'_> = include_dir!("$CARGO_MANIFEST_DIR/../static/scenes");
+
+/// File name extension of binary scenes.
+pub const SCENE_EXTENSION: &str = "scene";
+
+/// Where a served scene was read from.
+#[derive(Clone, Debug, Serialize)]
+#[serde(tag = "kind", content = "path", rename_all = "kebab-case")]
+pub enum Origin {
+    Embedded,
+    Directory(PathBuf),
+}
+
+/// One served scene: its listing entry and both encodings' inputs.
+#[derive(Debug)]
+pub struct SceneEntry {
+    pub summary: SceneSummary,
+    pub origin: Origin,
+    pub scene: Scene,
+    /// The binary encoding, served as is.
+    pub binary: Vec<u8>,
+}
+
+/// A file that could not be served, and why.
+#[derive(Clone, Debug, Serialize)]
+pub struct Rejected {
+    pub path: String,
+    pub reason: String,
+}
+
+/// All served scenes by id, plus what was rejected while loading.
+#[derive(Debug, Default)]
+pub struct SceneStore {
+    scenes: BTreeMap<String, Arc<SceneEntry>>,
+    rejected: Vec<Rejected>,
+}
+
+impl SceneStore {
+    /// The embedded defaults plus every scene file (`.scene` binary or `.json`) in `dirs`.
+    /// A missing directory or a bad file is listed in [`SceneStore::rejected`], never fatal here.
+    pub fn load(dirs: &[PathBuf]) -> SceneStore {
+        let mut store = SceneStore::default();
+        let mut embedded: Vec<_> = DEFAULT_SCENES.files().collect();
+        embedded.sort_by_key(|f| f.path());
+        for file in embedded {
+            if is_scene_file(file.path()) {
+                store.add(format!("embedded:{}", file.path().display()), file.contents(), Origin::Embedded);
+            }
+        }
+        for dir in dirs {
+            store.load_dir(dir);
+        }
+        store
+    }
+
+    fn load_dir(&mut self, dir: &Path) {
+        let entries = match std::fs::read_dir(dir) {
+            Ok(entries) => entries,
+            Err(e) => {
+                self.reject(dir.display().to_string(), format!("cannot read scene directory: {e}"));
+                return;
+            }
+        };
+        let mut paths: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
+        paths.sort();
+        for path in paths.into_iter().filter(|p| is_scene_file(p)) {
+            match std::fs::read(&path) {
+                Ok(bytes) => self.add(path.display().to_string(), &bytes, Origin::Directory(dir.to_path_buf())),
+                Err(e) => self.reject(path.display().to_string(), format!("cannot read: {e}")),
+            }
+        }
+    }
+
+    fn add(&mut self, path: String, bytes: &[u8], origin: Origin) {
+        let scene = match Scene::from_bytes(bytes) {
+            Ok(scene) => scene,
+            Err(e) => return self.reject(path, e.to_string()),
+        };
+        if self.scenes.contains_key(&scene.id) {
+            return self.reject(path, format!("duplicate scene id {:?}", scene.id));
+        }
+        let binary = if bytes.starts_with(&model::scene::BINARY_MAGIC) { bytes.to_vec() } else { scene.to_binary() };
+        let entry = SceneEntry { summary: scene.summary(), origin, scene, binary };
+        self.scenes.insert(entry.summary.id.clone(), Arc::new(entry));
+    }
+
+    fn reject(&mut self, path: String, reason: String) {
+        tracing::warn!(%path, %reason, "scene rejected");
+        self.rejected.push(Rejected { path, reason });
+    }
+
+    pub fn get(&self, id: &str) -> Option<Arc<SceneEntry>> {
+        self.scenes.get(id).cloned()
+    }
+
+    /// Served scenes in id order.
+    pub fn iter(&self) -> impl Iterator<Item = &Arc<SceneEntry>> {
+        self.scenes.values()
+    }
+
+    pub fn len(&self) -> usize {
+        self.scenes.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.scenes.is_empty()
+    }
+
+    pub fn rejected(&self) -> &[Rejected] {
+        &self.rejected
+    }
+}
+
+fn is_scene_file(path: &Path) -> bool {
+    matches!(path.extension().and_then(|e| e.to_str()), Some(SCENE_EXTENSION) | Some("json"))
+        && path.file_name().and_then(|n| n.to_str()) != Some("index.json")
+}

@@ -1,0 +1,114 @@
+//! The first browser view, end to end: the real server and the built app in headless Chromium.
+//! Select a scene, check that exactly its agents valid at the shown step are drawn (the page's
+//! report and the canvas pixels), scrub the timeline, and save screenshots.
+
+mod support;
+
+use std::time::Duration;
+use support::{BrowserOptions, js, screenshot, start_browser, start_server, wait_for};
+
+/// Agents of `scene` valid at `step`: what the map must draw.
+fn valid_at(scene: &model::Scene, step: usize) -> usize {
+    scene.agents.iter().filter(|a| a.track.valid[step]).count()
+}
+
+/// Number of canvas pixels whose colour is within a few levels of `rgb`.
+async fn pixels_of(client: &fantoccini::Client, rgb: [u8; 3]) -> u64 {
+    let script = format!(
+        "const c = document.querySelector('#map canvas');
+         const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+         let n = 0;
+         for (let i = 0; i < d.length; i += 4) {{
+           if (Math.abs(d[i] - {r}) < 4 && Math.abs(d[i + 1] - {g}) < 4 && Math.abs(d[i + 2] - {b}) < 4) n++;
+         }}
+         return n;",
+        r = rgb[0],
+        g = rgb[1],
+        b = rgb[2]
+    );
+    js(client, &script).await.as_u64().expect("pixel count")
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn selecting_a_scene_draws_its_agents_and_the_timeline_plays_it() {
+    let server = start_server().await;
+    let (_driver, client) = start_browser(BrowserOptions::default()).await;
+    client.goto(&server.url).await.expect("open the app");
+
+    // The list shows every served scene.
+    let ids: Vec<String> = wait_for(Duration::from_secs(60), "the scene list", || async {
+        let v = js(&client, "return [...document.querySelectorAll('#scene-list li')].map(li => li.dataset.sceneId);").await;
+        let ids: Vec<String> = v.as_array()?.iter().filter_map(|x| x.as_str().map(String::from)).collect();
+        (!ids.is_empty()).then_some(ids)
+    })
+    .await;
+    let served: Vec<String> = server.scenes.iter().map(|e| e.summary.id.clone()).collect();
+    assert_eq!(ids, served, "the list shows the served scenes in order");
+
+    // Pick the second scene (the first opens by itself).
+    let target = ids.get(1).unwrap_or(&ids[0]).clone();
+    let entry = server.scenes.get(&target).expect("listed scene is served");
+    client
+        .find(fantoccini::Locator::Css(&format!("#scene-list li[data-scene-id='{target}']")))
+        .await
+        .expect("scene entry")
+        .click()
+        .await
+        .expect("click the scene");
+
+    let current = entry.scene.timing.current_step;
+    let drawn = wait_for(Duration::from_secs(30), "the selected scene to be drawn", || async {
+        let v = js(&client, "const m = document.getElementById('map'); return [m.dataset.sceneId, m.dataset.step, m.dataset.drawnAgents];").await;
+        let a = v.as_array()?;
+        let (id, step, n) = (a[0].as_str()?, a[1].as_str()?.parse::<usize>().ok()?, a[2].as_str()?.parse::<usize>().ok()?);
+        (id == target && step == current && n > 0).then_some(n)
+    })
+    .await;
+    assert_eq!(drawn, valid_at(&entry.scene, current), "every agent valid at the current step is drawn, no other");
+
+    // The canvas really holds them: vehicle blue and the AV's colour are on it.
+    assert!(pixels_of(&client, [0x4c, 0x9b, 0xe8]).await > 50, "vehicles drawn in blue");
+    assert!(pixels_of(&client, [0xe8, 0x45, 0x7c]).await > 5, "the AV drawn in its colour");
+    screenshot(&client, "first-view-current-step").await;
+
+    // Scrub to the last step: the drawn agents follow the ground truth of that step.
+    let last = entry.scene.timing.num_steps - 1;
+    js(
+        &client,
+        &format!(
+            "const t = document.getElementById('timeline'); t.value = '{last}';
+             t.dispatchEvent(new Event('input', {{ bubbles: true }})); return true;"
+        ),
+    )
+    .await;
+    let drawn_last = wait_for(Duration::from_secs(10), "the last step to be drawn", || async {
+        let v = js(&client, "const m = document.getElementById('map'); return [m.dataset.step, m.dataset.drawnAgents];").await;
+        let a = v.as_array()?;
+        (a[0].as_str()?.parse::<usize>().ok()? == last).then(|| a[1].as_str()?.parse::<usize>().ok()).flatten()
+    })
+    .await;
+    assert_eq!(drawn_last, valid_at(&entry.scene, last));
+    let label = js(&client, "return document.getElementById('step-label').textContent;").await;
+    assert!(label.as_str().is_some_and(|l| l.contains("future")), "the label says the step is in the future: {label}");
+    screenshot(&client, "first-view-last-step").await;
+
+    // Play from the start: the step advances by itself.
+    js(&client, "const t = document.getElementById('timeline'); t.value = '0'; t.dispatchEvent(new Event('input', { bubbles: true })); document.getElementById('play').click(); return true;").await;
+    wait_for(Duration::from_secs(10), "playback to advance", || async {
+        let v = js(&client, "return document.getElementById('map').dataset.step;").await;
+        (v.as_str()?.parse::<usize>().ok()? >= 5).then_some(())
+    })
+    .await;
+
+    // Wheel zoom changes the picture without losing the scene.
+    let before = pixels_of(&client, [0x4c, 0x9b, 0xe8]).await;
+    js(&client, "document.getElementById('play').click(); const c = document.querySelector('#map canvas'); const r = c.getBoundingClientRect(); c.dispatchEvent(new WheelEvent('wheel', { deltaY: -600, clientX: r.left + r.width / 2, clientY: r.top + r.height / 2, bubbles: true, cancelable: true })); return true;").await;
+    wait_for(Duration::from_secs(10), "the zoomed frame", || async {
+        let after = pixels_of(&client, [0x4c, 0x9b, 0xe8]).await;
+        (after != before).then_some(())
+    })
+    .await;
+    screenshot(&client, "first-view-zoomed").await;
+
+    client.close().await.expect("close the session");
+}

@@ -1,0 +1,171 @@
+//! Shared harness of the browser tests: the real server on a free loopback port, ChromeDriver,
+//! and a headless Chromium session driven through WebDriver (fantoccini).
+
+use fantoccini::{Client, ClientBuilder};
+use server::{AppState, SceneStore};
+use std::net::TcpListener as StdListener;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// The workspace root (this crate lives in `tests/`).
+pub fn workspace_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_path_buf()
+}
+
+/// Where screenshots go; CI keeps them as artefacts.
+pub fn artifacts_dir() -> PathBuf {
+    let dir = workspace_root().join("tests").join("artifacts");
+    std::fs::create_dir_all(&dir).expect("cannot create tests/artifacts");
+    dir
+}
+
+/// The built app. The test command builds it with Trunk before the tests run.
+pub fn dist_dir() -> PathBuf {
+    let dist = std::env::var_os("SCENE_TRANSFORMER_APP").map(PathBuf::from).unwrap_or_else(|| workspace_root().join("dist"));
+    assert!(
+        dist.join("index.html").is_file(),
+        "{} has no index.html: build the app first with `trunk build` (scripts/test.sh does)",
+        dist.display()
+    );
+    dist
+}
+
+/// The server, serving the embedded default scenes and the built app on 127.0.0.1.
+pub struct TestServer {
+    pub url: String,
+    pub scenes: Arc<SceneStore>,
+}
+
+pub async fn start_server() -> TestServer {
+    let scenes = Arc::new(SceneStore::load(&[]));
+    assert!(scenes.rejected().is_empty(), "embedded scenes rejected: {:?}", scenes.rejected());
+    let app = server::router(AppState { scenes: scenes.clone() }, &dist_dir());
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind a loopback port");
+    let url = format!("http://{}", listener.local_addr().expect("bound address"));
+    tokio::spawn(async move { axum::serve(listener, app).await.expect("server runs") });
+    TestServer { url, scenes }
+}
+
+/// A ChromeDriver process, killed on drop.
+pub struct ChromeDriver {
+    child: Child,
+    pub url: String,
+    /// Fresh Chromium profile of the session.
+    profile: TempDir,
+}
+
+impl Drop for ChromeDriver {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// A directory removed on drop.
+pub struct TempDir(pub PathBuf);
+
+impl TempDir {
+    pub fn new(tag: &str) -> TempDir {
+        let dir = std::env::temp_dir().join(format!("scene-transformer-{tag}-{}-{}", std::process::id(), nanos()));
+        std::fs::create_dir_all(&dir).expect("create temp dir");
+        TempDir(dir)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn nanos() -> u128 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos())
+}
+
+fn free_port() -> u16 {
+    StdListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map(|a| a.port()).expect("free port")
+}
+
+/// Options of one browser session.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct BrowserOptions {
+    /// Start Chromium with `--enable-unsafe-webgpu` (WebGPU on SwiftShader).
+    pub webgpu: bool,
+}
+
+/// Starts ChromeDriver and opens a headless Chromium session with a fresh profile.
+pub async fn start_browser(options: BrowserOptions) -> (ChromeDriver, Client) {
+    let chromedriver = std::env::var("CHROMEDRIVER").unwrap_or_else(|_| "/usr/bin/chromedriver".into());
+    let port = free_port();
+    let child = Command::new(&chromedriver)
+        .arg(format!("--port={port}"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap_or_else(|e| panic!("cannot start {chromedriver} ({e}); scripts/install-tools.sh installs it"));
+    let driver = ChromeDriver { child, url: format!("http://127.0.0.1:{port}"), profile: TempDir::new("chromium-profile") };
+
+    let mut args = vec![
+        "--headless=new".to_string(),
+        "--no-sandbox".into(),
+        "--disable-dev-shm-usage".into(),
+        "--disable-background-networking".into(),
+        "--disable-component-update".into(),
+        "--disable-sync".into(),
+        "--no-first-run".into(),
+        "--disable-quic".into(),
+        "--window-size=1280,800".into(),
+        format!("--user-data-dir={}", driver.profile.0.display()),
+    ];
+    if options.webgpu {
+        args.push("--enable-unsafe-webgpu".into());
+    }
+    let mut caps = serde_json::Map::new();
+    caps.insert("browserName".into(), "chrome".into());
+    caps.insert("goog:chromeOptions".into(), serde_json::json!({ "args": args }));
+
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        match ClientBuilder::new(hyper_util::client::legacy::connect::HttpConnector::new())
+            .capabilities(caps.clone())
+            .connect(&driver.url)
+            .await
+        {
+            Ok(client) => return (driver, client),
+            // ChromeDriver takes a moment to listen.
+            Err(_) if Instant::now() < deadline => tokio::time::sleep(Duration::from_millis(200)).await,
+            Err(e) => panic!("cannot open a Chromium session through {chromedriver}: {e}"),
+        }
+    }
+}
+
+/// Polls `check` until it gives `Some`, or fails after `timeout` with `what`.
+pub async fn wait_for<T, F, Fut>(timeout: Duration, what: &str, mut check: F) -> T
+where
+    F: FnMut() -> Fut,
+    Fut: std::future::Future<Output = Option<T>>,
+{
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Some(v) = check().await {
+            return v;
+        }
+        assert!(Instant::now() < deadline, "timed out after {timeout:?} waiting for {what}");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
+/// Runs `script` in the page and returns its JSON result.
+pub async fn js(client: &Client, script: &str) -> serde_json::Value {
+    client.execute(script, vec![]).await.unwrap_or_else(|e| panic!("script failed: {e}\n{script}"))
+}
+
+/// Saves a PNG screenshot under `tests/artifacts/`.
+pub async fn screenshot(client: &Client, name: &str) -> PathBuf {
+    let png = client.screenshot().await.expect("screenshot");
+    let path = artifacts_dir().join(format!("{name}.png"));
+    std::fs::write(&path, png).expect("write screenshot");
+    path
+}

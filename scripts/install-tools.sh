@@ -5,8 +5,11 @@ set -euo pipefail
 
 log() { printf '\033[1;34m[install]\033[0m %s\n' "$*" >&2; }
 
-# Versions that build on rustc 1.95 (see ../shared/toolchain.md).
-WASM_BINDGEN_VERSION=0.2.130
+# Versions that build on rustc 1.95 (see ../shared/toolchain.md). wasm-bindgen-cli must be the
+# very version of the wasm-bindgen crate in Cargo.lock (Trunk and the test runner check).
+cd "$(dirname "$0")/.."
+WASM_BINDGEN_VERSION=$(awk '/^name = "wasm-bindgen"$/ { getline; gsub(/[^0-9.]/, ""); print; exit }' Cargo.lock)
+[ -n "$WASM_BINDGEN_VERSION" ] || { echo "cannot read the wasm-bindgen version from Cargo.lock" >&2; exit 1; }
 TRUNK_VERSION=0.21.14
 WASM_PACK_VERSION=0.15.1
 

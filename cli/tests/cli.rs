@@ -1,0 +1,136 @@
+//! The `scene-transformer` binary: generate, inspect, and the shipped default scenes.
+
+use model::Scene;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_scene-transformer"))
+}
+
+fn temp_dir(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("cli-test-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn run(cmd: &mut Command) -> (bool, String, String) {
+    let out = cmd.output().expect("the binary runs");
+    (out.status.success(), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+fn static_scenes() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../static/scenes")
+}
+
+#[test]
+fn static_scenes_are_exactly_what_the_generator_makes() {
+    // Guards cross-platform determinism: CI regenerates and compares bytes with the committed files.
+    let dir = temp_dir("defaults");
+    let (ok, _, err) = run(bin().args(["generate", "--defaults", "--out"]).arg(&dir));
+    assert!(ok, "{err}");
+    let committed = std::fs::read_dir(static_scenes()).unwrap().count();
+    let generated = std::fs::read_dir(&dir).unwrap().count();
+    assert_eq!(committed, generated, "static/scenes holds other files than the generator writes");
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let name = path.file_name().unwrap();
+        let shipped = std::fs::read(static_scenes().join(name))
+            .unwrap_or_else(|_| panic!("static/scenes/{} is missing", name.to_string_lossy()));
+        assert!(
+            shipped == std::fs::read(&path).unwrap(),
+            "static/scenes/{} differs from the generator's output; regenerate with \
+             `cargo run -p cli -- generate --defaults --out static/scenes`",
+            name.to_string_lossy()
+        );
+    }
+}
+
+#[test]
+fn generate_writes_valid_deterministic_scenes_and_an_index() {
+    let a = temp_dir("gen-a");
+    let b = temp_dir("gen-b");
+    for dir in [&a, &b] {
+        let (ok, _, err) = run(bin().args(["generate", "--seed", "7", "--count", "4", "--split", "val", "--out"]).arg(dir));
+        assert!(ok, "{err}");
+    }
+    let index: serde_json::Value = serde_json::from_slice(&std::fs::read(a.join("index.json")).unwrap()).unwrap();
+    let listed = index["scenes"].as_array().unwrap();
+    assert_eq!(listed.len(), 4);
+    for item in listed {
+        let id = item["id"].as_str().unwrap();
+        let bytes = std::fs::read(a.join(format!("{id}.scene"))).unwrap();
+        let scene = Scene::from_binary(&bytes).expect("generated scenes validate");
+        assert_eq!(scene.metadata.split.as_deref(), Some("val"));
+        assert_eq!(bytes, std::fs::read(b.join(format!("{id}.scene"))).unwrap(), "same seed, same bytes");
+    }
+}
+
+#[test]
+fn generate_stats_reports_a_collision_free_ground_truth() {
+    let (ok, out, err) = run(bin().args(["generate", "--seed", "3", "--count", "12", "--stats", "--json"]));
+    assert!(ok, "{err}");
+    let stats: serde_json::Value = serde_json::from_str(&out).expect("stats are JSON");
+    assert_eq!(stats["collisions"], 0, "{stats}");
+    assert_eq!(stats["scenes"], 12, "{stats}");
+}
+
+#[test]
+fn generate_without_output_or_stats_says_so() {
+    let (ok, _, err) = run(bin().args(["generate", "--count", "1"]));
+    assert!(!ok);
+    assert!(err.contains("nothing to do"), "{err}");
+    let (ok, _, err) = run(bin().args(["generate", "--split", "holdout", "--stats"]));
+    assert!(!ok);
+    assert!(err.contains("holdout"), "{err}");
+}
+
+#[test]
+fn inspect_summarises_a_file_and_a_directory() {
+    let (ok, out, err) = run(bin().arg("inspect").arg(static_scenes()));
+    assert!(ok, "{err}");
+    let report: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let files = report["files"].as_array().unwrap();
+    assert!(!files.is_empty());
+    assert_eq!(report["invalid"], 0);
+    assert_eq!(report["scenes"].as_u64().unwrap() as usize, files.len());
+    let first = &files[0]["summary"];
+    for key in ["num_steps", "dt", "current_step", "agents_by_kind", "av", "to_predict", "polylines_by_kind", "num_signals"] {
+        assert!(!first[key].is_null(), "inspect reports {key}: {first}");
+    }
+    assert_eq!(first["num_steps"], 91);
+    assert_eq!(first["current_step"], 10);
+
+    let one = files[0]["path"].as_str().unwrap();
+    let (ok, out, _) = run(bin().args(["inspect", one]));
+    assert!(ok);
+    let single: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(single["scenes"], 1);
+    assert_eq!(single["files"][0]["summary"], *first);
+}
+
+#[test]
+fn inspect_lists_validation_errors_and_strict_fails() {
+    let dir = temp_dir("inspect-bad");
+    let mut scene = Scene::from_binary(&std::fs::read(static_scenes().join("synthetic-signalised-0.scene")).unwrap()).unwrap();
+    scene.agents[2].track.x[5] = f64::NAN;
+    scene.av = Some(scene.agents.len());
+    std::fs::write(dir.join("bad.scene"), scene.to_binary()).unwrap();
+    std::fs::write(dir.join("garbage.json"), "{ not json").unwrap();
+
+    let (ok, out, _) = run(bin().arg("inspect").arg(&dir));
+    assert!(ok, "without --strict inspect reports and succeeds");
+    let report: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(report["invalid"], 2);
+    let all = report["files"].to_string();
+    assert!(all.contains("agents[2].track.x[5]: not finite"), "{all}");
+    assert!(all.contains("av: agent index"), "{all}");
+    assert!(all.contains("malformed"), "{all}");
+
+    let (ok, _, _) = run(bin().arg("inspect").arg("--strict").arg(&dir));
+    assert!(!ok, "--strict fails on invalid scenes");
+    let (ok, _, err) = run(bin().args(["inspect", "/no/such/path"]));
+    assert!(!ok);
+    assert!(err.contains("/no/such/path"), "{err}");
+}

@@ -2,6 +2,22 @@
 //! workspace speaks ([`scene`]). Compiles natively and for `wasm32-unknown-unknown`: nothing here
 //! touches files, threads or the network.
 
+pub mod batch;
+pub mod batch_norm;
+pub mod config;
+pub mod cross_attention;
+pub mod decoder;
+pub mod embedding_mlp;
+pub mod encoder;
+pub mod factorized_attention;
+pub mod features;
+pub mod loss;
+pub mod masks;
+pub mod pointnet;
 pub mod scene;
+pub mod scene_transformer;
+pub mod transformer_layer;
 
+pub use config::ModelConfig;
 pub use scene::{Scene, SceneSource, Timing};
+pub use scene_transformer::{SceneTransformer, SceneTransformerInput, SceneTransformerOutput};

@@ -27,7 +27,14 @@ fn scene(num_agents: usize, num_polylines: usize) -> Scene {
                 let y = (y0 + s * h.sin()) as f32 as f64;
                 track.set(t, x, y, 12.5, h as f32, (speed * h.cos()) as f32, (speed * h.sin()) as f32);
             }
-            Agent { id: format!("{}", 1000 + a), kind: AgentKind::ALL[a % 4], length: 4.5, width: 1.9, height: 1.6, track }
+            Agent {
+                id: format!("{}", 1000 + a),
+                kind: AgentKind::ALL[a % 4],
+                length: 4.5,
+                width: 1.9,
+                height: 1.6,
+                track,
+            }
         })
         .collect();
     let polylines = (0..num_polylines)
@@ -47,7 +54,9 @@ fn scene(num_agents: usize, num_polylines: usize) -> Scene {
         .map(|g| TrafficSignal {
             lane_id: g,
             stop_point: [8010.0, -2490.0 + g as f64, 12.0],
-            states: (0..n).map(|t| if t == 0 { None } else { Some(SignalState::ALL[(t / 30 + g as usize) % 9]) }).collect(),
+            states: (0..n)
+                .map(|t| if t == 0 { None } else { Some(SignalState::ALL[(t / 30 + g as usize) % 9]) })
+                .collect(),
         })
         .collect();
     let mut metadata = SceneMetadata::new(SceneSource::Womd);

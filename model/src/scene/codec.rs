@@ -7,8 +7,8 @@
 //! value comes back.
 
 use super::{
-    Agent, AgentKind, Polyline, PolylineKind, RoadGraph, SCENE_FORMAT_VERSION, Scene, SceneMetadata,
-    SignalState, Timing, Track, TrafficSignal, ValidationErrors,
+    Agent, AgentKind, Polyline, PolylineKind, RoadGraph, SCENE_FORMAT_VERSION, Scene, SceneMetadata, SignalState,
+    Timing, Track, TrafficSignal, ValidationErrors,
 };
 use serde::{Deserialize, Serialize};
 
@@ -184,7 +184,13 @@ impl Wire {
             agents: s
                 .agents
                 .iter()
-                .map(|a| WireAgent { id: a.id.clone(), kind: a.kind, length: a.length, width: a.width, height: a.height })
+                .map(|a| WireAgent {
+                    id: a.id.clone(),
+                    kind: a.kind,
+                    length: a.length,
+                    width: a.width,
+                    height: a.height,
+                })
                 .collect(),
             track_lens: tracks()
                 .map(|t| {
@@ -356,7 +362,10 @@ fn pack_words<const N: usize>(words: impl Iterator<Item = [u8; N]>) -> Vec<u8> {
 
 fn unpack_words<const N: usize>(bytes: &[u8], count: usize, column: &str) -> Result<Vec<[u8; N]>, DecodeError> {
     if Some(bytes.len()) != count.checked_mul(N) {
-        return Err(corrupt(format!("column {column} holds {} bytes, expected {count} values of {N} bytes", bytes.len())));
+        return Err(corrupt(format!(
+            "column {column} holds {} bytes, expected {count} values of {N} bytes",
+            bytes.len()
+        )));
     }
     let mut prev = [0u8; N];
     Ok((0..count)
@@ -402,7 +411,11 @@ fn pack_bits(values: impl Iterator<Item = bool>) -> Vec<u8> {
 
 fn unpack_bits(bytes: &[u8], count: usize) -> Result<Vec<bool>, DecodeError> {
     if bytes.len() != count.div_ceil(8) {
-        return Err(corrupt(format!("valid column holds {} bytes, expected {} for {count} flags", bytes.len(), count.div_ceil(8))));
+        return Err(corrupt(format!(
+            "valid column holds {} bytes, expected {} for {count} flags",
+            bytes.len(),
+            count.div_ceil(8)
+        )));
     }
     Ok((0..count).map(|i| bytes[i / 8] & (1 << (i % 8)) != 0).collect())
 }

@@ -161,9 +161,9 @@ impl Scene {
                 .iter()
                 .map(|&i| self.agents.get(i).map_or_else(|| format!("#{i}"), |a| a.id.clone()))
                 .collect(),
-            interacting_pair: self.interacting_pair.map(|p| {
-                p.map(|i| self.agents.get(i).map_or_else(|| format!("#{i}"), |a| a.id.clone()))
-            }),
+            interacting_pair: self
+                .interacting_pair
+                .map(|p| p.map(|i| self.agents.get(i).map_or_else(|| format!("#{i}"), |a| a.id.clone()))),
             num_polylines: self.road_graph.polylines.len(),
             num_polyline_points: self.road_graph.polylines.iter().map(|p| p.points.len()).sum(),
             polylines_by_kind,

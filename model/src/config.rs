@@ -1,0 +1,109 @@
+//! [`ModelConfig`]: the sizes of the whole Scene Transformer and its presets.
+//!
+//! # Parameter count of `paper_womd()`
+//!
+//! The Transformer layer has exactly the paper's 789,824 parameters (`D = 256, H = 4, k = 4`),
+//! so the 18 attention layers D–Q and U–X match the table exactly (14,216,832) and so does the
+//! layer norm Y (512) and the trajectory head Z2 (1,799). The whole model has **15,287,176**
+//! parameters against the paper's 15,296,136: 8,960 fewer (−0.059 %). The difference is entirely
+//! in the layers whose size depends on the dataset's input features or on bookkeeping the paper
+//! does not specify, measured with burn's `num_params`, which also counts the running mean and
+//! variance of every batch norm (`4·D` per batch norm):
+//!
+//! | layer | paper | here | why |
+//! |---|---|---|---|
+//! | A | 334,080 | 332,288 | our agent-step feature is `4·D + 12` wide (x, y, z, t embeddings; 4 kinds; heading as sin/cos; 3 sizes; 2 velocities; hidden flag); the paper's WOMD feature is 7 values wider |
+//! | B | 337,408 | 331,776 | our signal-step feature is `4·D + 10` (x, y, z, t; 9 states; hidden flag); WOMD's has 22 more values |
+//! | C | 270,592 | 269,568 | our point feature is `3·D + 23` (x, y, z; 23 polyline kinds); WOMD's has 4 more values |
+//! | T | 68,096 | 67,328 | `Linear(D + F → D)`; the paper's count is 768 (= 3·D) larger, which no plain MLP on `D + F` inputs gives |
+//! | Z1 | 66,817 | 67,073 | `Linear(D → D)`, batch norm (4·D as burn counts it), `Linear(D → 1)`; the paper counts 3·D for its batch norm |
+
+use crate::decoder::DecoderConfig;
+use crate::encoder::EncoderConfig;
+use crate::scene::{AgentKind, PolylineKind, SignalState};
+use crate::scene_transformer::SceneTransformer;
+use crate::transformer_layer::TransformerLayerConfig;
+use burn::config::Config;
+use burn::tensor::Device;
+
+/// Agent-step feature values besides the four sinusoidal embeddings: one-hot kind, heading
+/// (sin, cos), length/width/height, velocity (x, y) and the hidden indicator.
+pub const AGENT_EXTRA_FEATURES: usize = AgentKind::ALL.len() + 2 + 3 + 2 + 1;
+/// Dynamic road-graph feature values besides the four embeddings: one-hot state and the hidden
+/// indicator.
+pub const DYNAMIC_EXTRA_FEATURES: usize = SignalState::ALL.len() + 1;
+/// Static road-graph point feature values besides the three embeddings: one-hot polyline kind.
+pub const STATIC_EXTRA_FEATURES: usize = PolylineKind::ALL.len();
+
+/// Sizes of a Scene Transformer.
+#[derive(Config, Debug)]
+pub struct ModelConfig {
+    /// Feature dimension `D` of every layer.
+    pub d_model: usize,
+    /// Attention heads `H`.
+    pub num_heads: usize,
+    /// Feed-forward width multiplier `k`.
+    #[config(default = 4)]
+    pub ff_multiplier: usize,
+    /// Number of futures `F`.
+    #[config(default = 6)]
+    pub num_futures: usize,
+    /// Width of each sinusoidal embedding (x, y, z and time each get this many values).
+    pub embedding_dim: usize,
+    /// Replace each factorized pair by one flat attention over agents × time (the ablation).
+    #[config(default = false)]
+    pub flat_attention: bool,
+}
+
+impl ModelConfig {
+    /// The paper's WOMD model: `D = 256, H = 4, k = 4, F = 6`, embeddings of width `D`.
+    pub fn paper_womd() -> Self {
+        ModelConfig::new(256, 4, 256)
+    }
+
+    /// The paper's best Argoverse model: as WOMD with `D = 512`.
+    pub fn paper_argoverse() -> Self {
+        ModelConfig::new(512, 4, 512)
+    }
+
+    /// A small model for the browser and CPU tests (`D = 64`); the final size is to be measured.
+    pub fn small() -> Self {
+        ModelConfig::new(64, 4, 64)
+    }
+
+    /// Width of one agent-step input feature.
+    pub fn agent_input_dim(&self) -> usize {
+        4 * self.embedding_dim + AGENT_EXTRA_FEATURES
+    }
+
+    /// Width of one dynamic road-graph element-step input feature.
+    pub fn dynamic_input_dim(&self) -> usize {
+        4 * self.embedding_dim + DYNAMIC_EXTRA_FEATURES
+    }
+
+    /// Width of one static road-graph point input feature.
+    pub fn static_input_dim(&self) -> usize {
+        3 * self.embedding_dim + STATIC_EXTRA_FEATURES
+    }
+
+    /// The Transformer layer configuration.
+    pub fn layer(&self) -> TransformerLayerConfig {
+        TransformerLayerConfig::new(self.d_model, self.num_heads).with_ff_multiplier(self.ff_multiplier)
+    }
+
+    /// The encoder configuration.
+    pub fn encoder(&self) -> EncoderConfig {
+        EncoderConfig::new(self.layer(), self.agent_input_dim(), self.dynamic_input_dim(), self.static_input_dim())
+            .with_flat_attention(self.flat_attention)
+    }
+
+    /// The decoder configuration.
+    pub fn decoder(&self) -> DecoderConfig {
+        DecoderConfig::new(self.layer(), self.num_futures).with_flat_attention(self.flat_attention)
+    }
+
+    /// Builds the model.
+    pub fn init(&self, device: &Device) -> SceneTransformer {
+        SceneTransformer { encoder: self.encoder().init(device), decoder: self.decoder().init(device) }
+    }
+}

@@ -1,0 +1,452 @@
+//! Scene → model tensors. Everything is scene-centric: positions, headings and velocities are
+//! centred and rotated on the agent of interest (the AV, else the first predicted agent, else
+//! the first agent) at the current step. Agent-steps get sinusoidal embeddings of x, y, z
+//! (timescales 4–256) and time (6–80, in steps), a one-hot kind, heading (sin, cos), size,
+//! velocity and the hidden indicator; a hidden or padded agent-step has every input zeroed except
+//! its time embedding and the indicator, so the model cannot tell missing data from a query.
+//! Static polylines longer than [`MAX_POLYLINE_POINTS`] are split; every point gets x, y, z
+//! embeddings and a one-hot polyline kind. Every traffic signal gets one feature per step.
+//!
+//! Padding (absent input) is distinct from the task's hidden mask. An agent with no visible step
+//! after masking (and no goal) is padded; so is a signal with no visible state.
+
+use crate::config::{AGENT_EXTRA_FEATURES, DYNAMIC_EXTRA_FEATURES, STATIC_EXTRA_FEATURES};
+use crate::masks::TaskMask;
+use crate::scene::{AgentKind, PolylineKind, Scene, SignalState};
+
+/// Polylines longer than this are split into pieces of at most this many points.
+pub const MAX_POLYLINE_POINTS: usize = 20;
+/// Position embedding timescales (metres).
+pub const POSITION_TIMESCALES: (f32, f32) = (4.0, 256.0);
+/// Time embedding timescales (steps).
+pub const TIME_TIMESCALES: (f32, f32) = (6.0, 80.0);
+
+/// Why a scene cannot be turned into features.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum FeatureError {
+    /// The scene has no agent at all.
+    #[error("the scene has no agent: the model needs at least one agent to centre on and predict")]
+    NoAgents,
+    /// The scene's time axis is empty.
+    #[error("the scene has no time step")]
+    NoSteps,
+    /// The task mask was built for another number of agents or steps.
+    #[error("the task mask has {mask_agents} agents × {mask_steps} steps, the scene {agents} × {steps}")]
+    MaskMismatch {
+        /// Agents in the mask.
+        mask_agents: usize,
+        /// Steps in the mask.
+        mask_steps: usize,
+        /// Agents in the scene.
+        agents: usize,
+        /// Steps in the scene.
+        steps: usize,
+    },
+    /// Scenes of one batch must share their number of steps.
+    #[error("cannot batch scenes with {0} and {1} time steps")]
+    StepsDiffer(usize, usize),
+    /// An empty batch.
+    #[error("cannot build a batch of no scene")]
+    EmptyBatch,
+    /// Scene features were built with another embedding width than the batch asks for.
+    #[error("scene features do not have the sizes of embedding width {0}")]
+    EmbeddingMismatch(usize),
+}
+
+/// Feature sizes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FeatureConfig {
+    /// Width of each sinusoidal embedding (the model's `embedding_dim`).
+    pub embedding_dim: usize,
+    /// Keep at most this many agents (the AV and predicted agents always, then the nearest).
+    pub max_agents: Option<usize>,
+}
+
+/// The scene frame: the origin and heading of the agent of interest at the current step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SceneFrame {
+    /// World position of the origin.
+    pub origin: [f64; 3],
+    /// World heading of the frame's x axis.
+    pub heading: f64,
+}
+
+impl SceneFrame {
+    /// World → frame position.
+    pub fn to_frame(&self, p: [f64; 3]) -> [f32; 3] {
+        let (s, c) = self.heading.sin_cos();
+        let (dx, dy) = (p[0] - self.origin[0], p[1] - self.origin[1]);
+        [(c * dx + s * dy) as f32, (-s * dx + c * dy) as f32, (p[2] - self.origin[2]) as f32]
+    }
+
+    /// World → frame vector (velocity).
+    pub fn rotate(&self, v: [f32; 2]) -> [f32; 2] {
+        let (s, c) = self.heading.sin_cos();
+        let (x, y) = (v[0] as f64, v[1] as f64);
+        [(c * x + s * y) as f32, (-s * x + c * y) as f32]
+    }
+
+    /// World → frame heading, wrapped to `(-π, π]`.
+    pub fn heading_to_frame(&self, h: f32) -> f32 {
+        let d = (h as f64 - self.heading).rem_euclid(std::f64::consts::TAU);
+        (if d > std::f64::consts::PI { d - std::f64::consts::TAU } else { d }) as f32
+    }
+}
+
+/// The features of one scene, host side; all rows are flattened row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SceneFeatures {
+    /// Scene agent index of every agent slot.
+    pub agent_indices: Vec<usize>,
+    /// Number of steps `T`.
+    pub num_steps: usize,
+    /// The frame everything is expressed in.
+    pub frame: SceneFrame,
+    /// `[agents, T, agent_input_dim]`.
+    pub agents: Vec<f32>,
+    /// `[agents]`: the agent has a visible step or a goal.
+    pub agent_present: Vec<bool>,
+    /// `[agents, T]`: the task hid the step (or it is padded).
+    pub hidden: Vec<bool>,
+    /// `[agents, T, 4]`: ground-truth x, y, z, heading in the frame.
+    pub ground_truth: Vec<f32>,
+    /// `[agents, T]`: the ground truth exists.
+    pub ground_truth_valid: Vec<bool>,
+    /// `[agents]`: the agent is one the scene asks to predict.
+    pub predicted: Vec<bool>,
+    /// Number of static polyline pieces `G_S`.
+    pub num_polylines: usize,
+    /// `[G_S, MAX_POLYLINE_POINTS, static_input_dim]`.
+    pub static_points: Vec<f32>,
+    /// `[G_S, MAX_POLYLINE_POINTS]`.
+    pub static_point_mask: Vec<bool>,
+    /// Number of signals `G_D`.
+    pub num_signals: usize,
+    /// `[G_D, T, dynamic_input_dim]`.
+    pub dynamic: Vec<f32>,
+    /// `[G_D]`: the signal has a visible state.
+    pub dynamic_present: Vec<bool>,
+}
+
+/// Sinusoidal embedding of `value` into `out` (`sin` half then `cos` half, geometric timescales
+/// from `min` to `max`; an odd last slot stays 0).
+pub fn sinusoidal_embedding(value: f32, (min, max): (f32, f32), out: &mut [f32]) {
+    let half = out.len() / 2;
+    let log_inc = if half > 1 { (max / min).ln() / (half - 1) as f32 } else { 0.0 };
+    for i in 0..half {
+        let inv = (-(i as f32) * log_inc).exp() / min;
+        let (s, c) = (value * inv).sin_cos();
+        out[i] = s;
+        out[half + i] = c;
+    }
+}
+
+/// The agent of interest: the AV, else the first predicted agent, else agent 0.
+fn agent_of_interest(scene: &Scene) -> usize {
+    scene.av.filter(|&a| a < scene.agents.len()).or_else(|| scene.to_predict.first().copied()).unwrap_or(0)
+}
+
+/// The agent's valid step nearest to the current one (preferring the past).
+fn reference_step(scene: &Scene, a: usize) -> Option<usize> {
+    let track = &scene.agents.get(a)?.track;
+    let c = scene.timing.current_step;
+    let valid = |s: usize| track.valid.get(s).copied().unwrap_or(false);
+    (0..=c).rev().find(|&s| valid(s)).or_else(|| (c + 1..track.len()).find(|&s| valid(s)))
+}
+
+fn world_position(scene: &Scene, a: usize, s: usize) -> Option<[f64; 3]> {
+    let t = &scene.agents.get(a)?.track;
+    Some([*t.x.get(s)?, *t.y.get(s)?, *t.z.get(s)?])
+}
+
+/// The scene frame: the agent of interest (the AV, else the first predicted agent, else agent 0)
+/// at its valid step nearest the current one (preferring the past).
+pub fn scene_frame(scene: &Scene) -> SceneFrame {
+    let a = agent_of_interest(scene);
+    let step = reference_step(scene, a);
+    let origin = step.and_then(|s| world_position(scene, a, s)).unwrap_or([0.0; 3]);
+    let heading = step.and_then(|s| scene.agents[a].track.heading.get(s).copied()).unwrap_or(0.0) as f64;
+    SceneFrame { origin, heading }
+}
+
+/// The agents kept: all of them, or with `max_agents`, the AV and predicted agents first, then
+/// the others nearest to the frame origin, in scene order.
+pub fn select_agents(scene: &Scene, frame: &SceneFrame, max_agents: Option<usize>) -> Vec<usize> {
+    let n = scene.agents.len();
+    let Some(max) = max_agents.filter(|&m| m < n) else { return (0..n).collect() };
+    let mut keep: Vec<usize> =
+        scene.av.into_iter().chain(scene.to_predict.iter().copied()).filter(|&a| a < n).collect();
+    keep.sort_unstable();
+    keep.dedup();
+    let distance = |a: usize| {
+        reference_step(scene, a)
+            .and_then(|s| world_position(scene, a, s))
+            .map(|p| frame.to_frame(p))
+            .map_or(f32::INFINITY, |p| p[0].hypot(p[1]))
+    };
+    let mut others: Vec<(f32, usize)> = (0..n).filter(|a| !keep.contains(a)).map(|a| (distance(a), a)).collect();
+    others.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+    let room = max.saturating_sub(keep.len());
+    keep.extend(others.into_iter().take(room).map(|(_, a)| a));
+    keep.sort_unstable();
+    keep
+}
+
+/// Builds the features of one scene under a task mask.
+pub fn scene_features(scene: &Scene, mask: &TaskMask, config: &FeatureConfig) -> Result<SceneFeatures, FeatureError> {
+    let t_len = scene.timing.num_steps;
+    if scene.agents.is_empty() {
+        return Err(FeatureError::NoAgents);
+    }
+    if t_len == 0 {
+        return Err(FeatureError::NoSteps);
+    }
+    if mask.hidden.len() != scene.agents.len() || mask.num_steps != t_len {
+        return Err(FeatureError::MaskMismatch {
+            mask_agents: mask.hidden.len(),
+            mask_steps: mask.num_steps,
+            agents: scene.agents.len(),
+            steps: t_len,
+        });
+    }
+    let e = config.embedding_dim;
+    let frame = scene_frame(scene);
+    let agent_indices = select_agents(scene, &frame, config.max_agents);
+    let fa = 4 * e + AGENT_EXTRA_FEATURES;
+    let n = agent_indices.len();
+    let mut agents = vec![0.0f32; n * t_len * fa];
+    let mut agent_present = vec![false; n];
+    let mut hidden = vec![true; n * t_len];
+    let mut ground_truth = vec![0.0f32; n * t_len * 4];
+    let mut ground_truth_valid = vec![false; n * t_len];
+    let mut predicted = vec![false; n];
+    for (slot, &a) in agent_indices.iter().enumerate() {
+        let agent = &scene.agents[a];
+        let track = &agent.track;
+        predicted[slot] = scene.to_predict.contains(&a);
+        for s in 0..t_len {
+            let row = &mut agents[(slot * t_len + s) * fa..(slot * t_len + s + 1) * fa];
+            sinusoidal_embedding(s as f32, TIME_TIMESCALES, &mut row[3 * e..4 * e]);
+            let valid = track.valid.get(s).copied().unwrap_or(false);
+            let position = world_position(scene, a, s).filter(|_| valid);
+            let heading = track.heading.get(s).copied().filter(|_| valid);
+            if let (Some(p), Some(h)) = (position, heading) {
+                let q = frame.to_frame(p);
+                let g = &mut ground_truth[(slot * t_len + s) * 4..(slot * t_len + s + 1) * 4];
+                g.copy_from_slice(&[q[0], q[1], q[2], frame.heading_to_frame(h)]);
+                ground_truth_valid[slot * t_len + s] = true;
+            }
+            let extra = 4 * e;
+            if let Some(goal) = mask.goal(a, s) {
+                let q = frame.to_frame(goal.position);
+                for (k, v) in q.iter().enumerate() {
+                    sinusoidal_embedding(*v, POSITION_TIMESCALES, &mut row[k * e..(k + 1) * e]);
+                }
+                if let Some(h) = goal.heading {
+                    let (sin, cos) = frame.heading_to_frame(h).sin_cos();
+                    row[extra + AgentKind::ALL.len()] = sin;
+                    row[extra + AgentKind::ALL.len() + 1] = cos;
+                }
+                hidden[slot * t_len + s] = false;
+                agent_present[slot] = true;
+                continue;
+            }
+            let visible = !mask.is_hidden(a, s);
+            let (Some(p), Some(h), true) = (position, heading, visible) else {
+                row[fa - 1] = 1.0;
+                continue;
+            };
+            let q = frame.to_frame(p);
+            for (k, v) in q.iter().enumerate() {
+                sinusoidal_embedding(*v, POSITION_TIMESCALES, &mut row[k * e..(k + 1) * e]);
+            }
+            row[extra + agent.kind.index()] = 1.0;
+            let o = extra + AgentKind::ALL.len();
+            let (sin, cos) = frame.heading_to_frame(h).sin_cos();
+            let vel = frame.rotate([track.vx.get(s).copied().unwrap_or(0.0), track.vy.get(s).copied().unwrap_or(0.0)]);
+            let values = [sin, cos, agent.length, agent.width, agent.height, vel[0], vel[1]];
+            for (k, v) in values.iter().enumerate() {
+                row[o + k] = if v.is_finite() { *v } else { 0.0 };
+            }
+            hidden[slot * t_len + s] = false;
+            agent_present[slot] = true;
+        }
+    }
+
+    // Static road graph: polylines split into pieces of at most MAX_POLYLINE_POINTS points.
+    let fs = 3 * e + STATIC_EXTRA_FEATURES;
+    let p_len = MAX_POLYLINE_POINTS;
+    let pieces: Vec<(PolylineKind, &[[f64; 3]])> =
+        scene.road_graph.polylines.iter().flat_map(|pl| pl.points.chunks(p_len).map(move |c| (pl.kind, c))).collect();
+    let mut static_points = vec![0.0f32; pieces.len() * p_len * fs];
+    let mut static_point_mask = vec![false; pieces.len() * p_len];
+    for (g, (kind, points)) in pieces.iter().enumerate() {
+        for (i, p) in points.iter().enumerate() {
+            let row = &mut static_points[(g * p_len + i) * fs..(g * p_len + i + 1) * fs];
+            let q = frame.to_frame(*p);
+            for (k, v) in q.iter().enumerate() {
+                sinusoidal_embedding(*v, POSITION_TIMESCALES, &mut row[k * e..(k + 1) * e]);
+            }
+            row[3 * e + kind.index()] = 1.0;
+            static_point_mask[g * p_len + i] = true;
+        }
+    }
+
+    // Dynamic road graph: one feature per signal per step.
+    let fd = 4 * e + DYNAMIC_EXTRA_FEATURES;
+    let gd = scene.signals.len();
+    let mut dynamic = vec![0.0f32; gd * t_len * fd];
+    let mut dynamic_present = vec![false; gd];
+    for (g, signal) in scene.signals.iter().enumerate() {
+        let q = frame.to_frame(signal.stop_point);
+        for s in 0..t_len {
+            let row = &mut dynamic[(g * t_len + s) * fd..(g * t_len + s + 1) * fd];
+            sinusoidal_embedding(s as f32, TIME_TIMESCALES, &mut row[3 * e..4 * e]);
+            let state = signal.states.get(s).copied().flatten().filter(|_| !mask.is_signal_hidden(g, s));
+            let Some(state) = state else {
+                row[fd - 1] = 1.0;
+                continue;
+            };
+            for (k, v) in q.iter().enumerate() {
+                sinusoidal_embedding(*v, POSITION_TIMESCALES, &mut row[k * e..(k + 1) * e]);
+            }
+            let index = SignalState::ALL.iter().position(|x| *x == state).unwrap_or(0);
+            row[4 * e + index] = 1.0;
+            dynamic_present[g] = true;
+        }
+    }
+
+    Ok(SceneFeatures {
+        agent_indices,
+        num_steps: t_len,
+        frame,
+        agents,
+        agent_present,
+        hidden,
+        ground_truth,
+        ground_truth_valid,
+        predicted,
+        num_polylines: pieces.len(),
+        static_points,
+        static_point_mask,
+        num_signals: gd,
+        dynamic,
+        dynamic_present,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{Agent, Polyline, RoadGraph, SCENE_FORMAT_VERSION, SceneMetadata, SceneSource, Timing, Track};
+
+    fn scene() -> Scene {
+        let timing = Timing { dt: 0.1, num_steps: 4, current_step: 1 };
+        let agent = |x: f64, heading: f32| {
+            let mut track = Track::invalid(4);
+            for t in 0..4 {
+                track.set(t, x + t as f64, 100.0, 1.0, heading, 10.0, 0.0);
+            }
+            Agent { id: format!("{x}"), kind: AgentKind::Cyclist, length: 2.0, width: 1.0, height: 1.5, track }
+        };
+        Scene {
+            version: SCENE_FORMAT_VERSION,
+            id: "f".into(),
+            timing,
+            agents: vec![agent(50.0, std::f32::consts::FRAC_PI_2), agent(20.0, 0.0), agent(-80.0, 0.0)],
+            av: Some(0),
+            to_predict: vec![1],
+            interacting_pair: None,
+            road_graph: RoadGraph {
+                polylines: vec![Polyline { id: 1, kind: PolylineKind::StopLine, points: vec![[51.0, 100.0, 1.0]; 45] }],
+            },
+            signals: Vec::new(),
+            metadata: SceneMetadata::new(SceneSource::Synthetic),
+        }
+    }
+
+    #[test]
+    fn embedding_is_sin_then_cos() {
+        let mut out = [0.0f32; 4];
+        sinusoidal_embedding(2.0, (4.0, 256.0), &mut out);
+        let expected = [(0.5f32).sin(), (2.0f32 / 256.0).sin(), (0.5f32).cos(), (2.0f32 / 256.0).cos()];
+        for (a, b) in out.iter().zip(expected) {
+            assert!((a - b).abs() < 1e-6, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn centred_and_rotated_on_the_av_at_the_current_step() {
+        let s = scene();
+        let frame = scene_frame(&s);
+        assert_eq!(frame.origin, [51.0, 100.0, 1.0]);
+        // The AV heads along +y, so the world +x direction is the frame's −y.
+        let p = frame.to_frame([52.0, 100.0, 1.0]);
+        assert!(p[0].abs() < 1e-6 && (p[1] + 1.0).abs() < 1e-6, "{p:?}");
+        let v = frame.rotate([10.0, 0.0]);
+        assert!(v[0].abs() < 1e-5 && (v[1] + 10.0).abs() < 1e-5, "{v:?}");
+    }
+
+    #[test]
+    fn hidden_steps_keep_only_time_and_indicator_and_polylines_are_split() {
+        let s = scene();
+        let mask = TaskMask::motion_prediction(&s);
+        let e = 8;
+        let f = scene_features(&s, &mask, &FeatureConfig { embedding_dim: e, max_agents: None });
+        let f = f.expect("features");
+        let fa = 4 * e + AGENT_EXTRA_FEATURES;
+        assert_eq!(f.agents.len(), 3 * 4 * fa);
+        let row = |a: usize, t: usize| &f.agents[(a * 4 + t) * fa..(a * 4 + t + 1) * fa];
+        let hidden = row(1, 3);
+        assert_eq!(hidden[fa - 1], 1.0);
+        assert!(hidden[..3 * e].iter().chain(&hidden[4 * e..fa - 1]).all(|v| *v == 0.0));
+        let mut time = [0.0f32; 8];
+        sinusoidal_embedding(3.0, TIME_TIMESCALES, &mut time);
+        assert_eq!(&hidden[3 * e..4 * e], &time);
+        let visible = row(1, 1);
+        assert_eq!(visible[fa - 1], 0.0);
+        assert_eq!(visible[4 * e + AgentKind::Cyclist.index()], 1.0);
+        assert_eq!(f.num_polylines, 3, "45 points split into 20 + 20 + 5");
+        assert_eq!(f.static_point_mask.iter().filter(|v| **v).count(), 45);
+        assert_eq!(f.predicted, vec![false, true, false]);
+    }
+
+    #[test]
+    fn a_goal_step_carries_only_position_and_heading() {
+        let s = scene();
+        let goal = crate::masks::Goal { agent: 1, step: 3, position: [51.0, 104.0, 1.0], heading: None };
+        let mask = TaskMask::with_goals(&s, vec![goal]);
+        let e = 8;
+        let f = scene_features(&s, &mask, &FeatureConfig { embedding_dim: e, max_agents: None }).expect("features");
+        let fa = 4 * e + AGENT_EXTRA_FEATURES;
+        let row = &f.agents[(4 + 3) * fa..(4 + 4) * fa];
+        let mut x = [0.0f32; 8];
+        // 4 m ahead of the AV along +y is the frame's +x.
+        sinusoidal_embedding(4.0, POSITION_TIMESCALES, &mut x);
+        for (a, b) in row[..e].iter().zip(x) {
+            assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+        }
+        assert!(row[4 * e..].iter().all(|v| *v == 0.0), "kind, heading, size, velocity and indicator are 0");
+        assert!(!f.hidden[4 + 3] && f.hidden[4 + 2]);
+    }
+
+    #[test]
+    fn nearest_agents_are_kept_with_the_av_and_predicted() {
+        let mut s = scene();
+        s.to_predict = vec![2];
+        let frame = scene_frame(&s);
+        assert_eq!(select_agents(&s, &frame, Some(2)), vec![0, 2]);
+        s.to_predict = vec![];
+        assert_eq!(select_agents(&s, &frame, Some(2)), vec![0, 1]);
+        assert_eq!(select_agents(&s, &frame, None), vec![0, 1, 2]);
+    }
+
+    #[test]
+    fn a_scene_without_agents_is_an_error() {
+        let mut s = scene();
+        let mask = TaskMask::motion_prediction(&s);
+        s.agents.clear();
+        let err = scene_features(&s, &mask, &FeatureConfig { embedding_dim: 4, max_agents: None });
+        assert_eq!(err, Err(FeatureError::NoAgents));
+    }
+}

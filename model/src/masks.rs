@@ -1,0 +1,211 @@
+//! Task masks (Figure `fig:model-architecture-diagram`, left): which agent-steps are hidden from
+//! the model. Motion prediction (MP) shows every agent up to the current step; conditional motion
+//! prediction (CMP) also shows the chosen agents' whole futures; goal-conditioned prediction (GCP)
+//! also shows the chosen agents at their final step only, as a goal that carries a position and,
+//! when given, a heading. Future traffic-signal states are hidden in all three. Any per-(agent,
+//! step) mask can be given with [`TaskMask::custom`].
+
+use crate::scene::Scene;
+use rand::Rng;
+
+/// A goal given to the model: the agent is shown at `step` with only this position (scene world
+/// coordinates) and, when given, heading.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Goal {
+    /// Index of the agent in the scene.
+    pub agent: usize,
+    /// The time step of the goal.
+    pub step: usize,
+    /// World position `[x, y, z]`.
+    pub position: [f64; 3],
+    /// World heading in radians, if the goal has one.
+    pub heading: Option<f32>,
+}
+
+/// Which task a [`TaskMask`] was built for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TaskKind {
+    /// Motion prediction.
+    MotionPrediction,
+    /// Conditional motion prediction.
+    ConditionalMotionPrediction,
+    /// Goal-conditioned prediction.
+    GoalConditionedPrediction,
+    /// A caller-given mask.
+    Custom,
+}
+
+/// Hidden flags per (agent, step) and per (signal, step), plus goals.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TaskMask {
+    /// The task.
+    pub kind: TaskKind,
+    /// Number of steps of every row.
+    pub num_steps: usize,
+    /// `hidden[agent][step]`: true hides the agent-step (whatever its validity).
+    pub hidden: Vec<Vec<bool>>,
+    /// `signal_hidden[signal][step]`: true hides the signal state at that step.
+    pub signal_hidden: Vec<Vec<bool>>,
+    /// Goal steps (shown even though `hidden` is set there).
+    pub goals: Vec<Goal>,
+}
+
+impl TaskMask {
+    /// MP: every agent and signal visible up to and including the current step.
+    pub fn motion_prediction(scene: &Scene) -> Self {
+        let t = scene.timing.num_steps;
+        let c = scene.timing.current_step;
+        let row = |_| (0..t).map(|s| s > c).collect::<Vec<bool>>();
+        TaskMask {
+            kind: TaskKind::MotionPrediction,
+            num_steps: t,
+            hidden: (0..scene.agents.len()).map(row).collect(),
+            signal_hidden: (0..scene.signals.len()).map(row).collect(),
+            goals: Vec::new(),
+        }
+    }
+
+    /// CMP: MP with the chosen agents fully visible. Indices out of range are ignored.
+    pub fn conditional(scene: &Scene, agents: &[usize]) -> Self {
+        let mut mask = Self::motion_prediction(scene);
+        mask.kind = TaskKind::ConditionalMotionPrediction;
+        for &a in agents {
+            if let Some(row) = mask.hidden.get_mut(a) {
+                row.iter_mut().for_each(|h| *h = false);
+            }
+        }
+        mask
+    }
+
+    /// GCP: MP with a goal for each chosen agent taken from its last valid future step (position
+    /// and heading). Agents without a valid future step get no goal.
+    pub fn goal_conditioned(scene: &Scene, agents: &[usize]) -> Self {
+        let mut mask = Self::motion_prediction(scene);
+        mask.kind = TaskKind::GoalConditionedPrediction;
+        let c = scene.timing.current_step;
+        for &a in agents {
+            let Some(agent) = scene.agents.get(a) else { continue };
+            let track = &agent.track;
+            let last = track.valid_steps().filter(|&s| s > c && s < mask.num_steps).last();
+            if let Some(step) = last {
+                let position = [track.x[step], track.y[step], track.z[step]];
+                mask.goals.push(Goal { agent: a, step, position, heading: track.heading.get(step).copied() });
+            }
+        }
+        mask
+    }
+
+    /// GCP with an arbitrary goal per agent instead of the ground truth.
+    pub fn with_goals(scene: &Scene, goals: Vec<Goal>) -> Self {
+        let mut mask = Self::motion_prediction(scene);
+        mask.kind = TaskKind::GoalConditionedPrediction;
+        mask.goals = goals;
+        mask
+    }
+
+    /// Any per-(agent, step) mask; signals are hidden after the current step as in MP.
+    pub fn custom(scene: &Scene, hidden: Vec<Vec<bool>>) -> Self {
+        let mut mask = Self::motion_prediction(scene);
+        mask.kind = TaskKind::Custom;
+        mask.hidden = hidden;
+        mask
+    }
+
+    /// Whether agent `a` is hidden at `step` (out-of-range entries are hidden).
+    pub fn is_hidden(&self, a: usize, step: usize) -> bool {
+        self.hidden.get(a).and_then(|r| r.get(step)).copied().unwrap_or(true)
+    }
+
+    /// Whether signal `g` is hidden at `step` (out-of-range entries are hidden).
+    pub fn is_signal_hidden(&self, g: usize, step: usize) -> bool {
+        self.signal_hidden.get(g).and_then(|r| r.get(step)).copied().unwrap_or(true)
+    }
+
+    /// The goal of agent `a` at `step`, if any.
+    pub fn goal(&self, a: usize, step: usize) -> Option<&Goal> {
+        self.goals.iter().find(|g| g.agent == a && g.step == step)
+    }
+}
+
+/// The agents a CMP or GCP task conditions on: the AV, else the first predicted agent, else
+/// agent 0.
+fn conditioned_agent(scene: &Scene) -> usize {
+    scene.av.or_else(|| scene.to_predict.first().copied()).unwrap_or(0)
+}
+
+/// Draws MP, CMP or GCP with probability 1/3 each (CMP and GCP condition on the AV, else the
+/// first predicted agent). Deterministic given the RNG.
+pub fn sample_task_mask<R: Rng + ?Sized>(scene: &Scene, rng: &mut R) -> TaskMask {
+    let agent = conditioned_agent(scene);
+    match rng.random_range(0..3u32) {
+        0 => TaskMask::motion_prediction(scene),
+        1 => TaskMask::conditional(scene, &[agent]),
+        _ => TaskMask::goal_conditioned(scene, &[agent]),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{Agent, AgentKind, RoadGraph, SCENE_FORMAT_VERSION, SceneMetadata, SceneSource, Timing, Track};
+    use rand::SeedableRng;
+
+    fn scene() -> Scene {
+        let mut track = Track::invalid(5);
+        for t in 0..5 {
+            track.set(t, t as f64, 0.0, 0.0, 0.25, 1.0, 0.0);
+        }
+        let agent = |id: &str| Agent {
+            id: id.into(),
+            kind: AgentKind::Vehicle,
+            length: 4.0,
+            width: 2.0,
+            height: 1.5,
+            track: track.clone(),
+        };
+        Scene {
+            version: SCENE_FORMAT_VERSION,
+            id: "m".into(),
+            timing: Timing { dt: 0.1, num_steps: 5, current_step: 1 },
+            agents: vec![agent("av"), agent("other")],
+            av: Some(0),
+            to_predict: vec![1],
+            interacting_pair: None,
+            road_graph: RoadGraph::default(),
+            signals: vec![crate::scene::TrafficSignal { lane_id: 1, stop_point: [0.0; 3], states: vec![None; 5] }],
+            metadata: SceneMetadata::new(SceneSource::Synthetic),
+        }
+    }
+
+    #[test]
+    fn mp_cmp_and_gcp() {
+        let s = scene();
+        let mp = TaskMask::motion_prediction(&s);
+        assert_eq!(mp.hidden[1], vec![false, false, true, true, true]);
+        assert_eq!(mp.signal_hidden[0], vec![false, false, true, true, true]);
+        let cmp = TaskMask::conditional(&s, &[0]);
+        assert_eq!(cmp.hidden[0], vec![false; 5]);
+        assert_eq!(cmp.hidden[1], mp.hidden[1]);
+        let gcp = TaskMask::goal_conditioned(&s, &[0]);
+        assert_eq!(gcp.hidden, mp.hidden);
+        assert_eq!(gcp.goals, vec![Goal { agent: 0, step: 4, position: [4.0, 0.0, 0.0], heading: Some(0.25) }]);
+        assert!(gcp.goal(0, 4).is_some() && gcp.goal(0, 3).is_none());
+    }
+
+    #[test]
+    fn sampler_is_deterministic_and_draws_every_task() {
+        let s = scene();
+        let draw = |seed: u64| {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            (0..300).map(|_| sample_task_mask(&s, &mut rng).kind).collect::<Vec<_>>()
+        };
+        let kinds = draw(7);
+        assert_eq!(kinds, draw(7));
+        for kind in
+            [TaskKind::MotionPrediction, TaskKind::ConditionalMotionPrediction, TaskKind::GoalConditionedPrediction]
+        {
+            let n = kinds.iter().filter(|k| **k == kind).count();
+            assert!((70..=130).contains(&n), "{kind:?} drawn {n} times of 300");
+        }
+    }
+}

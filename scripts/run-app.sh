@@ -4,7 +4,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./scripts/install-tools.sh
-export PATH="$HOME/.cargo/bin:$PATH"
+export PATH="${CARGO_HOME:-$HOME/.cargo}/bin:$PATH"
 echo "[run-app] building the app (trunk build, dev profile, no wasm-opt)" >&2
 trunk build
 echo "[run-app] starting the server" >&2

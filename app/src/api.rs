@@ -44,7 +44,9 @@ async fn fetch(url: &str, accept: &str) -> Result<web_sys::Response, ApiError> {
 }
 
 fn js_error(e: wasm_bindgen::JsValue) -> ApiError {
-    e.as_string().or_else(|| js_sys::JSON::stringify(&e).ok().and_then(|s| s.as_string())).unwrap_or_else(|| format!("{e:?}"))
+    e.as_string()
+        .or_else(|| js_sys::JSON::stringify(&e).ok().and_then(|s| s.as_string()))
+        .unwrap_or_else(|| format!("{e:?}"))
 }
 
 /// `GET /api/scenes`.

@@ -47,8 +47,12 @@ async fn burn_matmul_on_the_cpu_backend() {
 async fn burn_matmul_on_webgpu() {
     let navigator = web_sys::window().expect("window").navigator();
     let gpu = js_sys::Reflect::get(&navigator, &"gpu".into()).expect("navigator is an object");
-    assert!(!gpu.is_undefined(), "navigator.gpu is missing: start Chromium with --enable-unsafe-webgpu (app/webdriver.json)");
-    let device = Device::wgpu_options().init_async().await.expect("a WebGPU adapter (SwiftShader in headless Chromium)");
+    assert!(
+        !gpu.is_undefined(),
+        "navigator.gpu is missing: start Chromium with --enable-unsafe-webgpu (app/webdriver.json)"
+    );
+    let device =
+        Device::wgpu_options().init_async().await.expect("a WebGPU adapter (SwiftShader in headless Chromium)");
     let (a, b) = matmul_inputs(&device);
     // A chain of kernels (fused by burn), not just one matmul.
     let out = ((a.matmul(b) / 100.0).exp().log() * 100.0).into_data_async().await.expect("GPU readback");

@@ -17,7 +17,11 @@ fn temp_dir(tag: &str) -> PathBuf {
 
 fn run(cmd: &mut Command) -> (bool, String, String) {
     let out = cmd.output().expect("the binary runs");
-    (out.status.success(), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
 
 fn static_scenes() -> PathBuf {
@@ -52,7 +56,8 @@ fn generate_writes_valid_deterministic_scenes_and_an_index() {
     let a = temp_dir("gen-a");
     let b = temp_dir("gen-b");
     for dir in [&a, &b] {
-        let (ok, _, err) = run(bin().args(["generate", "--seed", "7", "--count", "4", "--split", "val", "--out"]).arg(dir));
+        let (ok, _, err) =
+            run(bin().args(["generate", "--seed", "7", "--count", "4", "--split", "val", "--out"]).arg(dir));
         assert!(ok, "{err}");
     }
     let index: serde_json::Value = serde_json::from_slice(&std::fs::read(a.join("index.json")).unwrap()).unwrap();
@@ -96,7 +101,9 @@ fn inspect_summarises_a_file_and_a_directory() {
     assert_eq!(report["invalid"], 0);
     assert_eq!(report["scenes"].as_u64().unwrap() as usize, files.len());
     let first = &files[0]["summary"];
-    for key in ["num_steps", "dt", "current_step", "agents_by_kind", "av", "to_predict", "polylines_by_kind", "num_signals"] {
+    for key in
+        ["num_steps", "dt", "current_step", "agents_by_kind", "av", "to_predict", "polylines_by_kind", "num_signals"]
+    {
         assert!(!first[key].is_null(), "inspect reports {key}: {first}");
     }
     assert_eq!(first["num_steps"], 91);
@@ -113,7 +120,8 @@ fn inspect_summarises_a_file_and_a_directory() {
 #[test]
 fn inspect_lists_validation_errors_and_strict_fails() {
     let dir = temp_dir("inspect-bad");
-    let mut scene = Scene::from_binary(&std::fs::read(static_scenes().join("synthetic-signalised-0.scene")).unwrap()).unwrap();
+    let mut scene =
+        Scene::from_binary(&std::fs::read(static_scenes().join("synthetic-signalised-0.scene")).unwrap()).unwrap();
     scene.agents[2].track.x[5] = f64::NAN;
     scene.av = Some(scene.agents.len());
     std::fs::write(dir.join("bad.scene"), scene.to_binary()).unwrap();

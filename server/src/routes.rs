@@ -41,7 +41,11 @@ pub async fn scenes_list(State(state): State<AppState>) -> Json<SceneList> {
         scenes: state
             .scenes
             .iter()
-            .map(|e| SceneListItem { summary: e.summary.clone(), origin: e.origin.clone(), binary_bytes: e.binary.len() })
+            .map(|e| SceneListItem {
+                summary: e.summary.clone(),
+                origin: e.origin.clone(),
+                binary_bytes: e.binary.len(),
+            })
             .collect(),
         rejected: state.scenes.rejected().to_vec(),
     })

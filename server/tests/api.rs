@@ -98,7 +98,8 @@ async fn serves_the_app_with_spa_fallback_and_never_a_file_outside_it() {
     assert_eq!(route.status(), 200);
     assert_eq!(route.text().await.unwrap(), "<html>app</html>");
 
-    for path in ["/../secret.txt", "/%2e%2e/secret.txt", "/..%2fsecret.txt", "/%2e%2e%2fsecret.txt", "/..%5csecret.txt"] {
+    for path in ["/../secret.txt", "/%2e%2e/secret.txt", "/..%2fsecret.txt", "/%2e%2e%2fsecret.txt", "/..%5csecret.txt"]
+    {
         let r = reqwest::get(format!("{}{path}", s.url)).await.unwrap();
         let body = r.text().await.unwrap();
         assert!(!body.contains("do not serve"), "{path} leaked a file outside the app directory");
@@ -127,7 +128,10 @@ async fn scene_directories_are_served_beside_the_defaults_and_bad_files_are_repo
     assert_eq!(s.scenes.get("extra-scene").unwrap().scene, scene);
     let rejected = s.scenes.rejected();
     assert!(rejected.iter().any(|r| r.path.ends_with("broken.scene") && r.reason.contains("corrupt")), "{rejected:?}");
-    assert!(rejected.iter().any(|r| r.path == missing.display().to_string() && r.reason.contains("cannot read")), "{rejected:?}");
+    assert!(
+        rejected.iter().any(|r| r.path == missing.display().to_string() && r.reason.contains("cannot read")),
+        "{rejected:?}"
+    );
 
     let bin = reqwest::get(format!("{}/api/scenes/extra-scene", s.url)).await.unwrap().bytes().await.unwrap();
     assert_eq!(Scene::from_binary(&bin).unwrap(), scene);

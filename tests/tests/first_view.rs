@@ -37,7 +37,8 @@ async fn selecting_a_scene_draws_its_agents_and_the_timeline_plays_it() {
 
     // The list shows every served scene.
     let ids: Vec<String> = wait_for(Duration::from_secs(60), "the scene list", || async {
-        let v = js(&client, "return [...document.querySelectorAll('#scene-list li')].map(li => li.dataset.sceneId);").await;
+        let v =
+            js(&client, "return [...document.querySelectorAll('#scene-list li')].map(li => li.dataset.sceneId);").await;
         let ids: Vec<String> = v.as_array()?.iter().filter_map(|x| x.as_str().map(String::from)).collect();
         (!ids.is_empty()).then_some(ids)
     })
@@ -82,7 +83,9 @@ async fn selecting_a_scene_draws_its_agents_and_the_timeline_plays_it() {
     )
     .await;
     let drawn_last = wait_for(Duration::from_secs(10), "the last step to be drawn", || async {
-        let v = js(&client, "const m = document.getElementById('map'); return [m.dataset.step, m.dataset.drawnAgents];").await;
+        let v =
+            js(&client, "const m = document.getElementById('map'); return [m.dataset.step, m.dataset.drawnAgents];")
+                .await;
         let a = v.as_array()?;
         (a[0].as_str()?.parse::<usize>().ok()? == last).then(|| a[1].as_str()?.parse::<usize>().ok()).flatten()
     })

@@ -52,11 +52,8 @@ pub fn MapView(scene: Memo<Option<Arc<Scene>>>, step: ReadSignal<usize>) -> impl
             c.set_height(ph);
         }
         let tf = tf.resized(w, h);
-        let Some(ctx) = c
-            .get_context("2d")
-            .ok()
-            .flatten()
-            .and_then(|ctx| ctx.dyn_into::<web_sys::CanvasRenderingContext2d>().ok())
+        let Some(ctx) =
+            c.get_context("2d").ok().flatten().and_then(|ctx| ctx.dyn_into::<web_sys::CanvasRenderingContext2d>().ok())
         else {
             return;
         };

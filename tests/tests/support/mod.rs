@@ -23,7 +23,8 @@ pub fn artifacts_dir() -> PathBuf {
 
 /// The built app. The test command builds it with Trunk before the tests run.
 pub fn dist_dir() -> PathBuf {
-    let dist = std::env::var_os("SCENE_TRANSFORMER_APP").map(PathBuf::from).unwrap_or_else(|| workspace_root().join("dist"));
+    let dist =
+        std::env::var_os("SCENE_TRANSFORMER_APP").map(PathBuf::from).unwrap_or_else(|| workspace_root().join("dist"));
     assert!(
         dist.join("index.html").is_file(),
         "{} has no index.html: build the app first with `trunk build` (scripts/test.sh does)",
@@ -105,7 +106,8 @@ pub async fn start_browser(options: BrowserOptions) -> (ChromeDriver, Client) {
         .stderr(Stdio::null())
         .spawn()
         .unwrap_or_else(|e| panic!("cannot start {chromedriver} ({e}); scripts/install-tools.sh installs it"));
-    let driver = ChromeDriver { child, url: format!("http://127.0.0.1:{port}"), profile: TempDir::new("chromium-profile") };
+    let driver =
+        ChromeDriver { child, url: format!("http://127.0.0.1:{port}"), profile: TempDir::new("chromium-profile") };
 
     let mut args = vec![
         "--headless=new".to_string(),

@@ -94,12 +94,16 @@ fn binary_round_trip_is_exact() {
 }
 
 #[test]
-fn full_precision_doubles_survive_binary() {
+fn full_precision_doubles_survive_both_encodings() {
     let mut s = scene(4, 2);
     s.agents[0].track.x[5] = std::f64::consts::PI * 1e4;
     s.agents[0].track.y[5] = -1.0 / 3.0;
     s.road_graph.polylines[1].points[3] = [1e5 + 1e-9, -7.123456789012345, 0.1];
+    for t in 0..s.timing.num_steps {
+        s.agents[1].track.x[t] = 90.57994511029145 + 1.4892 * t as f64 / 3.0;
+    }
     assert_eq!(Scene::from_binary(&s.to_binary()).unwrap(), s);
+    assert_eq!(Scene::from_json(&s.to_json()).unwrap(), s);
 }
 
 #[test]

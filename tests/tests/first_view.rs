@@ -46,8 +46,13 @@ async fn selecting_a_scene_draws_its_agents_and_the_timeline_plays_it() {
     let served: Vec<String> = server.scenes.iter().map(|e| e.summary.id.clone()).collect();
     assert_eq!(ids, served, "the list shows the served scenes in order");
 
-    // Pick the second scene (the first opens by itself).
-    let target = ids.get(1).unwrap_or(&ids[0]).clone();
+    // Pick, among the scenes that do not open by themselves, the one with the richest road graph.
+    let target = ids
+        .iter()
+        .skip(1)
+        .max_by_key(|id| server.scenes.get(id).map_or(0, |e| e.scene.road_graph.polylines.len()))
+        .unwrap_or(&ids[0])
+        .clone();
     let entry = server.scenes.get(&target).expect("listed scene is served");
     client
         .find(fantoccini::Locator::Css(&format!("#scene-list li[data-scene-id='{target}']")))

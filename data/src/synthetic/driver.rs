@@ -102,11 +102,21 @@ impl Body {
     pub fn random(rng: &mut SceneRng, kind: AgentKind) -> Self {
         match kind {
             AgentKind::Vehicle => match rng.weighted(&[0.8, 0.15, 0.05]) {
-                0 => Body { length: rng.uniform(4.2, 5.0), width: rng.uniform(1.75, 1.95), height: rng.uniform(1.4, 1.65) },
-                1 => Body { length: rng.uniform(5.0, 5.8), width: rng.uniform(1.9, 2.05), height: rng.uniform(1.8, 2.3) },
-                _ => Body { length: rng.uniform(6.5, 8.0), width: rng.uniform(2.2, 2.45), height: rng.uniform(2.8, 3.3) },
+                0 => Body {
+                    length: rng.uniform(4.2, 5.0),
+                    width: rng.uniform(1.75, 1.95),
+                    height: rng.uniform(1.4, 1.65),
+                },
+                1 => {
+                    Body { length: rng.uniform(5.0, 5.8), width: rng.uniform(1.9, 2.05), height: rng.uniform(1.8, 2.3) }
+                }
+                _ => {
+                    Body { length: rng.uniform(6.5, 8.0), width: rng.uniform(2.2, 2.45), height: rng.uniform(2.8, 3.3) }
+                }
             },
-            AgentKind::Cyclist => Body { length: rng.uniform(1.65, 1.9), width: rng.uniform(0.55, 0.75), height: rng.uniform(1.6, 1.85) },
+            AgentKind::Cyclist => {
+                Body { length: rng.uniform(1.65, 1.9), width: rng.uniform(0.55, 0.75), height: rng.uniform(1.6, 1.85) }
+            }
             AgentKind::Pedestrian | AgentKind::Other => {
                 Body { length: rng.uniform(0.5, 0.8), width: rng.uniform(0.5, 0.8), height: rng.uniform(1.5, 1.9) }
             }

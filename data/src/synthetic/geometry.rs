@@ -129,9 +129,15 @@ struct Knot {
 const BEZIER_KNOTS: usize = 64;
 
 /// Five-point Gauss–Legendre nodes and weights on [-1, 1].
-const GL_NODES: [f64; 5] = [0.0, -0.538_469_310_105_683_1, 0.538_469_310_105_683_1, -0.906_179_845_938_664, 0.906_179_845_938_664];
-const GL_WEIGHTS: [f64; 5] =
-    [0.568_888_888_888_888_9, 0.478_628_670_499_366_5, 0.478_628_670_499_366_5, 0.236_926_885_056_189_1, 0.236_926_885_056_189_1];
+const GL_NODES: [f64; 5] =
+    [0.0, -0.538_469_310_105_683_1, 0.538_469_310_105_683_1, -0.906_179_845_938_664, 0.906_179_845_938_664];
+const GL_WEIGHTS: [f64; 5] = [
+    0.568_888_888_888_888_9,
+    0.478_628_670_499_366_5,
+    0.478_628_670_499_366_5,
+    0.236_926_885_056_189_1,
+    0.236_926_885_056_189_1,
+];
 
 /// A quintic Bézier curve with an arc-length table. The inverse map s → u is a cubic Hermite
 /// interpolation with exact derivatives at the knots, so that speed along the curve is smooth.
@@ -168,7 +174,8 @@ impl Bezier5 {
     fn point(&self, u: f64) -> V2 {
         let m = 1.0 - u;
         let (u2, m2) = (u * u, m * m);
-        let w = [m2 * m2 * m, 5.0 * u * m2 * m2, 10.0 * u2 * m2 * m, 10.0 * u2 * u * m2, 5.0 * u2 * u2 * m, u2 * u2 * u];
+        let w =
+            [m2 * m2 * m, 5.0 * u * m2 * m2, 10.0 * u2 * m2 * m, 10.0 * u2 * u * m2, 5.0 * u2 * u2 * m, u2 * u2 * u];
         let p = &self.ctrl;
         let mut r = V2::default();
         for i in 0..6 {
@@ -285,6 +292,26 @@ impl Path {
         self.eval(self.len)
     }
 
+    /// The path turned by `quarters` quarter turns counter-clockwise about the origin (exact:
+    /// arc lengths and curve parameters do not change).
+    pub fn rotated(&self, quarters: usize) -> Path {
+        let pieces = self
+            .pieces
+            .iter()
+            .map(|p| match p {
+                Piece::Line { a, t, len } => Piece::Line { a: a.rot90(quarters), t: t.rot90(quarters), len: *len },
+                Piece::Bezier(b) => {
+                    let mut r = (**b).clone();
+                    for c in &mut r.ctrl {
+                        *c = c.rot90(quarters);
+                    }
+                    Piece::Bezier(Box::new(r))
+                }
+            })
+            .collect();
+        Path { pieces, starts: self.starts.clone(), len: self.len }
+    }
+
     /// Points every `step` metres or less (both ends included), shifted `offset` metres to the left.
     pub fn sample(&self, step: f64, offset: f64) -> Vec<V2> {
         let n = ((self.len / step).ceil() as usize).max(1);
@@ -330,7 +357,14 @@ impl PathBuilder {
         let d = end - self.pos;
         let ctrl = if den.abs() < 1e-6 {
             let c = d.norm();
-            [self.pos, self.pos + self.dir * (0.2 * c), self.pos + self.dir * (0.4 * c), end - e * (0.4 * c), end - e * (0.2 * c), end]
+            [
+                self.pos,
+                self.pos + self.dir * (0.2 * c),
+                self.pos + self.dir * (0.4 * c),
+                end - e * (0.4 * c),
+                end - e * (0.2 * c),
+                end,
+            ]
         } else {
             let a = d.cross(e) / den;
             let b = self.dir.cross(d) / den;
@@ -344,17 +378,6 @@ impl PathBuilder {
                 end,
             ]
         };
-        self.pieces.push(Piece::Bezier(Box::new(Bezier5::new(ctrl))));
-        self.pos = end;
-        self.dir = e;
-        self
-    }
-
-    /// A smooth S-shaped shift to `end` with parallel (or nearly parallel) end directions.
-    pub fn shift_to(mut self, end: V2, end_dir: V2) -> Self {
-        let e = end_dir.normalized();
-        let c = (end - self.pos).norm();
-        let ctrl = [self.pos, self.pos + self.dir * (0.2 * c), self.pos + self.dir * (0.4 * c), end - e * (0.4 * c), end - e * (0.2 * c), end];
         self.pieces.push(Piece::Bezier(Box::new(Bezier5::new(ctrl))));
         self.pos = end;
         self.dir = e;
@@ -433,7 +456,9 @@ mod tests {
 
     #[test]
     fn quarter_turn_is_smooth_and_arc_length_parameterised() {
-        let p = PathBuilder::new(V2::new(0.0, -10.0), V2::new(0.0, 1.0)).turn_to(V2::new(-10.0, 0.0), V2::new(-1.0, 0.0)).build();
+        let p = PathBuilder::new(V2::new(0.0, -10.0), V2::new(0.0, 1.0))
+            .turn_to(V2::new(-10.0, 0.0), V2::new(-1.0, 0.0))
+            .build();
         // Curvature vanishes at the ends and is positive (left turn) in between.
         assert!(p.eval(0.0).kappa.abs() < 1e-9);
         assert!(p.end().kappa.abs() < 1e-9);

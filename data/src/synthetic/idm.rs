@@ -35,20 +35,35 @@ pub(crate) const STOP_GAP: f64 = 0.5;
 
 /// Acceleration to stop with the front `dist` metres before a stationary stop point: IDM with a
 /// short standstill gap, but never braking harder than 1.3 times the constant deceleration that
-/// would stop exactly there (plus a little), as long as that is below [`B_MAX`].
+/// would stop exactly there (plus a little), as long as that is below [`B_MAX`]. An agent that
+/// is already at (or slightly past) its standstill position brakes just hard enough to stop
+/// before the stop point itself.
 pub(crate) fn stop_accel(v: f64, v0: f64, dist: f64, p: &DriverParams) -> f64 {
+    let room = dist - STOP_GAP;
+    if room <= 0.05 {
+        if v <= 0.05 {
+            return -0.5;
+        }
+        let needed = v * v / (2.0 * dist.max(0.1));
+        return -(1.2 * needed).clamp(0.5, B_MAX);
+    }
     let mut q = *p;
     q.min_gap = STOP_GAP;
     let idm = follow_accel(v, v0, dist, 0.0, &q);
-    let room = dist - STOP_GAP;
-    if room <= 0.05 {
-        return if v > 0.05 { -B_MAX } else { idm.min(0.0) };
-    }
     let needed = v * v / (2.0 * room);
     if needed >= B_MAX {
         return -B_MAX;
     }
     idm.max(-(1.3 * needed + 0.2).min(B_MAX))
+}
+
+/// Acceleration that brings the speed down to `v_target` by `dist` metres ahead (at a constant
+/// deceleration a little above the one needed); unbounded above when already slow enough.
+pub(crate) fn speed_limit_accel(v: f64, v_target: f64, dist: f64) -> f64 {
+    if v <= v_target {
+        return f64::INFINITY;
+    }
+    (1.2 * (v_target * v_target - v * v) / (2.0 * dist.max(1.0))).max(-B_MAX)
 }
 
 /// Stopping distance at deceleration `b`, metres.
@@ -81,12 +96,15 @@ const JERK_EMERGENCY: f64 = 25.0;
 /// and distance travelled in that step (never reversing: an agent that would stop mid-step stops).
 pub(crate) fn actuate(v: f64, a_prev: f64, a_cmd: f64, dt: f64) -> (f64, f64, f64) {
     let mut a_cmd = a_cmd;
-    // Near standstill, ease the brake off in proportion to the speed (no jolt when stopping).
-    if a_cmd < 0.0 && a_cmd > -4.0 && v < 0.6 {
-        a_cmd = a_cmd.max(-2.5 * v);
+    // Near standstill, ease the brake off in proportion to the speed (no jolt when stopping;
+    // it costs at most a few centimetres of stopping distance).
+    let mut up = JERK_UP;
+    if a_cmd < 0.0 && v < 2.0 {
+        a_cmd = a_cmd.max(-(2.5 * v + 0.3));
+        up = JERK_EMERGENCY;
     }
     let down = if a_cmd < -4.0 { JERK_EMERGENCY } else { JERK_DOWN };
-    let a = a_prev + (a_cmd - a_prev).clamp(-down * dt, JERK_UP * dt);
+    let a = a_prev + (a_cmd - a_prev).clamp(-down * dt, up * dt);
     let v_new = v + a * dt;
     if v_new >= 0.0 {
         (a, v_new, v * dt + 0.5 * a * dt * dt)

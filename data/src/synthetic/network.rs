@@ -67,8 +67,6 @@ pub(crate) enum Turn {
 /// A conflict zone along a route, in route coordinates.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct RouteZone {
-    /// Index into the route's segments of the segment the zone lies on.
-    pub seg_idx: usize,
     pub z: ZoneRef,
     pub entry: f64,
     pub exit: f64,
@@ -90,11 +88,13 @@ pub(crate) struct LaneChangeOption {
     pub mandatory: bool,
 }
 
-/// Where a walkway crosses a road: the kerb position along the route, and the signal axis whose
-/// walk phase lets pedestrians start (`None` where there is no signal).
+/// Where a walkway crosses a road: the kerb positions along the route where it steps onto and
+/// off the carriageway, and the signal axis whose walk phase lets pedestrians start (`None`
+/// where there is no signal).
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Curb {
     pub s: f64,
+    pub end: f64,
     pub axis: Option<usize>,
 }
 
@@ -147,7 +147,7 @@ fn conflict_threshold(a: SegClass, b: SegClass) -> f64 {
     match (a, b) {
         (SegClass::Lane, SegClass::Lane) => 3.0,
         (SegClass::Walkway, SegClass::Walkway) => 0.9,
-        _ => 2.6,
+        _ => 2.2,
     }
 }
 
@@ -170,7 +170,14 @@ impl Network {
 
     /// Adds a route; its plan is completed by [`Network::finish`].
     pub fn add_route(&mut self, spec: RouteSpec) -> usize {
-        self.routes.push(RoutePlan { spec, base: Vec::new(), len: 0.0, zones: Vec::new(), kappa: Vec::new(), lane_changes: Vec::new() });
+        self.routes.push(RoutePlan {
+            spec,
+            base: Vec::new(),
+            len: 0.0,
+            zones: Vec::new(),
+            kappa: Vec::new(),
+            lane_changes: Vec::new(),
+        });
         self.routes.len() - 1
     }
 
@@ -293,9 +300,7 @@ impl Network {
         };
         let bins = len.ceil() as usize + 1;
         let kappa: Vec<f64> = (0..bins)
-            .map(|k| {
-                (0..=4).map(|q| curvature((k as f64 + q as f64 * 0.25).min(len))).fold(0.0_f64, f64::max)
-            })
+            .map(|k| (0..=4).map(|q| curvature((k as f64 + q as f64 * 0.25).min(len))).fold(0.0_f64, f64::max))
             .collect();
         let mut zones = Vec::new();
         for (k, &s) in segs.iter().enumerate() {
@@ -304,7 +309,7 @@ impl Network {
                 let lo = entry.floor().max(0.0) as usize;
                 let hi = (exit.ceil() as usize).min(bins - 1);
                 let zk = kappa[lo..=hi].iter().copied().fold(0.0_f64, f64::max);
-                zones.push(RouteZone { seg_idx: k, z: *z, entry, exit, kappa: zk });
+                zones.push(RouteZone { z: *z, entry, exit, kappa: zk });
             }
         }
         zones.sort_by(|x, y| x.entry.total_cmp(&y.entry).then(x.z.id.cmp(&y.z.id)));
@@ -338,13 +343,17 @@ mod tests {
         let b = net.add_segment(
             4,
             SegClass::Lane,
-            PathBuilder::new(V2::new(50.0, 0.0), V2::new(1.0, 0.0)).turn_to(V2::new(60.0, -10.0), V2::new(0.0, -1.0)).build(),
+            PathBuilder::new(V2::new(50.0, 0.0), V2::new(1.0, 0.0))
+                .turn_to(V2::new(60.0, -10.0), V2::new(0.0, -1.0))
+                .build(),
         );
         let c = net.add_segment(5, SegClass::Lane, straight(V2::new(50.0, 30.0), V2::new(70.0, 30.0)));
         let d = net.add_segment(
             6,
             SegClass::Lane,
-            PathBuilder::new(V2::new(60.0, 40.0), V2::new(0.0, -1.0)).turn_to(V2::new(70.0, 30.0), V2::new(1.0, 0.0)).build(),
+            PathBuilder::new(V2::new(60.0, 40.0), V2::new(0.0, -1.0))
+                .turn_to(V2::new(70.0, 30.0), V2::new(1.0, 0.0))
+                .build(),
         );
         net.finish();
         let z = &net.segs[north].zones;
@@ -365,7 +374,9 @@ mod tests {
         let s2 = net.add_segment(
             2,
             SegClass::Lane,
-            PathBuilder::new(V2::new(0.0, -10.0), V2::new(0.0, 1.0)).turn_to(V2::new(-10.0, 0.0), V2::new(-1.0, 0.0)).build(),
+            PathBuilder::new(V2::new(0.0, -10.0), V2::new(0.0, 1.0))
+                .turn_to(V2::new(-10.0, 0.0), V2::new(-1.0, 0.0))
+                .build(),
         );
         let _cross = net.add_segment(3, SegClass::Lane, straight(V2::new(-5.0, -30.0), V2::new(-5.0, 30.0)));
         let r = net.add_route(RouteSpec {

@@ -41,11 +41,6 @@ impl SceneRng {
         self.unit() < p
     }
 
-    /// Uniform integer in 0..n (n > 0), by multiply-and-shift.
-    pub fn below(&mut self, n: usize) -> usize {
-        ((self.0.next_u64() as u128 * n as u128) >> 64) as usize
-    }
-
     /// Normal with mean and standard deviation (Box–Muller).
     pub fn normal(&mut self, mean: f64, sd: f64) -> f64 {
         let u1 = 1.0 - self.unit(); // (0, 1]
@@ -97,12 +92,10 @@ mod tests {
 
     #[test]
     fn stream_is_pinned() {
-        // Guards the key layout and the ChaCha8 stream: changing either changes every scene.
-        let mut r = SceneRng::new(0, 3, 0, 0);
-        let first = r.0.next_u64();
-        assert_eq!(first, SceneRng::new(0, 3, 0, 0).0.next_u64());
-        let u = SceneRng::new(1, 1, 1, 1).unit();
-        assert!((0.0..1.0).contains(&u));
+        // Guards the key layout and the ChaCha8 stream: if either changes, every scene changes
+        // (and GENERATOR_VERSION must be bumped with the golden hashes of the integration tests).
+        assert_eq!(SceneRng::new(0, 3, 0, 0).0.next_u64(), 0x0e57_540f_73b3_1f5b);
+        assert_eq!(SceneRng::new(1, 1, 1, 1).unit(), 0.6756892262177219);
     }
 
     #[test]
@@ -111,7 +104,6 @@ mod tests {
         for _ in 0..1000 {
             let u = r.uniform(2.0, 3.0);
             assert!((2.0..3.0).contains(&u));
-            assert!(r.below(5) < 5);
             let n = r.normal_in(0.0, 1.0, -2.0, 2.0);
             assert!((-2.0..=2.0).contains(&n));
             assert!(r.weighted(&[0.0, 1.0, 0.0]) == 1);

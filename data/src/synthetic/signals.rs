@@ -45,12 +45,8 @@ impl SignalPlan {
             let other = 1 - axis;
             let mut push = |dur: f64, left: SignalState, through: SignalState, walk: bool| {
                 t += dur;
-                let mut p = Phase {
-                    end: t,
-                    left: [SignalState::Stop; 2],
-                    through: [SignalState::Stop; 2],
-                    walk: [false; 2],
-                };
+                let mut p =
+                    Phase { end: t, left: [SignalState::Stop; 2], through: [SignalState::Stop; 2], walk: [false; 2] };
                 p.left[axis] = left;
                 p.through[axis] = through;
                 p.walk[axis] = walk;

@@ -29,6 +29,13 @@ async fn pixels_of(client: &fantoccini::Client, rgb: [u8; 3]) -> u64 {
     js(client, &script).await.as_u64().expect("pixel count")
 }
 
+/// The map's view as the page reports it: centre x, centre y (metres), scale (px per metre).
+async fn view(client: &fantoccini::Client) -> (f64, f64, f64) {
+    let v = js(client, "return document.getElementById('map').dataset.view;").await;
+    let parts: Vec<f64> = v.as_str().expect("data-view").split(',').map(|p| p.parse().expect("a number")).collect();
+    (parts[0], parts[1], parts[2])
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn selecting_a_scene_draws_its_agents_and_the_timeline_plays_it() {
     let server = start_server().await;
@@ -108,15 +115,42 @@ async fn selecting_a_scene_draws_its_agents_and_the_timeline_plays_it() {
     })
     .await;
 
-    // Wheel zoom changes the picture without losing the scene.
+    js(&client, "document.getElementById('play').click(); return true;").await;
+
+    // Drag pans: the world point under the pointer follows it (a 120 px drag to the right moves the
+    // view centre 120 / scale metres to the left).
+    let (cx, cy, scale) = view(&client).await;
+    js(
+        &client,
+        "const c = document.querySelector('#map canvas'); const r = c.getBoundingClientRect();
+         const x = r.left + r.width / 2, y = r.top + r.height / 2;
+         const ev = (type, dx) => c.dispatchEvent(new PointerEvent(type, { pointerId: 1, isPrimary: true,
+           clientX: x + dx, clientY: y, bubbles: true, cancelable: true }));
+         ev('pointerdown', 0); ev('pointermove', 60); ev('pointermove', 120); ev('pointerup', 120); return true;",
+    )
+    .await;
+    let (px, py, pscale) = view(&client).await;
+    assert!(
+        (cx - 120.0 / scale - px).abs() < 1e-3 && (cy - py).abs() < 1e-3 && pscale == scale,
+        "pan: {cx},{cy} → {px},{py}"
+    );
+
+    // Wheel zooms in about the pointer, and the picture changes.
     let before = pixels_of(&client, [0x4c, 0x9b, 0xe8]).await;
-    js(&client, "document.getElementById('play').click(); const c = document.querySelector('#map canvas'); const r = c.getBoundingClientRect(); c.dispatchEvent(new WheelEvent('wheel', { deltaY: -600, clientX: r.left + r.width / 2, clientY: r.top + r.height / 2, bubbles: true, cancelable: true })); return true;").await;
+    js(&client, "const c = document.querySelector('#map canvas'); const r = c.getBoundingClientRect(); c.dispatchEvent(new WheelEvent('wheel', { deltaY: -600, clientX: r.left + r.width / 2, clientY: r.top + r.height / 2, bubbles: true, cancelable: true })); return true;").await;
+    let (_, _, zscale) = view(&client).await;
+    assert!(zscale > 2.0 * pscale, "wheel up zooms in: scale {pscale} → {zscale}");
     wait_for(Duration::from_secs(10), "the zoomed frame", || async {
         let after = pixels_of(&client, [0x4c, 0x9b, 0xe8]).await;
         (after != before).then_some(())
     })
     .await;
     screenshot(&client, "first-view-zoomed").await;
+
+    // Double-click fits the scene again.
+    js(&client, "document.querySelector('#map canvas').dispatchEvent(new MouseEvent('dblclick', { bubbles: true })); return true;").await;
+    let fitted = view(&client).await;
+    assert!((fitted.0 - cx).abs() < 1e-3 && (fitted.2 - scale).abs() < 1e-6, "fit restores the first view");
 
     client.close().await.expect("close the session");
 }

@@ -101,6 +101,9 @@ pub fn MapView(scene: Memo<Option<Arc<Scene>>>, step: ReadSignal<usize>) -> impl
             data-step=move || step.get().to_string()
             data-drawn-agents=move || drawn.get().agents.to_string()
             data-drawn-polylines=move || drawn.get().polylines.to_string()
+            data-view=move || {
+                view_tf.get().map(|tf| format!("{:.4},{:.4},{:.6}", tf.center_x, tf.center_y, tf.scale)).unwrap_or_default()
+            }
         >
             <canvas
                 node_ref=canvas

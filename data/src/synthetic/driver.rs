@@ -35,6 +35,24 @@ pub(crate) struct DriverParams {
 }
 
 impl DriverParams {
+    /// A middle-of-the-road driver, for tests that vary one parameter at a time.
+    #[cfg(test)]
+    pub fn typical() -> Self {
+        DriverParams {
+            v_des: 14.0,
+            headway: 1.5,
+            min_gap: 2.0,
+            a_max: 1.5,
+            b_comf: 2.0,
+            gap_accept: 2.0,
+            reaction: 0.5,
+            aggressiveness: 0.5,
+            courtesy: 0.5,
+            a_lat: 2.5,
+            stop_dwell: 0.5,
+        }
+    }
+
     /// A driver of a car, van or truck on a road with the given speed limit.
     pub fn vehicle(rng: &mut SceneRng, speed_limit: f64) -> Self {
         let aggr = rng.unit();

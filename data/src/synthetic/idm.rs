@@ -120,19 +120,7 @@ mod tests {
     use super::*;
 
     fn params() -> DriverParams {
-        DriverParams {
-            v_des: 14.0,
-            headway: 1.5,
-            min_gap: 2.0,
-            a_max: 1.5,
-            b_comf: 2.0,
-            gap_accept: 2.0,
-            reaction: 0.5,
-            aggressiveness: 0.5,
-            courtesy: 0.5,
-            a_lat: 2.5,
-            stop_dwell: 0.5,
-        }
+        DriverParams::typical()
     }
 
     #[test]

@@ -134,19 +134,7 @@ mod tests {
     use super::*;
 
     fn params(aggressiveness: f64) -> DriverParams {
-        DriverParams {
-            v_des: 15.0,
-            headway: 1.4,
-            min_gap: 2.0,
-            a_max: 1.5,
-            b_comf: 2.0,
-            gap_accept: 1.8,
-            reaction: 0.5,
-            aggressiveness,
-            courtesy: 0.5,
-            a_lat: 2.5,
-            stop_dwell: 0.5,
-        }
+        DriverParams { v_des: 15.0, headway: 1.4, gap_accept: 1.8, aggressiveness, ..DriverParams::typical() }
     }
 
     #[test]

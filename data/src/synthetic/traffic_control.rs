@@ -61,19 +61,7 @@ mod tests {
     use super::*;
 
     fn params(aggressiveness: f64) -> DriverParams {
-        DriverParams {
-            v_des: 13.0,
-            headway: 1.5,
-            min_gap: 2.0,
-            a_max: 1.5,
-            b_comf: 2.0,
-            gap_accept: 2.0,
-            reaction: 0.5,
-            aggressiveness,
-            courtesy: 0.5,
-            a_lat: 2.5,
-            stop_dwell: 0.5,
-        }
+        DriverParams { v_des: 13.0, aggressiveness, ..DriverParams::typical() }
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! `scene-transformer`: the native command line of the project.
 
 mod generate;
+mod info;
 mod inspect;
 mod scene_files;
 
@@ -19,11 +20,14 @@ enum Command {
     Generate(generate::GenerateArgs),
     /// Print a JSON summary of a scene file or a directory of scenes, with validation errors.
     Inspect(inspect::InspectArgs),
+    /// Print the parameter count of every layer of a model preset (A … Z2) and the total.
+    Info(info::InfoArgs),
 }
 
 fn main() -> anyhow::Result<()> {
     match Cli::parse().command {
         Command::Generate(args) => generate::run(args),
         Command::Inspect(args) => inspect::run(args),
+        Command::Info(args) => info::run(args),
     }
 }

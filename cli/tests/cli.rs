@@ -142,3 +142,25 @@ fn inspect_lists_validation_errors_and_strict_fails() {
     assert!(!ok);
     assert!(err.contains("/no/such/path"), "{err}");
 }
+
+#[test]
+fn info_prints_the_paper_layer_table() {
+    let (ok, out, err) = run(bin().args(["info", "--preset", "paper-womd", "--json"]));
+    assert!(ok, "{err}");
+    let report: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let layers = report["layers"].as_array().unwrap();
+    let names: Vec<&str> = layers.iter().map(|l| l["layer"].as_str().unwrap()).collect();
+    assert_eq!(names.first(), Some(&"A"));
+    assert_eq!(names.last(), Some(&"Z2"));
+    // Every self-attention and cross-attention layer (D … Q, U … X) is the paper's transformer layer.
+    for l in layers {
+        let name = l["layer"].as_str().unwrap();
+        if ("D"..="Q").contains(&name) || ("U"..="X").contains(&name) {
+            assert_eq!(l["params"], 789_824, "layer {name}");
+        }
+    }
+    let total = report["total"].as_u64().unwrap() as f64;
+    assert!((total - 15_296_136.0).abs() / 15_296_136.0 < 0.005, "total {total} within 0.5 % of the paper");
+    let sum: u64 = layers.iter().map(|l| l["params"].as_u64().unwrap()).sum();
+    assert_eq!(sum as f64, total);
+}

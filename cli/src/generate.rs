@@ -21,7 +21,7 @@ pub struct GenerateArgs {
     #[arg(long, default_value = "train")]
     split: Split,
     /// Only this layout (default: all layouts in turn).
-    #[arg(long, value_parser = parse_layout)]
+    #[arg(long)]
     layout: Option<Layout>,
     /// Output directory (created if missing). Without it nothing is written (useful with --stats).
     #[arg(long)]
@@ -38,13 +38,6 @@ pub struct GenerateArgs {
     /// Write the fixed default set the app opens with (ignores --seed, --count, --split, --layout).
     #[arg(long)]
     defaults: bool,
-}
-
-fn parse_layout(s: &str) -> Result<Layout, String> {
-    Layout::ALL.iter().copied().find(|l| l.as_str() == s).ok_or_else(|| {
-        let names: Vec<_> = Layout::ALL.iter().map(|l| l.as_str()).collect();
-        format!("unknown layout {s:?}; expected one of {}", names.join(", "))
-    })
 }
 
 pub fn run(args: GenerateArgs) -> anyhow::Result<()> {

@@ -4,7 +4,7 @@
 use crate::palette;
 use crate::view::ViewTransform;
 use model::Scene;
-use model::scene::{AgentKind, PolylineFamily};
+use model::scene::PolylineFamily;
 use web_sys::CanvasRenderingContext2d;
 
 /// What one frame drew, reported to the page (and read by the end-to-end tests).
@@ -117,11 +117,8 @@ pub fn draw_scene(
         ctx.set_global_alpha(1.0);
 
         let (sx, sy) = view.to_screen(tr.x[step], tr.y[step]);
-        let (len, wid) = if agent.kind == AgentKind::Pedestrian {
-            (MIN_BOX_M.max(agent.length as f64), MIN_BOX_M.max(agent.width as f64))
-        } else {
-            ((agent.length as f64).max(MIN_BOX_M), (agent.width as f64).max(MIN_BOX_M))
-        };
+        let len = (agent.length as f64).max(MIN_BOX_M);
+        let wid = (agent.width as f64).max(MIN_BOX_M);
         let (l, w) = (len * view.scale, wid * view.scale);
         ctx.save();
         let _ = ctx.translate(sx, sy);

@@ -6,10 +6,7 @@ use model::Scene;
 use model::scene::SceneSummary;
 use std::path::{Path, PathBuf};
 
-/// Extension of binary scene files.
-pub const BINARY_EXTENSION: &str = "scene";
-/// Name of a directory's listing.
-pub const INDEX_FILE: &str = "index.json";
+use model::scene::{BINARY_FILE_EXTENSION, INDEX_FILE_NAME, is_scene_file_name};
 
 /// Encoding to write.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -21,7 +18,7 @@ pub enum Encoding {
 /// Writes `scene` into `dir` atomically (temporary file, then rename) and returns its path.
 pub fn write_scene(dir: &Path, scene: &Scene, encoding: Encoding) -> anyhow::Result<PathBuf> {
     let (bytes, ext) = match encoding {
-        Encoding::Binary => (scene.to_binary(), BINARY_EXTENSION),
+        Encoding::Binary => (scene.to_binary(), BINARY_FILE_EXTENSION),
         Encoding::Json => (scene.to_json().into_bytes(), "json"),
     };
     let path = dir.join(format!("{}.{ext}", scene.id));
@@ -32,7 +29,7 @@ pub fn write_scene(dir: &Path, scene: &Scene, encoding: Encoding) -> anyhow::Res
 /// Writes the directory listing.
 pub fn write_index(dir: &Path, summaries: &[SceneSummary]) -> anyhow::Result<()> {
     let json = serde_json::to_vec_pretty(&serde_json::json!({ "scenes": summaries }))?;
-    write_atomically(&dir.join(INDEX_FILE), &json)
+    write_atomically(&dir.join(INDEX_FILE_NAME), &json)
 }
 
 fn write_atomically(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
@@ -41,19 +38,12 @@ fn write_atomically(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     std::fs::rename(&tmp, path).with_context(|| format!("cannot move {} to {}", tmp.display(), path.display()))
 }
 
-/// Whether `path` names a scene file (`.scene`, or `.json` other than an index).
-pub fn is_scene_file(path: &Path) -> bool {
-    let ext = path.extension().and_then(|e| e.to_str());
-    matches!(ext, Some(BINARY_EXTENSION) | Some("json"))
-        && path.file_name().and_then(|n| n.to_str()) != Some(INDEX_FILE)
-}
-
 /// The scene files of a directory, sorted by name.
 pub fn scene_files_in(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     let mut files = Vec::new();
     for entry in std::fs::read_dir(dir).with_context(|| format!("cannot read directory {}", dir.display()))? {
         let path = entry?.path();
-        if path.is_file() && is_scene_file(&path) {
+        if path.is_file() && path.file_name().and_then(|n| n.to_str()).is_some_and(is_scene_file_name) {
             files.push(path);
         }
     }

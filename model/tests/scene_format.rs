@@ -267,3 +267,14 @@ fn malformed_json_is_an_error() {
     assert!(matches!(Scene::from_json("{\"version\": 1"), Err(DecodeError::Json(_))));
     assert!(matches!(Scene::from_bytes(&[0xff, 0xfe, 0x00]), Err(DecodeError::Corrupt(_))));
 }
+
+#[test]
+fn scene_file_names() {
+    use model::scene::is_scene_file_name;
+    for name in ["a.scene", "synthetic-merge-0.scene", "x.json"] {
+        assert!(is_scene_file_name(name), "{name}");
+    }
+    for name in ["index.json", "a.scene.tmp", "notes.txt", "scene", ".scene", "a.json.bak"] {
+        assert!(!is_scene_file_name(name), "{name}");
+    }
+}

@@ -12,9 +12,6 @@ use std::sync::Arc;
 /// The default scenes, embedded at build time.
 static DEFAULT_SCENES: Dir<'_> = include_dir!("$CARGO_MANIFEST_DIR/../static/scenes");
 
-/// File name extension of binary scenes.
-pub const SCENE_EXTENSION: &str = "scene";
-
 /// Where a served scene was read from.
 #[derive(Clone, Debug, Serialize)]
 #[serde(tag = "kind", content = "path", rename_all = "kebab-case")]
@@ -124,6 +121,5 @@ impl SceneStore {
 }
 
 fn is_scene_file(path: &Path) -> bool {
-    matches!(path.extension().and_then(|e| e.to_str()), Some(SCENE_EXTENSION) | Some("json"))
-        && path.file_name().and_then(|n| n.to_str()) != Some("index.json")
+    path.file_name().and_then(|n| n.to_str()).is_some_and(model::scene::is_scene_file_name)
 }

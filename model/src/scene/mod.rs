@@ -28,6 +28,21 @@ use std::collections::BTreeMap;
 /// versions they do not know.
 pub const SCENE_FORMAT_VERSION: u32 = 1;
 
+/// File name extension of a binary scene (`<id>.scene`); JSON scenes are `<id>.json`.
+pub const BINARY_FILE_EXTENSION: &str = "scene";
+
+/// Name of a scene directory's listing, which is not itself a scene.
+pub const INDEX_FILE_NAME: &str = "index.json";
+
+/// Whether a file name names a scene: `*.scene`, or `*.json` other than [`INDEX_FILE_NAME`].
+/// Pure string logic (this crate does no file I/O); the server and the CLI share it.
+pub fn is_scene_file_name(name: &str) -> bool {
+    name != INDEX_FILE_NAME
+        && name
+            .rsplit_once('.')
+            .is_some_and(|(stem, ext)| !stem.is_empty() && (ext == BINARY_FILE_EXTENSION || ext == "json"))
+}
+
 /// Most agents a source may mark as "to predict" (WOMD's limit).
 pub const MAX_PREDICTED_AGENTS: usize = 8;
 
@@ -136,6 +151,8 @@ impl Scene {
 
     /// A short summary: counts by kind, for listings.
     pub fn summary(&self) -> SceneSummary {
+        // Ids of referenced agents; an index out of range (an invalid scene) shows as `#index`.
+        let agent_id = |i: usize| self.agents.get(i).map_or_else(|| format!("#{i}"), |a| a.id.clone());
         let mut agents_by_kind = BTreeMap::new();
         for a in &self.agents {
             *agents_by_kind.entry(a.kind.as_str().to_string()).or_insert(0) += 1;
@@ -155,15 +172,9 @@ impl Scene {
             duration_s: self.timing.duration_s(),
             num_agents: self.agents.len(),
             agents_by_kind,
-            av: self.av.map(|i| self.agents.get(i).map_or_else(|| format!("#{i}"), |a| a.id.clone())),
-            to_predict: self
-                .to_predict
-                .iter()
-                .map(|&i| self.agents.get(i).map_or_else(|| format!("#{i}"), |a| a.id.clone()))
-                .collect(),
-            interacting_pair: self
-                .interacting_pair
-                .map(|p| p.map(|i| self.agents.get(i).map_or_else(|| format!("#{i}"), |a| a.id.clone()))),
+            av: self.av.map(agent_id),
+            to_predict: self.to_predict.iter().map(|&i| agent_id(i)).collect(),
+            interacting_pair: self.interacting_pair.map(|p| p.map(agent_id)),
             num_polylines: self.road_graph.polylines.len(),
             num_polyline_points: self.road_graph.polylines.iter().map(|p| p.points.len()).sum(),
             polylines_by_kind,

@@ -36,7 +36,7 @@ pub const DYNAMIC_EXTRA_FEATURES: usize = SignalState::ALL.len() + 1;
 pub const STATIC_EXTRA_FEATURES: usize = PolylineKind::ALL.len();
 
 /// Sizes of a Scene Transformer.
-#[derive(Config, Debug)]
+#[derive(Config, Debug, PartialEq)]
 pub struct ModelConfig {
     /// Feature dimension `D` of every layer.
     pub d_model: usize,

@@ -13,10 +13,12 @@ pub mod factorized_attention;
 pub mod features;
 pub mod loss;
 pub mod masks;
+pub mod model_card;
 pub mod pointnet;
 pub mod scene;
 pub mod scene_transformer;
 pub mod transformer_layer;
+pub mod weights;
 
 pub use config::ModelConfig;
 pub use scene::{Scene, SceneSource, Timing};

@@ -1,0 +1,71 @@
+//! [`ModelCard`]: what a trained weights file is, how it was made and how well it does. Written
+//! by `scene-transformer train` beside the weights (`<id>.card.json` next to `<id>.stw`), read by
+//! the server for `GET /api/models` and shown by the app.
+
+use crate::config::ModelConfig;
+use crate::loss::LossFormulation;
+use crate::weights::Precision;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// The file-name suffix of model cards: `marginal.card.json`.
+pub const CARD_FILE_SUFFIX: &str = ".card.json";
+
+/// How a model was trained.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainingSummary {
+    /// The training data in words, e.g. "synthetic, seeds 0..4000, all layouts".
+    pub data: String,
+    /// `mp` (motion prediction only) or `multitask` (MP/CMP/GCP a third each).
+    pub tasks: String,
+    /// Optimiser steps taken.
+    pub steps: usize,
+    /// Scenes per step.
+    pub batch_size: usize,
+    /// Seed of initialisation, data order and masks.
+    pub seed: u64,
+    /// Measured training throughput.
+    pub scenes_per_second: f64,
+    /// Wall-clock training time in seconds.
+    pub wall_seconds: f64,
+    /// The burn backend the model was trained on.
+    pub backend: String,
+    /// The exact command that made the weights.
+    pub command: String,
+}
+
+/// The model card of one weights file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ModelCard {
+    /// Identifier (the file stem), e.g. `joint`.
+    pub id: String,
+    /// The loss the model was trained with.
+    pub loss: LossFormulation,
+    /// The preset the configuration started from (`small`, `paper-womd`, …).
+    pub preset: String,
+    /// The configuration (also embedded in the weights file).
+    pub config: ModelConfig,
+    /// Storage precision of the weights file.
+    pub precision: Precision,
+    /// Parameter count.
+    pub parameters: usize,
+    /// How it was trained.
+    pub training: TrainingSummary,
+    /// Validation figures by metric name (`minADE`, `minFDE`, `MR`, `minSADE`, …, and the
+    /// constant-velocity baseline's as `cv_minADE` …), on the data [`Self::validation_data`] names.
+    pub validation: BTreeMap<String, f64>,
+    /// The validation data in words.
+    pub validation_data: String,
+}
+
+impl ModelCard {
+    /// The card as pretty JSON.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("a model card always serialises")
+    }
+
+    /// Parses a card, with serde's message (field and line) on error.
+    pub fn from_json(text: &str) -> Result<ModelCard, serde_json::Error> {
+        serde_json::from_str(text)
+    }
+}

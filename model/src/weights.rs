@@ -268,7 +268,7 @@ mod tests {
         let config = tiny();
         let bytes = to_bytes(&config.init(&device), &config, Precision::F32).expect("save");
         let other = config.clone().with_num_futures(3);
-        let err = load(&bytes, &other, &device).err().expect("mismatch");
+        let err = load(&bytes, &other, &device).expect_err("mismatch");
         assert!(matches!(err, WeightsError::ConfigMismatch { .. }), "{err}");
         assert!(err.to_string().contains("F=2") && err.to_string().contains("F=3"), "{err}");
     }

@@ -139,7 +139,7 @@ mod tests {
     #[test]
     fn pads_agents_and_empty_road_graph() {
         let d = Device::flex();
-        let config = FeatureConfig { embedding_dim: 4, max_agents: None };
+        let config = FeatureConfig::new(4);
         let feats: Vec<_> = [1, 3]
             .iter()
             .map(|&n| {

@@ -54,12 +54,32 @@ pub enum FeatureError {
 }
 
 /// Feature sizes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FeatureConfig {
     /// Width of each sinusoidal embedding (the model's `embedding_dim`).
     pub embedding_dim: usize,
     /// Keep at most this many agents (the AV and predicted agents always, then the nearest).
     pub max_agents: Option<usize>,
+    /// Extra rotation of the scene frame (radians), the training augmentation of the paper
+    /// (uniform in [−π/2, π/2] after centring); 0 at inference.
+    pub rotation: f64,
+}
+
+impl FeatureConfig {
+    /// All agents, no rotation.
+    pub fn new(embedding_dim: usize) -> Self {
+        FeatureConfig { embedding_dim, max_agents: None, rotation: 0.0 }
+    }
+
+    /// Keeps at most `max_agents` agents.
+    pub fn with_max_agents(self, max_agents: Option<usize>) -> Self {
+        FeatureConfig { max_agents, ..self }
+    }
+
+    /// Rotates the scene frame by `rotation` radians.
+    pub fn with_rotation(self, rotation: f64) -> Self {
+        FeatureConfig { rotation, ..self }
+    }
 }
 
 /// The scene frame: the origin and heading of the agent of interest at the current step.
@@ -210,7 +230,8 @@ pub fn scene_features(scene: &Scene, mask: &TaskMask, config: &FeatureConfig) ->
         });
     }
     let e = config.embedding_dim;
-    let frame = scene_frame(scene);
+    let mut frame = scene_frame(scene);
+    frame.heading += config.rotation;
     let agent_indices = select_agents(scene, &frame, config.max_agents);
     let fa = 4 * e + AGENT_EXTRA_FEATURES;
     let n = agent_indices.len();
@@ -392,7 +413,7 @@ mod tests {
         let s = scene();
         let mask = TaskMask::motion_prediction(&s);
         let e = 8;
-        let f = scene_features(&s, &mask, &FeatureConfig { embedding_dim: e, max_agents: None });
+        let f = scene_features(&s, &mask, &FeatureConfig::new(e));
         let f = f.expect("features");
         let fa = 4 * e + AGENT_EXTRA_FEATURES;
         assert_eq!(f.agents.len(), 3 * 4 * fa);
@@ -417,7 +438,7 @@ mod tests {
         let goal = crate::masks::Goal { agent: 1, step: 3, position: [51.0, 104.0, 1.0], heading: None };
         let mask = TaskMask::with_goals(&s, vec![goal]);
         let e = 8;
-        let f = scene_features(&s, &mask, &FeatureConfig { embedding_dim: e, max_agents: None }).expect("features");
+        let f = scene_features(&s, &mask, &FeatureConfig::new(e)).expect("features");
         let fa = 4 * e + AGENT_EXTRA_FEATURES;
         let row = &f.agents[(4 + 3) * fa..(4 + 4) * fa];
         let mut x = [0.0f32; 8];
@@ -446,7 +467,7 @@ mod tests {
         let mut s = scene();
         let mask = TaskMask::motion_prediction(&s);
         s.agents.clear();
-        let err = scene_features(&s, &mask, &FeatureConfig { embedding_dim: 4, max_agents: None });
+        let err = scene_features(&s, &mask, &FeatureConfig::new(4));
         assert_eq!(err, Err(FeatureError::NoAgents));
     }
 }

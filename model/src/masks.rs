@@ -121,6 +121,17 @@ impl TaskMask {
         self.signal_hidden.get(g).and_then(|r| r.get(step)).copied().unwrap_or(true)
     }
 
+    /// Hides every step of `agents` and drops their goals: they become padding (the agent
+    /// dropout of training, or an agent a user removed from the scene).
+    pub fn drop_agents(&mut self, agents: &[usize]) {
+        for &a in agents {
+            if let Some(row) = self.hidden.get_mut(a) {
+                row.iter_mut().for_each(|h| *h = true);
+            }
+        }
+        self.goals.retain(|g| !agents.contains(&g.agent));
+    }
+
     /// The goal of agent `a` at `step`, if any.
     pub fn goal(&self, a: usize, step: usize) -> Option<&Goal> {
         self.goals.iter().find(|g| g.agent == a && g.step == step)
@@ -134,14 +145,32 @@ fn conditioned_agent(scene: &Scene) -> usize {
 }
 
 /// Draws MP, CMP or GCP with probability 1/3 each (CMP and GCP condition on the AV, else the
-/// first predicted agent). Deterministic given the RNG.
+/// first predicted agent). A GCP goal keeps its heading with probability 1/2, so the model also
+/// learns goals that carry a position only, as a user dragging a goal gives them.
+/// Deterministic given the RNG.
 pub fn sample_task_mask<R: Rng + ?Sized>(scene: &Scene, rng: &mut R) -> TaskMask {
     let agent = conditioned_agent(scene);
     match rng.random_range(0..3u32) {
         0 => TaskMask::motion_prediction(scene),
         1 => TaskMask::conditional(scene, &[agent]),
-        _ => TaskMask::goal_conditioned(scene, &[agent]),
+        _ => {
+            let mut mask = TaskMask::goal_conditioned(scene, &[agent]);
+            let keep_heading = rng.random_bool(0.5);
+            for goal in &mut mask.goals {
+                goal.heading = goal.heading.filter(|_| keep_heading);
+            }
+            mask
+        }
     }
+}
+
+/// The agents the training's agent dropout removes: each agent that is neither the AV nor one to
+/// predict, independently with probability `rate`.
+pub fn sample_agent_dropout<R: Rng + ?Sized>(scene: &Scene, rate: f64, rng: &mut R) -> Vec<usize> {
+    (0..scene.agents.len())
+        .filter(|&a| scene.av != Some(a) && !scene.to_predict.contains(&a))
+        .filter(|_| rng.random_bool(rate.clamp(0.0, 1.0)))
+        .collect()
 }
 
 #[cfg(test)]
@@ -190,6 +219,20 @@ mod tests {
         assert_eq!(gcp.hidden, mp.hidden);
         assert_eq!(gcp.goals, vec![Goal { agent: 0, step: 4, position: [4.0, 0.0, 0.0], heading: Some(0.25) }]);
         assert!(gcp.goal(0, 4).is_some() && gcp.goal(0, 3).is_none());
+        let mut dropped = gcp.clone();
+        dropped.drop_agents(&[0]);
+        assert_eq!(dropped.hidden[0], vec![true; 5]);
+        assert!(dropped.goals.is_empty());
+    }
+
+    #[test]
+    fn agent_dropout_spares_the_av_and_predicted_agents() {
+        let mut s = scene();
+        s.agents.push(s.agents[1].clone());
+        s.agents[2].id = "third".into();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        assert_eq!(sample_agent_dropout(&s, 1.0, &mut rng), vec![2]);
+        assert!(sample_agent_dropout(&s, 0.0, &mut rng).is_empty());
     }
 
     #[test]

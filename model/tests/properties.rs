@@ -157,7 +157,7 @@ fn conditioning_and_goals_reach_the_outputs() {
     for s in c + 1..track.len() {
         track.x[s] += 20.0;
     }
-    let features = FeatureConfig { embedding_dim: config.embedding_dim, max_agents: None };
+    let features = FeatureConfig::new(config.embedding_dim);
     let run = |scene: &Scene, mask: TaskMask| {
         let f = scene_features(scene, &mask, &features).expect("features");
         model.forward(batch(&[f], config.embedding_dim, &d).expect("batch").input).trajectories

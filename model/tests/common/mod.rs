@@ -78,7 +78,7 @@ pub fn scene(num_agents: usize, num_polylines: usize, num_signals: usize, (x0, y
 
 /// Features and batch of `scenes` under their MP masks.
 pub fn mp_batch(config: &ModelConfig, scenes: &[Scene], device: &Device) -> Result<Batch, FeatureError> {
-    let features = FeatureConfig { embedding_dim: config.embedding_dim, max_agents: None };
+    let features = FeatureConfig::new(config.embedding_dim);
     let feats = scenes
         .iter()
         .map(|s| scene_features(s, &TaskMask::motion_prediction(s), &features))

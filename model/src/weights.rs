@@ -112,7 +112,9 @@ impl ModuleMapper for CastTo {
 /// Serialises `model` (made with `config`) into a weights file.
 pub fn to_bytes(model: &SceneTransformer, config: &ModelConfig, precision: Precision) -> Result<Vec<u8>, WeightsError> {
     let parameters = model.num_params();
-    let model = model.clone();
+    // `valid` folds the batch norms' pending running-statistics updates into their values
+    // (burn's `RunningState` keeps the last update per thread until synced) and drops autodiff.
+    let model = model.valid();
     let model = match precision {
         Precision::F32 => model,
         Precision::F16 => model.map(&mut CastTo(DType::F16)),
@@ -209,7 +211,8 @@ fn load_payload(model: SceneTransformer, payload: &[u8]) -> Result<SceneTransfor
     model.try_load_record(record).map_err(|e| WeightsError::Record(e.to_string()))
 }
 
-/// The values of every floating parameter in visiting order, for comparisons in tests and tools.
+/// The values of every floating parameter (running statistics synced) in visiting order, for
+/// comparisons in tests and tools.
 pub fn parameter_values(model: &SceneTransformer) -> Vec<f32> {
     struct Collect(Vec<f32>);
     impl burn::module::ModuleVisitor for Collect {
@@ -219,7 +222,7 @@ pub fn parameter_values(model: &SceneTransformer) -> Vec<f32> {
         }
     }
     let mut collect = Collect(Vec::new());
-    model.visit(&mut collect);
+    model.valid().visit(&mut collect);
     collect.0
 }
 

@@ -1,0 +1,153 @@
+//! [`TrainingConfig`]: everything a training run depends on, saved as JSON beside its checkpoints
+//! so `--resume` continues the very same run. Defaults are the paper's (Appendix, "Training
+//! details"): Adam with learning rate 1e-4 and β = (0.9, 0.999), linear warm-up over the first 0.1
+//! epoch, gradient-norm clipping at 5.0, scene rotation uniform in [−π/2, π/2] after centring, and
+//! agent dropout 0.1 on agents that are neither the AV nor to be predicted.
+
+use burn::config::Config;
+use model::ModelConfig;
+use model::loss::LossFormulation;
+use serde::{Deserialize, Serialize};
+
+/// Which tasks the masks of a run are drawn from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Tasks {
+    /// Motion prediction only.
+    Mp,
+    /// MP, CMP and GCP, a third each.
+    Multitask,
+}
+
+impl std::str::FromStr for Tasks {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "mp" => Ok(Tasks::Mp),
+            "multitask" => Ok(Tasks::Multitask),
+            other => Err(format!("unknown tasks {other:?}: expected mp or multitask")),
+        }
+    }
+}
+
+impl Tasks {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Tasks::Mp => "mp",
+            Tasks::Multitask => "multitask",
+        }
+    }
+}
+
+/// A training run.
+#[derive(Config, Debug)]
+pub struct TrainingConfig {
+    /// The model.
+    pub model: ModelConfig,
+    /// The preset the model configuration came from, for the model card.
+    #[config(default = "String::from(\"custom\")")]
+    pub preset: String,
+    /// Joint or marginal loss.
+    pub loss: LossFormulation,
+    /// The tasks masks are drawn from.
+    pub tasks: Tasks,
+    /// Scenes per step. Default: 8.
+    #[config(default = 8)]
+    pub batch_size: usize,
+    /// Optimiser steps.
+    pub steps: usize,
+    /// Peak learning rate. Default: 1e-4.
+    #[config(default = 1e-4)]
+    pub learning_rate: f64,
+    /// Adam β₁. Default: 0.9.
+    #[config(default = 0.9)]
+    pub beta_1: f32,
+    /// Adam β₂. Default: 0.999.
+    #[config(default = 0.999)]
+    pub beta_2: f32,
+    /// Linear warm-up length in epochs. Default: 0.1.
+    #[config(default = 0.1)]
+    pub warmup_epochs: f64,
+    /// Global gradient-norm clipping threshold. Default: 5.0.
+    #[config(default = 5.0)]
+    pub grad_clip_norm: f64,
+    /// Largest scene rotation of the augmentation (radians); 0 disables it. Default: π/2.
+    #[config(default = "std::f64::consts::FRAC_PI_2")]
+    pub max_rotation: f64,
+    /// Probability of dropping each agent that is neither the AV nor to be predicted. Default: 0.1.
+    #[config(default = 0.1)]
+    pub agent_dropout: f64,
+    /// Keep at most this many agents per scene (the AV and predicted agents always, then the
+    /// nearest). Default: all.
+    #[config(default = "None")]
+    pub max_agents: Option<usize>,
+    /// Weight of the classification loss. Default: 0.1.
+    #[config(default = 0.1)]
+    pub classification_weight: f64,
+    /// Label smoothing of the classification target. Default: 0.
+    #[config(default = 0.0)]
+    pub label_smoothing: f64,
+    /// Seed of initialisation, data order, masks and augmentation. Default: 0.
+    #[config(default = 0)]
+    pub seed: u64,
+    /// Evaluate on the validation scenes every this many steps (0: only at the end). Default: 200.
+    #[config(default = 200)]
+    pub validate_every: usize,
+    /// Write a checkpoint every this many steps (0: only at the end). Default: 100.
+    #[config(default = 100)]
+    pub checkpoint_every: usize,
+}
+
+impl TrainingConfig {
+    /// Warm-up steps for a training set of `train_scenes` scenes: 0.1 epoch by default, at least 1.
+    pub fn warmup_steps(&self, train_scenes: usize) -> usize {
+        let per_epoch = train_scenes as f64 / self.batch_size.max(1) as f64;
+        (self.warmup_epochs * per_epoch).ceil().max(1.0) as usize
+    }
+
+    /// The learning rate of step `step` (1-based): linear warm-up to the peak, then constant.
+    pub fn learning_rate_at(&self, step: usize, warmup_steps: usize) -> f64 {
+        self.learning_rate * (step as f64 / warmup_steps.max(1) as f64).min(1.0)
+    }
+
+    /// Checks the values a run cannot start with.
+    pub fn check(&self) -> Result<(), String> {
+        if self.batch_size == 0 {
+            return Err("batch size is 0".into());
+        }
+        if self.steps == 0 {
+            return Err("steps is 0".into());
+        }
+        if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
+            return Err(format!("learning rate {} is not a positive number", self.learning_rate));
+        }
+        if !(0.0..=1.0).contains(&self.agent_dropout) {
+            return Err(format!("agent dropout {} is not a probability", self.agent_dropout));
+        }
+        if self.grad_clip_norm <= 0.0 {
+            return Err(format!("gradient clipping norm {} is not positive", self.grad_clip_norm));
+        }
+        if !self.model.d_model.is_multiple_of(self.model.num_heads) {
+            return Err(format!("d_model {} is not divisible by {} heads", self.model.d_model, self.model.num_heads));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn warm_up_is_linear_over_a_tenth_of_an_epoch() {
+        let c = TrainingConfig::new(ModelConfig::small(), LossFormulation::Joint, Tasks::Multitask, 1000);
+        assert_eq!(c.warmup_steps(800), 10);
+        assert!((c.learning_rate_at(5, 10) - 5e-5).abs() < 1e-12);
+        assert_eq!(c.learning_rate_at(10, 10), 1e-4);
+        assert_eq!(c.learning_rate_at(500, 10), 1e-4);
+        let json = serde_json::to_string(&c).expect("json");
+        let back: TrainingConfig = serde_json::from_str(&json).expect("parse");
+        assert_eq!(back.max_rotation, std::f64::consts::FRAC_PI_2);
+        assert_eq!(back.tasks, Tasks::Multitask);
+    }
+}

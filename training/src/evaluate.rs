@@ -1,0 +1,219 @@
+//! Evaluation: run a model on scenes under a task, read the futures back, and sum the metrics
+//! tables, beside the constant-velocity baseline on the same agents.
+//!
+//! A model is scored in both views the paper compares: the **marginal** table uses per-agent
+//! futures and scores (a joint model's futures are scored joint-as-marginal), the **joint** table
+//! uses scene-level futures (a marginal model's are built marginal-as-joint: the top `F` of the
+//! `F^n` combinations by product of probabilities). The overlap rate is measured on the model's
+//! own view (joint futures for a joint model, per-agent futures for a marginal one).
+
+use crate::dataset::SceneSet;
+use crate::sampler::SampleError;
+use burn::module::Module;
+use burn::tensor::Device;
+use model::batch::batch;
+use model::features::{FeatureConfig, SceneFeatures, scene_features};
+use model::forecast::{AGGREGATION_RADIUS, AgentTruth, Forecast, HostOutput, constant_velocity};
+use model::loss::LossFormulation;
+use model::masks::TaskMask;
+use model::metrics::{Horizon, MetricsAccumulator, MetricsReport, MissCriterion};
+use model::{ModelConfig, Scene, SceneTransformer};
+use serde::Serialize;
+
+/// The task a scene is evaluated under and the agents that are scored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EvalTask {
+    /// Motion prediction; the scene's agents to predict are scored.
+    Mp,
+    /// Motion prediction, scoring the conditioned agent (the AV) only: the reference for GCP.
+    MpAv,
+    /// Goal-conditioned prediction with the AV's recorded final position (no heading) as the
+    /// goal; the AV is scored.
+    GcpAv,
+    /// Motion prediction, scoring the agents to predict other than the AV: the reference for CMP.
+    MpOthers,
+    /// Conditional motion prediction on the AV's recorded future; the other agents to predict
+    /// are scored.
+    CmpOthers,
+}
+
+/// The agent CMP and GCP condition on: the AV, else the first agent to predict.
+fn conditioned(scene: &Scene) -> usize {
+    scene.av.or_else(|| scene.to_predict.first().copied()).unwrap_or(0)
+}
+
+impl EvalTask {
+    /// The task mask of `scene`.
+    pub fn mask(self, scene: &Scene) -> TaskMask {
+        let av = conditioned(scene);
+        match self {
+            EvalTask::Mp | EvalTask::MpAv | EvalTask::MpOthers => TaskMask::motion_prediction(scene),
+            EvalTask::GcpAv => {
+                let mut mask = TaskMask::goal_conditioned(scene, &[av]);
+                mask.goals.iter_mut().for_each(|g| g.heading = None);
+                mask
+            }
+            EvalTask::CmpOthers => TaskMask::conditional(scene, &[av]),
+        }
+    }
+
+    /// The scene agents scored.
+    pub fn scored(self, scene: &Scene) -> Vec<usize> {
+        let av = conditioned(scene);
+        match self {
+            EvalTask::Mp => scene.to_predict.clone(),
+            EvalTask::MpAv | EvalTask::GcpAv => vec![av],
+            EvalTask::MpOthers | EvalTask::CmpOthers => scene.to_predict.iter().copied().filter(|&a| a != av).collect(),
+        }
+    }
+}
+
+/// How to evaluate.
+#[derive(Debug, Clone)]
+pub struct EvalOptions {
+    pub task: EvalTask,
+    /// Horizons in seconds; `None`: WOMD's 3, 5, 8 s where the scenes' future reaches.
+    pub horizons: Option<Vec<f32>>,
+    pub criterion: MissCriterion,
+    /// Merge futures whose final points are within 3.2 m (the Appendix's aggregation).
+    pub aggregate: bool,
+    pub max_agents: Option<usize>,
+    pub batch_size: usize,
+}
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        EvalOptions {
+            task: EvalTask::Mp,
+            horizons: None,
+            criterion: MissCriterion::Waymo,
+            aggregate: false,
+            max_agents: None,
+            batch_size: 8,
+        }
+    }
+}
+
+/// The futures of one scene in both views, with the ground truth of the scored agents.
+#[derive(Debug, Clone)]
+pub struct Prediction {
+    pub scene_id: String,
+    pub features: SceneFeatures,
+    /// Scene-level futures with the joint scores.
+    pub joint: Forecast,
+    /// Per-agent futures with the marginal scores.
+    pub marginal: Forecast,
+    pub truths: Vec<AgentTruth>,
+}
+
+/// Runs `model` on `scenes` under `task`.
+pub fn predict(
+    model: &SceneTransformer,
+    config: &ModelConfig,
+    scenes: &[Scene],
+    options: &EvalOptions,
+    device: &Device,
+) -> Result<Vec<Prediction>, SampleError> {
+    let features_config = FeatureConfig::new(config.embedding_dim).with_max_agents(options.max_agents);
+    let mut out = Vec::with_capacity(scenes.len());
+    for chunk in scenes.chunks(options.batch_size.max(1)) {
+        let features = chunk
+            .iter()
+            .map(|s| {
+                scene_features(s, &options.task.mask(s), &features_config)
+                    .map_err(|source| SampleError::Features { id: s.id.clone(), source })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let input = batch(&features, config.embedding_dim, device)?;
+        let output = model.forward(input.input);
+        let dims = output.trajectories.dims();
+        let read = |t: burn::tensor::TensorData| t.convert::<f32>().try_into_vec::<f32>().expect("converted to f32");
+        let trajectories = read(output.trajectories.into_data());
+        let joint_logits = read(output.joint_logits.into_data());
+        let marginal_logits = read(output.marginal_logits.into_data());
+        let host = HostOutput {
+            trajectories: &trajectories,
+            dims,
+            joint_logits: &joint_logits,
+            marginal_logits: &marginal_logits,
+        };
+        for (b, (scene, f)) in chunk.iter().zip(features).enumerate() {
+            let scored = options.task.scored(scene);
+            let c = scene.timing.current_step;
+            let joint = Forecast::from_output(host, b, &f, c, &scored, true);
+            let marginal = Forecast::from_output(host, b, &f, c, &scored, false);
+            let truths = scored.iter().map(|&a| AgentTruth::from_scene(scene, a, &f.frame)).collect();
+            out.push(Prediction { scene_id: scene.id.clone(), features: f, joint, marginal, truths });
+        }
+    }
+    Ok(out)
+}
+
+/// The tables of one model and of the constant-velocity baseline on the same agents.
+#[derive(Debug, Clone, Serialize)]
+pub struct EvalReport {
+    pub task: EvalTask,
+    pub scenes: usize,
+    pub model: MetricsReport,
+    #[serde(rename = "constantVelocity")]
+    pub constant_velocity: MetricsReport,
+}
+
+fn horizons_for(options: &EvalOptions, scene: &Scene) -> Vec<Horizon> {
+    let dt = scene.timing.dt;
+    let future = scene.timing.num_steps - scene.timing.current_step - 1;
+    match &options.horizons {
+        Some(h) => h.iter().map(|&s| Horizon::at(s, dt)).filter(|h| h.steps <= future).collect(),
+        None => Horizon::womd(dt, future),
+    }
+}
+
+/// Evaluates a model trained with `formulation` on `set`.
+pub fn evaluate(
+    model: &SceneTransformer,
+    config: &ModelConfig,
+    formulation: LossFormulation,
+    set: &SceneSet,
+    options: &EvalOptions,
+    device: &Device,
+) -> Result<EvalReport, SampleError> {
+    let model = model.valid();
+    let first = set.get(0)?;
+    let horizons = horizons_for(options, &first);
+    let mut acc = MetricsAccumulator::new(horizons.clone(), options.criterion);
+    let mut baseline = MetricsAccumulator::new(horizons, options.criterion);
+    let chunk = options.batch_size.max(1) * 4;
+    let mut scenes_seen = 0;
+    for start in (0..set.len()).step_by(chunk) {
+        let scenes = (start..(start + chunk).min(set.len())).map(|i| set.get(i)).collect::<Result<Vec<_>, _>>()?;
+        let predictions = predict(&model, config, &scenes, options, device)?;
+        for (scene, p) in scenes.iter().zip(&predictions) {
+            if p.truths.is_empty() {
+                continue;
+            }
+            scenes_seen += 1;
+            let agg = |f: Forecast| if options.aggregate { f.aggregate(AGGREGATION_RADIUS) } else { f };
+            let (marginal_view, joint_view, own) = match formulation {
+                LossFormulation::Joint => (p.joint.joint_as_marginal(), p.joint.clone(), p.joint.clone()),
+                LossFormulation::Marginal => {
+                    (p.marginal.clone(), p.marginal.marginal_as_joint(config.num_futures), p.marginal.clone())
+                }
+            };
+            acc.add_marginal(&agg(marginal_view), &p.truths);
+            acc.add_joint(&agg(joint_view), &p.truths);
+            acc.add_overlap(&own, &p.truths);
+            let scored: Vec<usize> = p.truths.iter().map(|t| t.agent).collect();
+            let cv = constant_velocity(scene, &p.features.frame, &scored);
+            baseline.add_marginal(&cv, &p.truths);
+            baseline.add_joint(&cv, &p.truths);
+            baseline.add_overlap(&cv, &p.truths);
+        }
+    }
+    Ok(EvalReport {
+        task: options.task,
+        scenes: scenes_seen,
+        model: acc.report(),
+        constant_velocity: baseline.report(),
+    })
+}

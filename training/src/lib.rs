@@ -1,0 +1,17 @@
+//! Native training and evaluation of the Scene Transformer (`model`): the data a run reads
+//! ([`dataset`]), the batches it builds ([`sampler`]), the optimiser step ([`optimizer`]), the loop
+//! with its log and checkpoints ([`trainer`], [`checkpoint`]) and the metrics tables
+//! ([`evaluate`]). The `scene-transformer` CLI only parses flags, picks the device and shows
+//! progress.
+
+pub mod checkpoint;
+pub mod config;
+pub mod dataset;
+pub mod evaluate;
+pub mod optimizer;
+pub mod sampler;
+pub mod trainer;
+
+pub use config::{Tasks, TrainingConfig};
+pub use dataset::SceneSet;
+pub use trainer::{Observer, TrainOutcome, train};

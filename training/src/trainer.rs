@@ -1,0 +1,283 @@
+//! The training loop: batches from [`crate::sampler`], the paper's loss, global-norm clipping,
+//! Adam with linear warm-up, a JSON-lines metrics log, validation every N steps and atomic
+//! checkpoints every N steps, resumable to the step.
+
+use crate::checkpoint::{self, CheckpointError, CheckpointState};
+use crate::config::TrainingConfig;
+use crate::dataset::SceneSet;
+use crate::evaluate::{EvalOptions, EvalReport, evaluate};
+use crate::optimizer::clip_global_norm;
+use crate::sampler::{SampleError, training_batch};
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::{Bytes, Device};
+use model::SceneTransformer;
+use model::loss::LossConfig;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Why training stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error("invalid training config: {0}")]
+    Config(String),
+    #[error(transparent)]
+    Sample(#[from] SampleError),
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{0} has checkpoints of an earlier run: pass --resume to continue it, or choose another directory")]
+    RunExists(PathBuf),
+    #[error(
+        "--resume: {path} was written for another configuration; a run continues with the config it started with (only --steps may change)"
+    )]
+    ConfigChanged { path: PathBuf },
+    #[error("the training set is empty")]
+    EmptyTrainingSet,
+    #[error("loss became {value} at step {step}; lower the learning rate or check the data")]
+    NonFinite { step: usize, value: f32 },
+    #[error("optimizer state: {0}")]
+    Optimizer(String),
+}
+
+/// One logged optimiser step.
+#[derive(Debug, Clone, Serialize)]
+pub struct StepRecord {
+    pub step: usize,
+    pub loss: f32,
+    pub regression: f32,
+    pub classification: f32,
+    pub learning_rate: f64,
+    pub grad_norm: f64,
+    pub scenes_per_second: f64,
+    pub elapsed_seconds: f64,
+}
+
+/// One validation.
+#[derive(Debug, Clone, Serialize)]
+pub struct ValidationRecord {
+    pub step: usize,
+    pub metrics: BTreeMap<String, f64>,
+}
+
+/// Hooks for progress display.
+pub trait Observer {
+    fn start(&mut self, _first_step: usize, _total_steps: usize) {}
+    fn step(&mut self, _record: &StepRecord) {}
+    fn validation(&mut self, _record: &ValidationRecord) {}
+    fn checkpoint(&mut self, _step: usize, _dir: &Path) {}
+}
+
+/// An observer that shows nothing.
+pub struct Silent;
+impl Observer for Silent {}
+
+/// What a finished run gives.
+pub struct TrainOutcome {
+    /// The trained model (validation mode, on the plain device).
+    pub model: SceneTransformer,
+    pub steps: usize,
+    /// Training seconds over all segments of the run.
+    pub wall_seconds: f64,
+    /// Training throughput of this segment.
+    pub scenes_per_second: f64,
+    /// The last validation, if a validation set was given.
+    pub validation: Option<ValidationRecord>,
+}
+
+/// The headline figures of an evaluation, keyed `metric@horizon` (and `cv_` for the baseline).
+pub fn headline_metrics(report: &EvalReport) -> BTreeMap<String, f64> {
+    let mut out = BTreeMap::new();
+    for (prefix, r) in [("", &report.model), ("cv_", &report.constant_velocity)] {
+        for row in r.marginal.iter().filter(|r| r.kind == "all") {
+            for (name, v) in [("minADE", row.min_ade), ("minFDE", row.min_fde), ("MR", row.miss_rate), ("mAP", row.map)]
+            {
+                if let Some(v) = v {
+                    out.insert(format!("{prefix}{name}@{}", row.horizon), v);
+                }
+            }
+        }
+        for row in &r.joint {
+            for (name, v) in [("minSADE", row.min_sade), ("minSFDE", row.min_sfde), ("SMR", row.smr)] {
+                if let Some(v) = v {
+                    out.insert(format!("{prefix}{name}@{}", row.horizon), v);
+                }
+            }
+        }
+        if let Some(rate) = r.overlap.rate {
+            out.insert(format!("{prefix}overlapRate"), rate);
+        }
+    }
+    out
+}
+
+struct MetricsLog {
+    path: PathBuf,
+    file: std::fs::File,
+}
+
+impl MetricsLog {
+    /// Opens the log; on resume, drops the lines of steps after `keep_through`.
+    fn open(run: &Path, keep_through: Option<usize>) -> Result<MetricsLog, TrainError> {
+        let path = run.join("metrics.jsonl");
+        let io = |source| TrainError::Io { path: path.clone(), source };
+        if let Some(last) = keep_through {
+            let text = std::fs::read_to_string(&path).unwrap_or_default();
+            let kept: String = text
+                .lines()
+                .filter(|l| {
+                    serde_json::from_str::<serde_json::Value>(l)
+                        .ok()
+                        .and_then(|v| v.get("step").and_then(|s| s.as_u64()))
+                        .is_some_and(|s| s as usize <= last)
+                })
+                .map(|l| format!("{l}\n"))
+                .collect();
+            checkpoint::write_atomically(&path, kept.as_bytes())?;
+        } else {
+            std::fs::write(&path, b"").map_err(io)?;
+        }
+        let file = std::fs::OpenOptions::new().append(true).open(&path).map_err(io)?;
+        Ok(MetricsLog { path, file })
+    }
+
+    fn write<T: Serialize>(&mut self, kind: &str, record: &T) -> Result<(), TrainError> {
+        let mut value = serde_json::to_value(record).expect("records serialise");
+        value["kind"] = serde_json::Value::from(kind);
+        writeln!(self.file, "{value}").map_err(|source| TrainError::Io { path: self.path.clone(), source })
+    }
+}
+
+/// Trains per `config` on `train`, validating on `validation`, in the run directory `run`.
+/// With `resume`, continues from the newest checkpoint of `run` (same config required).
+pub fn train(
+    config: &TrainingConfig,
+    train_set: &SceneSet,
+    validation: Option<&SceneSet>,
+    run: &Path,
+    resume: bool,
+    device: &Device,
+    observer: &mut dyn Observer,
+) -> Result<TrainOutcome, TrainError> {
+    config.check().map_err(TrainError::Config)?;
+    if train_set.is_empty() {
+        return Err(TrainError::EmptyTrainingSet);
+    }
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| TrainError::Io { path, source }
+    };
+    std::fs::create_dir_all(run).map_err(io(run))?;
+    let config_path = run.join("training.json");
+    let config_json = serde_json::to_string_pretty(config).expect("config serialises");
+    if resume {
+        if let Ok(existing) = std::fs::read_to_string(&config_path) {
+            // Everything but the step count must match: a resumed run may be extended.
+            let without_steps = |text: &str| {
+                let mut v: serde_json::Value = serde_json::from_str(text).unwrap_or_default();
+                if let Some(o) = v.as_object_mut() {
+                    o.remove("steps");
+                }
+                v
+            };
+            if without_steps(&existing) != without_steps(&config_json) {
+                return Err(TrainError::ConfigChanged { path: config_path });
+            }
+        }
+    } else if checkpoint::checkpoints_dir(run).join("latest").exists() {
+        return Err(TrainError::RunExists(run.to_path_buf()));
+    }
+    checkpoint::write_atomically(&config_path, config_json.as_bytes())?;
+
+    let ad = device.clone().autodiff();
+    ad.seed(config.seed);
+    let mut model = config.model.init(&ad);
+    let mut optim = AdamConfig::new().with_beta_1(config.beta_1).with_beta_2(config.beta_2).init();
+    let (mut start, mut elapsed_before) = (0usize, 0.0f64);
+    if resume && let Some(ckpt) = checkpoint::load_latest(run, &config.model, &ad)? {
+        model = ckpt.model;
+        optim = optim
+            .from_bytes(Bytes::from_bytes_vec(ckpt.optimizer))
+            .map_err(|e| TrainError::Optimizer(format!("{}: {e}", ckpt.dir.display())))?;
+        start = ckpt.state.step;
+        elapsed_before = ckpt.state.elapsed_seconds;
+    }
+    let mut log = MetricsLog::open(run, resume.then_some(start))?;
+    let loss_config = LossConfig::new(config.loss)
+        .with_classification_weight(config.classification_weight)
+        .with_label_smoothing(config.label_smoothing);
+    let warmup = config.warmup_steps(train_set.len());
+    let eval_options = EvalOptions { max_agents: config.max_agents, ..EvalOptions::default() };
+    let validate = |model: &SceneTransformer, step: usize| -> Result<Option<ValidationRecord>, TrainError> {
+        let Some(set) = validation else { return Ok(None) };
+        let report = evaluate(model, &config.model, config.loss, set, &eval_options, device)?;
+        Ok(Some(ValidationRecord { step, metrics: headline_metrics(&report) }))
+    };
+
+    observer.start(start, config.steps);
+    let began = Instant::now();
+    let mut last_validation = None;
+    for step in start..config.steps {
+        let batch = training_batch(config, train_set, step, &ad)?;
+        let output = model.forward(batch.input.clone());
+        let terms = loss_config.forward(&output, &batch);
+        let value = terms.total.clone().inner().into_scalar::<f32>();
+        if !value.is_finite() {
+            return Err(TrainError::NonFinite { step: step + 1, value });
+        }
+        let regression = terms.regression.clone().inner().into_scalar::<f32>();
+        let classification = terms.classification.clone().inner().into_scalar::<f32>();
+        let mut grads = GradientsParams::from_grads(terms.total.backward(), &model);
+        let grad_norm = clip_global_norm(&model, &mut grads, config.grad_clip_norm);
+        let learning_rate = config.learning_rate_at(step + 1, warmup);
+        model = optim.step(learning_rate, model, grads);
+        let seconds = began.elapsed().as_secs_f64();
+        let record = StepRecord {
+            step: step + 1,
+            loss: value,
+            regression,
+            classification,
+            learning_rate,
+            grad_norm,
+            scenes_per_second: ((step + 1 - start) * config.batch_size) as f64 / seconds.max(1e-9),
+            elapsed_seconds: elapsed_before + seconds,
+        };
+        log.write("step", &record)?;
+        observer.step(&record);
+        let done = step + 1;
+        let last = done == config.steps;
+        if config.validate_every > 0
+            && done.is_multiple_of(config.validate_every)
+            && !last
+            && let Some(v) = validate(&model, done)?
+        {
+            log.write("validation", &v)?;
+            observer.validation(&v);
+            last_validation = Some(v);
+        }
+        if (config.checkpoint_every > 0 && done.is_multiple_of(config.checkpoint_every)) || last {
+            let optimizer = optim.into_bytes().map_err(|e| TrainError::Optimizer(e.to_string()))?;
+            let state = CheckpointState { step: done, elapsed_seconds: elapsed_before + began.elapsed().as_secs_f64() };
+            let dir = checkpoint::save(run, &model, &config.model, &optimizer, &state)?;
+            observer.checkpoint(done, &dir);
+        }
+    }
+    let seconds = began.elapsed().as_secs_f64();
+    let steps_run = config.steps.saturating_sub(start);
+    if let Some(v) = validate(&model, config.steps)? {
+        log.write("validation", &v)?;
+        observer.validation(&v);
+        last_validation = Some(v);
+    }
+    Ok(TrainOutcome {
+        model: model.valid(),
+        steps: config.steps,
+        wall_seconds: elapsed_before + seconds,
+        scenes_per_second: (steps_run * config.batch_size) as f64 / seconds.max(1e-9),
+        validation: last_validation,
+    })
+}

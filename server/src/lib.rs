@@ -1,93 +1,125 @@
 //! The Scene Transformer server.
 //!
-//! Routes:
+//! Routes (GET and HEAD only; any other method is a 405):
 //! - `GET /api/health` — liveness and counts;
-//! - `GET /api/scenes` — every served scene's summary (id, source, agents, duration, …) and the
-//!   files rejected at start-up with their reasons;
-//! - `GET /api/scenes/{id}` — one scene, binary (`application/vnd.scene-transformer.scene`) or
-//!   JSON by `Accept`;
+//! - `GET /api/scenes?offset=&limit=&source=&min_agents=` — one page (default 100, at most
+//!   1000) of the served scenes' summaries in id order, filtered by source (comma-separated) and
+//!   minimum agent count, with the total, the next page's offset and the files rejected at
+//!   start-up with their reasons;
+//! - `GET /api/scenes/{id}[?v=<sha256>]` — one scene, binary (`application/vnd.scene-transformer.scene`)
+//!   or JSON by `Accept`, with a strong `ETag`, 304 and byte ranges;
+//! - `GET /api/models` — every served model's card, size, content hash and weights URL, and the
+//!   model files rejected at start-up;
+//! - `GET /api/models/{id}` — one model's entry;
+//! - `GET /api/models/{id}/weights[?v=<sha256>]` — the weights file, strong `ETag` from its
+//!   SHA-256, `Cache-Control: immutable` when the URL names the version, 304, byte ranges;
 //! - any other `/api/...` — 404 with a JSON error;
-//! - everything else — the built app (`--app DIR`, Trunk's `dist/`), with `index.html` for
-//!   unknown paths so that the app's own routes load.
+//! - everything else — the built app (`--static DIR`, Trunk's `dist/`), with `index.html` for
+//!   paths that name no file so that the app's own routes and share links load.
 //!
-//! Files are only ever served by `tower_http::services::ServeDir` below the app directory; scene
-//! bodies come from memory, never from a path in the request.
+//! Scene and model bodies come from memory, never from a path in the request; app files are read
+//! only below the canonical app directory ([`static_files`]). Every error is JSON
+//! ([`AppError`]); the middleware ([`limits::harden`]) logs every request with its latency and
+//! enforces the [`Limits`].
 
 pub mod config;
 mod error;
+pub mod http_cache;
+pub mod limits;
+mod listen;
+pub mod models;
 mod routes;
 pub mod scenes;
+mod source;
+pub mod static_files;
 
-pub use config::ServerConfig;
+pub use config::{Limits, LogFormat, ServerConfig};
 pub use error::AppError;
-pub use routes::SCENE_MEDIA_TYPE;
+pub use listen::{serve_until, shutdown_signal};
+pub use models::ModelStore;
+pub use routes::{DEFAULT_PAGE, MAX_PAGE, SCENE_MEDIA_TYPE, WEIGHTS_MEDIA_TYPE};
 pub use scenes::SceneStore;
+pub use source::{Origin, Rejected, sha256_hex};
 
 use axum::Router;
 use axum::routing::get;
+use static_files::StaticFiles;
 use std::path::Path;
 use std::sync::Arc;
-use tower_http::services::{ServeDir, ServeFile};
-use tower_http::trace::TraceLayer;
 
 /// What every handler shares.
-#[derive(Clone)]
+#[derive(Clone, Debug)]
 pub struct AppState {
     pub scenes: Arc<SceneStore>,
+    pub models: Arc<ModelStore>,
 }
 
-/// The whole application: API plus the built app from `app_dir`.
-pub fn router(state: AppState, app_dir: &Path) -> Router {
+impl AppState {
+    /// Every file and directory rejected while loading, scenes first.
+    pub fn rejected(&self) -> Vec<Rejected> {
+        self.scenes.rejected().iter().chain(self.models.rejected()).cloned().collect()
+    }
+}
+
+/// The whole application with the default [`Limits`]: API plus the built app from `static_dir`.
+pub fn router(state: AppState, static_dir: &Path) -> Router {
+    router_with_limits(state, static_dir, &Limits::default())
+}
+
+/// The whole application: API plus the built app from `static_dir`, inside the middleware that
+/// enforces `limits`.
+pub fn router_with_limits(state: AppState, static_dir: &Path, limits: &Limits) -> Router {
     let api = Router::new()
         .route("/health", get(routes::health_get))
         .route("/scenes", get(routes::scenes_list))
         .route("/scenes/{id}", get(routes::scene_get))
+        .route("/models", get(routes::models_list))
+        .route("/models/{id}", get(routes::model_get))
+        .route("/models/{id}/weights", get(routes::model_weights_get))
         .fallback(routes::api_not_found)
         .with_state(state);
-    let index = app_dir.join("index.html");
-    let app = if index.is_file() {
-        Router::new().fallback_service(ServeDir::new(app_dir).fallback(ServeFile::new(index)))
-    } else {
-        let message = format!("{} has no index.html; build it with `trunk build` (see README.md)", app_dir.display());
+    let files = StaticFiles::new(static_dir);
+    if let StaticFiles::NotBuilt(message) = &files {
         tracing::warn!("{message}");
-        Router::new().fallback(move || {
-            let message = message.clone();
-            async move { AppError::AppNotBuilt(message) }
-        })
-    };
-    Router::new().nest("/api", api).merge(app).layer(TraceLayer::new_for_http())
-}
-
-/// Loads the scenes named by `config` and serves until Ctrl-C or SIGTERM, finishing in-flight
-/// requests before returning.
-pub async fn serve(config: &ServerConfig, listener: tokio::net::TcpListener) -> std::io::Result<()> {
-    let scenes = Arc::new(SceneStore::load(&config.scenes));
-    tracing::info!(scenes = scenes.len(), rejected = scenes.rejected().len(), "scenes loaded");
-    let app = router(AppState { scenes }, &config.app);
-    axum::serve(listener, app).with_graceful_shutdown(shutdown_signal()).await
-}
-
-async fn shutdown_signal() {
-    let ctrl_c = async {
-        let _ = tokio::signal::ctrl_c().await;
-    };
-    #[cfg(unix)]
-    let terminate = async {
-        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(mut s) => {
-                s.recv().await;
-            }
-            Err(e) => {
-                tracing::error!("cannot listen for SIGTERM: {e}");
-                std::future::pending::<()>().await
-            }
-        }
-    };
-    #[cfg(not(unix))]
-    let terminate = std::future::pending::<()>();
-    tokio::select! {
-        _ = ctrl_c => {},
-        _ = terminate => {},
     }
-    tracing::info!("shutting down, finishing in-flight requests");
+    let app = Router::new().fallback(static_files::static_get).with_state(Arc::new(files));
+    limits::harden(Router::new().nest("/api", api).merge(app), limits)
+}
+
+/// Why the server refused to start.
+#[derive(Debug, thiserror::Error)]
+pub enum StartupError {
+    #[error("--strict: {} file(s) or directories rejected:\n{}", .0.len(), list(.0))]
+    Rejected(Vec<Rejected>),
+}
+
+fn list(rejected: &[Rejected]) -> String {
+    rejected.iter().map(|r| format!("  {}: {}", r.path, r.reason)).collect::<Vec<_>>().join("\n")
+}
+
+/// Loads the scenes and models `config` names (embedded defaults included); with `--strict`,
+/// any rejection is an error.
+pub fn load(config: &ServerConfig) -> Result<AppState, StartupError> {
+    let state = AppState {
+        scenes: Arc::new(SceneStore::load(&config.scenes)),
+        models: Arc::new(ModelStore::load(&config.models)),
+    };
+    let rejected = state.rejected();
+    if config.strict && !rejected.is_empty() {
+        return Err(StartupError::Rejected(rejected));
+    }
+    tracing::info!(
+        scenes = state.scenes.len(),
+        models = state.models.len(),
+        rejected = rejected.len(),
+        "scenes and models loaded"
+    );
+    Ok(state)
+}
+
+/// Serves `state` as `config` says on `listener` until Ctrl-C or SIGTERM, finishing in-flight
+/// requests before returning.
+pub async fn serve(config: &ServerConfig, state: AppState, listener: tokio::net::TcpListener) -> std::io::Result<()> {
+    let app = router_with_limits(state, &config.static_dir, &config.limits);
+    serve_until(listener, app, &config.limits, shutdown_signal()).await
 }

@@ -1,24 +1,19 @@
 //! [`SceneStore`]: every scene the server serves, decoded and validated once at start-up: the
-//! defaults embedded in the binary (`static/scenes`) and every `--scenes DIR`.
+//! defaults embedded in the binary (`static/scenes`) and every `--scenes DIR` (a generator's or
+//! an importer's output: `.scene`/`.json` files beside an `index.json`, which is not a scene).
 
+use crate::source::sha256_hex;
+pub use crate::source::{Origin, Rejected};
+use axum::body::Bytes;
 use include_dir::{Dir, include_dir};
-use model::Scene;
 use model::scene::SceneSummary;
-use serde::Serialize;
+use model::{Scene, SceneSource};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 /// The default scenes, embedded at build time.
 static DEFAULT_SCENES: Dir<'_> = include_dir!("$CARGO_MANIFEST_DIR/../static/scenes");
-
-/// Where a served scene was read from.
-#[derive(Clone, Debug, Serialize)]
-#[serde(tag = "kind", content = "path", rename_all = "kebab-case")]
-pub enum Origin {
-    Embedded,
-    Directory(PathBuf),
-}
 
 /// One served scene: its listing entry and both encodings' inputs.
 #[derive(Debug)]
@@ -27,14 +22,26 @@ pub struct SceneEntry {
     pub origin: Origin,
     pub scene: Scene,
     /// The binary encoding, served as is.
-    pub binary: Vec<u8>,
+    pub binary: Bytes,
+    /// SHA-256 of [`Self::binary`], hex: the strong `ETag` of the binary body and the scene's
+    /// version (`?v=`). The JSON body is a function of the same content, tagged `<hash>.json`.
+    pub sha256: String,
 }
 
-/// A file that could not be served, and why.
-#[derive(Clone, Debug, Serialize)]
-pub struct Rejected {
-    pub path: String,
-    pub reason: String,
+/// Which scenes a listing shows.
+#[derive(Clone, Debug, Default)]
+pub struct SceneFilter {
+    /// Only scenes from one of these sources (all when empty).
+    pub sources: Vec<SceneSource>,
+    /// Only scenes with at least this many agents.
+    pub min_agents: Option<usize>,
+}
+
+impl SceneFilter {
+    pub fn matches(&self, summary: &SceneSummary) -> bool {
+        (self.sources.is_empty() || self.sources.contains(&summary.source))
+            && self.min_agents.is_none_or(|m| summary.num_agents >= m)
+    }
 }
 
 /// All served scenes by id, plus what was rejected while loading.
@@ -72,7 +79,11 @@ impl SceneStore {
         };
         let mut paths: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
         paths.sort();
-        for path in paths.into_iter().filter(|p| is_scene_file(p)) {
+        let scene_files: Vec<PathBuf> = paths.into_iter().filter(|p| is_scene_file(p) && p.is_file()).collect();
+        if scene_files.is_empty() {
+            self.reject(dir.display().to_string(), "scene directory has no .scene or .json scene files".into());
+        }
+        for path in scene_files {
             match std::fs::read(&path) {
                 Ok(bytes) => self.add(path.display().to_string(), &bytes, Origin::Directory(dir.to_path_buf())),
                 Err(e) => self.reject(path.display().to_string(), format!("cannot read: {e}")),
@@ -89,7 +100,8 @@ impl SceneStore {
             return self.reject(path, format!("duplicate scene id {:?}", scene.id));
         }
         let binary = if bytes.starts_with(&model::scene::BINARY_MAGIC) { bytes.to_vec() } else { scene.to_binary() };
-        let entry = SceneEntry { summary: scene.summary(), origin, scene, binary };
+        let sha256 = sha256_hex(&binary);
+        let entry = SceneEntry { summary: scene.summary(), origin, scene, binary: Bytes::from(binary), sha256 };
         self.scenes.insert(entry.summary.id.clone(), Arc::new(entry));
     }
 
@@ -105,6 +117,11 @@ impl SceneStore {
     /// Served scenes in id order.
     pub fn iter(&self) -> impl Iterator<Item = &Arc<SceneEntry>> {
         self.scenes.values()
+    }
+
+    /// Served scenes that pass `filter`, in id order.
+    pub fn filtered<'a>(&'a self, filter: &'a SceneFilter) -> impl Iterator<Item = &'a Arc<SceneEntry>> + 'a {
+        self.scenes.values().filter(|e| filter.matches(&e.summary))
     }
 
     pub fn len(&self) -> usize {

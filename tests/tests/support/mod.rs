@@ -2,7 +2,7 @@
 //! and a headless Chromium session driven through WebDriver (fantoccini).
 
 use fantoccini::{Client, ClientBuilder};
-use server::{AppState, SceneStore};
+use server::{AppState, ModelStore, SceneStore};
 use std::net::TcpListener as StdListener;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -42,7 +42,7 @@ pub struct TestServer {
 pub async fn start_server() -> TestServer {
     let scenes = Arc::new(SceneStore::load(&[]));
     assert!(scenes.rejected().is_empty(), "embedded scenes rejected: {:?}", scenes.rejected());
-    let app = server::router(AppState { scenes: scenes.clone() }, &dist_dir());
+    let app = server::router(AppState { scenes: scenes.clone(), models: Arc::new(ModelStore::empty()) }, &dist_dir());
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind a loopback port");
     let url = format!("http://{}", listener.local_addr().expect("bound address"));
     tokio::spawn(async move { axum::serve(listener, app).await.expect("server runs") });

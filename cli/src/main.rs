@@ -1,6 +1,7 @@
 //! `scene-transformer`: the native command line of the project.
 
 mod generate;
+mod import;
 mod info;
 mod inspect;
 mod scene_files;
@@ -22,6 +23,8 @@ enum Command {
     Inspect(inspect::InspectArgs),
     /// Print the parameter count of every layer of a model preset (A … Z2) and the total.
     Info(info::InfoArgs),
+    /// Import real datasets (WOMD, WOMD tf.Example, Argoverse 2, INTERACTION, ETH/UCY) as scenes with an index.
+    Import(import::ImportArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -29,5 +32,6 @@ fn main() -> anyhow::Result<()> {
         Command::Generate(args) => generate::run(args),
         Command::Inspect(args) => inspect::run(args),
         Command::Info(args) => info::run(args),
+        Command::Import(args) => import::run(args),
     }
 }

@@ -23,10 +23,11 @@ use tower_http::trace::{DefaultMakeSpan, DefaultOnFailure, DefaultOnResponse, Tr
 use tracing::Level;
 
 /// Wraps `router` in the whole stack, outermost first: the request log (method, URI, status,
-/// latency), the panic net (500 JSON), the request guard (URI, header and body sizes; methods),
-/// the timeout (503 JSON), the concurrency limit, `X-Content-Type-Options: nosniff`, weak ETags
-/// for compressed bodies, and gzip compression of text and JSON (not of the binary scene and
-/// weights encodings, which are already compressed or do not compress: see README.md).
+/// latency), `X-Content-Type-Options: nosniff` on every response, the panic net (500 JSON), the
+/// request guard (URI, header and body sizes; methods), the timeout (503 JSON), the concurrency
+/// limit, weak ETags for compressed bodies, and gzip of text, JSON and wasm — not of the binary
+/// scenes (already deflated: gzip saves 0–0.3 %) nor of weights (gzip saves ~12 % at ~80× the
+/// CPU of sending them, and would drop range requests; README.md has the measurements).
 pub fn harden(router: Router, limits: &Limits) -> Router {
     let compress_when = DefaultPredicate::new()
         .and(NotForContentType::const_new(SCENE_MEDIA_TYPE))
@@ -36,10 +37,6 @@ pub fn harden(router: Router, limits: &Limits) -> Router {
     router
         .layer(CompressionLayer::new().gzip(true).compress_when(compress_when))
         .layer(middleware::map_response(weaken_etag_if_encoded))
-        .layer(SetResponseHeaderLayer::if_not_present(
-            header::X_CONTENT_TYPE_OPTIONS,
-            HeaderValue::from_static("nosniff"),
-        ))
         .layer(GlobalConcurrencyLimitLayer::new(limits.concurrency.max(1)))
         .layer(
             ServiceBuilder::new()
@@ -55,6 +52,10 @@ pub fn harden(router: Router, limits: &Limits) -> Router {
         )
         .layer(middleware::from_fn_with_state(limits.clone(), guard))
         .layer(CatchPanicLayer::custom(panic_response))
+        .layer(SetResponseHeaderLayer::if_not_present(
+            header::X_CONTENT_TYPE_OPTIONS,
+            HeaderValue::from_static("nosniff"),
+        ))
         .layer(
             TraceLayer::new_for_http()
                 .make_span_with(DefaultMakeSpan::new().level(Level::INFO))

@@ -199,6 +199,7 @@ async fn oversized_requests_are_refused_with_the_right_status() {
         let r = raw(s.addr, request.as_bytes()).await.unwrap_or_else(|| panic!("{method}: no response"));
         assert_eq!(r.status, 405, "{method}: {}", r.text());
         assert_eq!(r.header("allow").as_deref(), Some("GET, HEAD"), "{method}");
+        assert_eq!(r.header("x-content-type-options").as_deref(), Some("nosniff"), "{method}");
     }
 
     // Still serving.

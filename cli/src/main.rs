@@ -1,10 +1,14 @@
 //! `scene-transformer`: the native command line of the project.
 
+mod bench;
+mod eval;
 mod generate;
 mod import;
 mod info;
 mod inspect;
 mod scene_files;
+mod scene_sets;
+mod train;
 
 use clap::{Parser, Subcommand};
 
@@ -25,6 +29,13 @@ enum Command {
     Info(info::InfoArgs),
     /// Import real datasets (WOMD, WOMD tf.Example, Argoverse 2, INTERACTION, ETH/UCY) as scenes with an index.
     Import(import::ImportArgs),
+    /// Train a model (paper defaults), with checkpoints, validation and a model card.
+    Train(train::TrainArgs),
+    /// Marginal and joint metrics of trained weights beside the constant-velocity baseline.
+    Eval(eval::EvalArgs),
+    /// Benchmarks (`bench model`: forward latency, FLOPs and GFLOP/s per backend).
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -33,5 +44,8 @@ fn main() -> anyhow::Result<()> {
         Command::Inspect(args) => inspect::run(args),
         Command::Info(args) => info::run(args),
         Command::Import(args) => import::run(args),
+        Command::Train(args) => train::run(args),
+        Command::Eval(args) => eval::run(args),
+        Command::Bench(command) => bench::run(command),
     }
 }

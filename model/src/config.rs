@@ -20,7 +20,8 @@
 
 use crate::decoder::DecoderConfig;
 use crate::encoder::EncoderConfig;
-use crate::scene::{AgentKind, PolylineKind, SignalState};
+use crate::features::FeatureConfig;
+use crate::scene::{AgentKind, PolylineKind, Scene, SignalState};
 use crate::scene_transformer::SceneTransformer;
 use crate::transformer_layer::TransformerLayerConfig;
 use burn::config::Config;
@@ -53,6 +54,14 @@ pub struct ModelConfig {
     /// Replace each factorized pair by one flat attention over agents × time (the ablation).
     #[config(default = false)]
     pub flat_attention: bool,
+    /// The model sees every `time_stride`-th step of a scene ([`Scene::subsample`]), keeping the
+    /// current step. Default: 1.
+    #[config(default = 1)]
+    pub time_stride: usize,
+    /// Keep at most this many agents per scene: the AV and the agents to predict always, then
+    /// the nearest. Default: all.
+    #[config(default = "None")]
+    pub max_agents: Option<usize>,
 }
 
 impl ModelConfig {
@@ -66,9 +75,23 @@ impl ModelConfig {
         ModelConfig::new(512, 4, 512)
     }
 
-    /// A small model for the browser and CPU tests (`D = 64`); the final size is to be measured.
+    /// The browser and CPU-training model, sized by measurement (README, "Model"): `D = 32`, 4
+    /// heads, `k = 4`, `F = 6`, every 5th step (0.5 s: 19 steps of a WOMD scene) and at most 16
+    /// agents. At full resolution (40 agents × 91 steps) a `D = 64` model trained at 0.2 scenes/s
+    /// on this machine's 2 cores; this one trains at about 8 scenes/s. Its browser latency is
+    /// measured by the app's benchmark (README).
     pub fn small() -> Self {
-        ModelConfig::new(64, 4, 64)
+        ModelConfig::new(32, 4, 32).with_time_stride(5).with_max_agents(Some(16))
+    }
+
+    /// The scene as this model sees it: subsampled in time by [`Self::time_stride`].
+    pub fn prepare(&self, scene: &Scene) -> Scene {
+        scene.subsample(self.time_stride)
+    }
+
+    /// The feature configuration of this model (no augmentation).
+    pub fn features(&self) -> FeatureConfig {
+        FeatureConfig::new(self.embedding_dim).with_max_agents(self.max_agents)
     }
 
     /// Width of one agent-step input feature.

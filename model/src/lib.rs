@@ -11,6 +11,7 @@ pub mod embedding_mlp;
 pub mod encoder;
 pub mod factorized_attention;
 pub mod features;
+pub mod flops;
 pub mod forecast;
 pub mod loss;
 pub mod masks;

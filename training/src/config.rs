@@ -77,10 +77,6 @@ pub struct TrainingConfig {
     /// Probability of dropping each agent that is neither the AV nor to be predicted. Default: 0.1.
     #[config(default = 0.1)]
     pub agent_dropout: f64,
-    /// Keep at most this many agents per scene (the AV and predicted agents always, then the
-    /// nearest). Default: all.
-    #[config(default = "None")]
-    pub max_agents: Option<usize>,
     /// Weight of the classification loss. Default: 0.1.
     #[config(default = 0.1)]
     pub classification_weight: f64,

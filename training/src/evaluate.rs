@@ -12,7 +12,7 @@ use crate::sampler::SampleError;
 use burn::module::Module;
 use burn::tensor::Device;
 use model::batch::batch;
-use model::features::{FeatureConfig, SceneFeatures, scene_features};
+use model::features::{SceneFeatures, scene_features};
 use model::forecast::{AGGREGATION_RADIUS, AgentTruth, Forecast, HostOutput, constant_velocity};
 use model::loss::LossFormulation;
 use model::masks::TaskMask;
@@ -78,7 +78,6 @@ pub struct EvalOptions {
     pub criterion: MissCriterion,
     /// Merge futures whose final points are within 3.2 m (the Appendix's aggregation).
     pub aggregate: bool,
-    pub max_agents: Option<usize>,
     pub batch_size: usize,
 }
 
@@ -89,7 +88,6 @@ impl Default for EvalOptions {
             horizons: None,
             criterion: MissCriterion::Waymo,
             aggregate: false,
-            max_agents: None,
             batch_size: 8,
         }
     }
@@ -107,7 +105,8 @@ pub struct Prediction {
     pub truths: Vec<AgentTruth>,
 }
 
-/// Runs `model` on `scenes` under `task`.
+/// Runs `model` on `scenes` (already prepared for the model: [`ModelConfig::prepare`]) under
+/// `task`.
 pub fn predict(
     model: &SceneTransformer,
     config: &ModelConfig,
@@ -115,7 +114,7 @@ pub fn predict(
     options: &EvalOptions,
     device: &Device,
 ) -> Result<Vec<Prediction>, SampleError> {
-    let features_config = FeatureConfig::new(config.embedding_dim).with_max_agents(options.max_agents);
+    let features_config = config.features();
     let mut out = Vec::with_capacity(scenes.len());
     for chunk in scenes.chunks(options.batch_size.max(1)) {
         let features = chunk
@@ -179,14 +178,16 @@ pub fn evaluate(
     device: &Device,
 ) -> Result<EvalReport, SampleError> {
     let model = model.valid();
-    let first = set.get(0)?;
+    let first = config.prepare(&set.get(0)?);
     let horizons = horizons_for(options, &first);
     let mut acc = MetricsAccumulator::new(horizons.clone(), options.criterion);
     let mut baseline = MetricsAccumulator::new(horizons, options.criterion);
     let chunk = options.batch_size.max(1) * 4;
     let mut scenes_seen = 0;
     for start in (0..set.len()).step_by(chunk) {
-        let scenes = (start..(start + chunk).min(set.len())).map(|i| set.get(i)).collect::<Result<Vec<_>, _>>()?;
+        let scenes = (start..(start + chunk).min(set.len()))
+            .map(|i| set.get(i).map(|s| config.prepare(&s)))
+            .collect::<Result<Vec<_>, _>>()?;
         let predictions = predict(&model, config, &scenes, options, device)?;
         for (scene, p) in scenes.iter().zip(&predictions) {
             if p.truths.is_empty() {

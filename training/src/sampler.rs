@@ -5,7 +5,7 @@
 use crate::config::{Tasks, TrainingConfig};
 use crate::dataset::{DatasetError, SceneSet, sample_scene};
 use model::batch::{Batch, batch};
-use model::features::{FeatureConfig, FeatureError, SceneFeatures, scene_features};
+use model::features::{FeatureError, SceneFeatures, scene_features};
 use model::masks::{TaskMask, sample_agent_dropout, sample_task_mask};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -29,7 +29,7 @@ fn sample_rng(seed: u64, sample: u64) -> ChaCha8Rng {
 /// The features of sample `sample`: its scene, a task mask drawn from the run's tasks, agent
 /// dropout and a rotation of the scene frame.
 pub fn training_features(config: &TrainingConfig, set: &SceneSet, sample: u64) -> Result<SceneFeatures, SampleError> {
-    let scene = set.get(sample_scene(config.seed, sample, set.len()))?;
+    let scene = config.model.prepare(&set.get(sample_scene(config.seed, sample, set.len()))?);
     let mut rng = sample_rng(config.seed, sample);
     let mut mask = match config.tasks {
         Tasks::Mp => TaskMask::motion_prediction(&scene),
@@ -38,8 +38,7 @@ pub fn training_features(config: &TrainingConfig, set: &SceneSet, sample: u64) -
     mask.drop_agents(&sample_agent_dropout(&scene, config.agent_dropout, &mut rng));
     let rotation =
         if config.max_rotation > 0.0 { rng.random_range(-config.max_rotation..=config.max_rotation) } else { 0.0 };
-    let features =
-        FeatureConfig::new(config.model.embedding_dim).with_max_agents(config.max_agents).with_rotation(rotation);
+    let features = config.model.features().with_rotation(rotation);
     scene_features(&scene, &mask, &features).map_err(|source| SampleError::Features { id: scene.id.clone(), source })
 }
 

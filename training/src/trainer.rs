@@ -211,7 +211,7 @@ pub fn train(
         .with_classification_weight(config.classification_weight)
         .with_label_smoothing(config.label_smoothing);
     let warmup = config.warmup_steps(train_set.len());
-    let eval_options = EvalOptions { max_agents: config.max_agents, ..EvalOptions::default() };
+    let eval_options = EvalOptions::default();
     let validate = |model: &SceneTransformer, step: usize| -> Result<Option<ValidationRecord>, TrainError> {
         let Some(set) = validation else { return Ok(None) };
         let report = evaluate(model, &config.model, config.loss, set, &eval_options, device)?;

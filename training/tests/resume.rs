@@ -12,7 +12,7 @@ use training::{SceneSet, Tasks, TrainingConfig, train};
 
 fn config(steps: usize) -> TrainingConfig {
     TrainingConfig::new(
-        ModelConfig::new(16, 2, 8).with_num_futures(2).with_ff_multiplier(2),
+        ModelConfig::new(16, 2, 8).with_num_futures(2).with_ff_multiplier(2).with_max_agents(Some(8)),
         LossFormulation::Joint,
         Tasks::Multitask,
         steps,
@@ -21,7 +21,6 @@ fn config(steps: usize) -> TrainingConfig {
     .with_learning_rate(1e-3)
     .with_checkpoint_every(2)
     .with_validate_every(0)
-    .with_max_agents(Some(8))
 }
 
 fn tmp(name: &str) -> std::path::PathBuf {

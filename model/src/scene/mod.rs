@@ -11,6 +11,7 @@
 
 mod agent;
 mod codec;
+mod resample;
 mod road_graph;
 mod signal;
 mod validate;

@@ -1,0 +1,185 @@
+//! `scene-transformer eval`: marginal and joint metrics tables (per kind, at each horizon), the
+//! overlap rate and the constant-velocity baseline on the same agents, as text or JSON.
+
+use crate::scene_sets::scene_set;
+use crate::train::{Backend, Loss};
+use anyhow::Context;
+use data::synthetic::Split;
+use model::metrics::{MetricsReport, MissCriterion};
+use model::model_card::{CARD_FILE_SUFFIX, ModelCard};
+use model::weights;
+use std::path::{Path, PathBuf};
+use training::evaluate::{EvalOptions, EvalReport, EvalTask, evaluate};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Task {
+    /// Motion prediction, scoring the agents to predict.
+    Mp,
+    /// Motion prediction scoring the AV only (the GCP reference).
+    MpAv,
+    /// Goal-conditioned: the AV's recorded final position as its goal, the AV scored.
+    GcpAv,
+    /// Motion prediction scoring the agents to predict other than the AV (the CMP reference).
+    MpOthers,
+    /// Conditioned on the AV's recorded future, the other agents to predict scored.
+    CmpOthers,
+}
+
+impl Task {
+    fn eval_task(self) -> EvalTask {
+        match self {
+            Task::Mp => EvalTask::Mp,
+            Task::MpAv => EvalTask::MpAv,
+            Task::GcpAv => EvalTask::GcpAv,
+            Task::MpOthers => EvalTask::MpOthers,
+            Task::CmpOthers => EvalTask::CmpOthers,
+        }
+    }
+}
+
+#[derive(clap::Args)]
+pub struct EvalArgs {
+    /// The weights file (`.stw`); its model card beside it (`<id>.card.json`) gives the loss.
+    #[arg(long)]
+    weights: PathBuf,
+    /// The loss the model was trained with, when no model card is beside the weights.
+    #[arg(long, value_enum)]
+    loss: Option<Loss>,
+    /// Scene directories (repeatable).
+    #[arg(long = "scenes", value_name = "DIR")]
+    scene_dirs: Vec<PathBuf>,
+    /// Evaluate on this many synthetic scenes of --split.
+    #[arg(long, value_name = "N")]
+    synthetic: Option<usize>,
+    /// Split of the synthetic scenes.
+    #[arg(long, default_value = "test")]
+    split: Split,
+    /// Seed of the synthetic scene stream.
+    #[arg(long, default_value_t = 0)]
+    data_seed: u64,
+    /// Task and scored agents.
+    #[arg(long, value_enum, default_value = "mp")]
+    task: Task,
+    /// Horizons in seconds, comma-separated (default: 3, 5, 8 where the future reaches).
+    #[arg(long, value_delimiter = ',')]
+    horizons: Option<Vec<f32>>,
+    /// Miss criterion: `waymo` (speed-scaled lateral/longitudinal) or a radius in metres (`2.0`).
+    #[arg(long, default_value = "waymo")]
+    miss: String,
+    /// Merge futures whose final points are within 3.2 m before scoring.
+    #[arg(long)]
+    aggregate: bool,
+    /// Print JSON instead of tables.
+    #[arg(long)]
+    json: bool,
+    /// CPU backend.
+    #[arg(long, value_enum, default_value = "flex")]
+    backend: Backend,
+}
+
+/// The model card beside a weights file, if there is one.
+pub fn card_beside(weights_path: &Path) -> anyhow::Result<Option<ModelCard>> {
+    let stem = weights_path.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
+    let card_path = weights_path.with_file_name(format!("{stem}{CARD_FILE_SUFFIX}"));
+    if !card_path.exists() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&card_path).with_context(|| format!("cannot read {}", card_path.display()))?;
+    Ok(Some(ModelCard::from_json(&text).with_context(|| format!("{} is not a valid model card", card_path.display()))?))
+}
+
+pub fn parse_miss(text: &str) -> anyhow::Result<MissCriterion> {
+    if text == "waymo" {
+        return Ok(MissCriterion::Waymo);
+    }
+    let radius: f32 =
+        text.parse().with_context(|| format!("--miss {text:?}: expected `waymo` or a radius in metres"))?;
+    anyhow::ensure!(radius > 0.0, "--miss radius must be positive, got {radius}");
+    Ok(MissCriterion::Distance(radius))
+}
+
+fn fmt(v: Option<f64>) -> String {
+    v.map_or_else(|| "—".to_string(), |v| format!("{v:.3}"))
+}
+
+/// Prints the marginal and joint tables of `model` beside `baseline`.
+pub fn print_tables(title: &str, model: &MetricsReport, baseline: &MetricsReport) {
+    println!("{title}");
+    println!("  marginal     kind        agents  minADE (cv)        minFDE (cv)        MR (cv)          mAP");
+    for row in &model.marginal {
+        let cv = baseline.marginal_row(&row.horizon, &row.kind);
+        println!(
+            "  {:<12} {:<11} {:>6}  {:>7} ({:>7})  {:>7} ({:>7})  {:>6} ({:>6})  {:>6}",
+            row.horizon,
+            row.kind,
+            row.agents,
+            fmt(row.min_ade),
+            fmt(cv.and_then(|r| r.min_ade)),
+            fmt(row.min_fde),
+            fmt(cv.and_then(|r| r.min_fde)),
+            fmt(row.miss_rate),
+            fmt(cv.and_then(|r| r.miss_rate)),
+            fmt(row.map)
+        );
+    }
+    println!("  joint        scenes  minSADE (cv)       minSFDE (cv)       SMR (cv)");
+    for row in &model.joint {
+        let cv = baseline.joint_row(&row.horizon);
+        println!(
+            "  {:<12} {:>6}  {:>7} ({:>7})  {:>7} ({:>7})  {:>6} ({:>6})",
+            row.horizon,
+            row.scenes,
+            fmt(row.min_sade),
+            fmt(cv.and_then(|r| r.min_sade)),
+            fmt(row.min_sfde),
+            fmt(cv.and_then(|r| r.min_sfde)),
+            fmt(row.smr),
+            fmt(cv.and_then(|r| r.smr))
+        );
+    }
+    println!(
+        "  inter-prediction overlap rate: {} ({} of {} agents)",
+        fmt(model.overlap.rate),
+        model.overlap.overlapping,
+        model.overlap.agents
+    );
+}
+
+pub fn run(args: EvalArgs) -> anyhow::Result<()> {
+    let bytes = std::fs::read(&args.weights).with_context(|| format!("cannot read {}", args.weights.display()))?;
+    let device = args.backend.device();
+    let (config, model) =
+        weights::from_bytes(&bytes, &device).with_context(|| format!("{}", args.weights.display()))?;
+    let card = card_beside(&args.weights)?;
+    let formulation = match (args.loss, &card) {
+        (Some(loss), _) => loss.formulation(),
+        (None, Some(card)) => card.loss,
+        (None, None) => anyhow::bail!(
+            "no model card beside {}: say which loss it was trained with (--loss)",
+            args.weights.display()
+        ),
+    };
+    let set = scene_set(&args.scene_dirs, args.synthetic, args.split, args.data_seed)?.materialize()?;
+    let options = EvalOptions {
+        task: args.task.eval_task(),
+        horizons: args.horizons.clone(),
+        criterion: parse_miss(&args.miss)?,
+        aggregate: args.aggregate,
+        batch_size: 8,
+    };
+    let report: EvalReport = evaluate(&model, &config, formulation, &set, &options, &device)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        let title = format!(
+            "{} ({:?} loss) on {}, task {:?}: {} scenes",
+            args.weights.display(),
+            formulation,
+            set.describe(),
+            options.task,
+            report.scenes
+        );
+        print_tables(&title, &report.model, &report.constant_velocity);
+    }
+    Ok(())
+}

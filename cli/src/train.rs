@@ -1,0 +1,255 @@
+//! `scene-transformer train`: trains a model (paper defaults) with a progress bar, a JSON-lines
+//! metrics log, validation and atomic checkpoints in a run directory (`--resume` continues it),
+//! and exports the final weights with their model card.
+
+use crate::info::Preset;
+use crate::scene_sets::scene_set;
+use anyhow::Context;
+use burn::tensor::Device;
+use clap::ValueEnum;
+use data::synthetic::Split;
+use indicatif::{ProgressBar, ProgressStyle};
+use model::loss::LossFormulation;
+use model::model_card::{CARD_FILE_SUFFIX, ModelCard, TrainingSummary};
+use model::weights::{self, Precision};
+use std::path::{Path, PathBuf};
+use training::trainer::{Observer, StepRecord, ValidationRecord};
+use training::{Tasks, TrainingConfig};
+
+/// The loss formulation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Loss {
+    Joint,
+    Marginal,
+}
+
+impl Loss {
+    pub fn formulation(self) -> LossFormulation {
+        match self {
+            Loss::Joint => LossFormulation::Joint,
+            Loss::Marginal => LossFormulation::Marginal,
+        }
+    }
+}
+
+/// The CPU backends training and evaluation can run on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Backend {
+    /// burn-flex: the fastest measured here (see `bench model`).
+    Flex,
+}
+
+impl Backend {
+    pub fn device(self) -> Device {
+        match self {
+            Backend::Flex => Device::flex(),
+        }
+    }
+}
+
+#[derive(clap::Args)]
+pub struct TrainArgs {
+    /// Model preset.
+    #[arg(long, value_enum, default_value = "small")]
+    preset: Preset,
+    /// Override the preset's feature dimension D.
+    #[arg(long)]
+    d_model: Option<usize>,
+    /// Override the preset's number of futures F.
+    #[arg(long)]
+    futures: Option<usize>,
+    /// Flat attention over agents × time instead of factorized pairs (the ablation).
+    #[arg(long)]
+    flat: bool,
+    /// Loss formulation.
+    #[arg(long, value_enum, default_value = "joint")]
+    loss: Loss,
+    /// Tasks: `mp` (motion prediction) or `multitask` (MP/CMP/GCP a third each).
+    #[arg(long, default_value = "multitask")]
+    tasks: Tasks,
+    /// Scenes per step.
+    #[arg(long, default_value_t = 8)]
+    batch_size: usize,
+    /// Optimiser steps.
+    #[arg(long, default_value_t = 1000)]
+    steps: usize,
+    /// Peak learning rate (the paper: 1e-4).
+    #[arg(long, default_value_t = 1e-4)]
+    lr: f64,
+    /// Override the preset's agent limit (the AV and predicted agents always kept, then the nearest).
+    #[arg(long)]
+    max_agents: Option<usize>,
+    /// Override the preset's time stride (the model sees every n-th step).
+    #[arg(long)]
+    time_stride: Option<usize>,
+    /// Label smoothing of the classification target.
+    #[arg(long, default_value_t = 0.0)]
+    label_smoothing: f64,
+    /// Seed of initialisation, data order, masks and augmentation.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Training scene directories (repeatable).
+    #[arg(long = "train", value_name = "DIR")]
+    train_dirs: Vec<PathBuf>,
+    /// Train on this many synthetic scenes of the train split (generated on the fly).
+    #[arg(long, value_name = "N")]
+    train_synthetic: Option<usize>,
+    /// Validation scene directories (repeatable).
+    #[arg(long = "val", value_name = "DIR")]
+    val_dirs: Vec<PathBuf>,
+    /// Validate on this many synthetic scenes of the val split.
+    #[arg(long, value_name = "N")]
+    val_synthetic: Option<usize>,
+    /// Seed of the synthetic scene streams.
+    #[arg(long, default_value_t = 0)]
+    data_seed: u64,
+    /// Validate every this many steps (0: only at the end).
+    #[arg(long, default_value_t = 200)]
+    validate_every: usize,
+    /// Checkpoint every this many steps (0: only at the end).
+    #[arg(long, default_value_t = 100)]
+    checkpoint_every: usize,
+    /// Run directory: training.json, metrics.jsonl, checkpoints/.
+    #[arg(long)]
+    run: PathBuf,
+    /// Continue the run in --run from its newest checkpoint (same config; --steps may grow).
+    #[arg(long)]
+    resume: bool,
+    /// Write the final weights and model card into this directory as `<id>.stw` and
+    /// `<id>.card.json`.
+    #[arg(long, value_name = "DIR")]
+    export: Option<PathBuf>,
+    /// Model id of the export (default: the loss, `joint` or `marginal`).
+    #[arg(long)]
+    id: Option<String>,
+    /// Storage precision of the exported weights.
+    #[arg(long, default_value = "f32")]
+    precision: Precision,
+    /// CPU backend.
+    #[arg(long, value_enum, default_value = "flex")]
+    backend: Backend,
+}
+
+struct Progress {
+    bar: ProgressBar,
+}
+
+impl Observer for Progress {
+    fn start(&mut self, first_step: usize, total: usize) {
+        self.bar.set_length(total as u64);
+        self.bar.set_position(first_step as u64);
+        self.bar.reset_eta();
+    }
+    fn step(&mut self, r: &StepRecord) {
+        self.bar.set_position(r.step as u64);
+        self.bar.set_message(format!(
+            "loss {:.2}  lr {:.1e}  |g| {:.1}  {:.1} scenes/s",
+            r.loss, r.learning_rate, r.grad_norm, r.scenes_per_second
+        ));
+    }
+    fn validation(&mut self, r: &ValidationRecord) {
+        let pick = |k: &str| r.metrics.iter().find(|(name, _)| name.starts_with(k)).map(|(n, v)| format!("{n} {v:.3}"));
+        let shown: Vec<String> = ["minADE", "minSADE", "cv_minADE"].iter().filter_map(|k| pick(k)).collect();
+        self.bar.println(format!("step {}: validation {}", r.step, shown.join(", ")));
+    }
+    fn checkpoint(&mut self, step: usize, dir: &Path) {
+        self.bar.println(format!("step {step}: checkpoint {}", dir.display()));
+    }
+}
+
+pub fn run(args: TrainArgs) -> anyhow::Result<()> {
+    let mut model = args.preset.config();
+    if let Some(d) = args.d_model {
+        model.d_model = d;
+        model.embedding_dim = d;
+    }
+    if let Some(f) = args.futures {
+        model.num_futures = f;
+    }
+    model.flat_attention = args.flat;
+    if let Some(n) = args.max_agents {
+        model.max_agents = Some(n);
+    }
+    if let Some(stride) = args.time_stride {
+        model.time_stride = stride;
+    }
+    let preset = args.preset.to_possible_value().map(|v| v.get_name().to_string()).unwrap_or_default();
+    let config = TrainingConfig::new(model.clone(), args.loss.formulation(), args.tasks, args.steps)
+        .with_preset(preset.clone())
+        .with_batch_size(args.batch_size)
+        .with_learning_rate(args.lr)
+        .with_label_smoothing(args.label_smoothing)
+        .with_seed(args.seed)
+        .with_validate_every(args.validate_every)
+        .with_checkpoint_every(args.checkpoint_every);
+    let train_set =
+        scene_set(&args.train_dirs, args.train_synthetic, Split::Train, args.data_seed).context("training scenes")?;
+    let train_set = if train_set.len() <= 4096 { train_set.materialize()? } else { train_set };
+    let val_set = if args.val_dirs.is_empty() && args.val_synthetic.is_none() {
+        None
+    } else {
+        Some(
+            scene_set(&args.val_dirs, args.val_synthetic, Split::Val, args.data_seed)
+                .context("validation scenes")?
+                .materialize()?,
+        )
+    };
+    eprintln!(
+        "training {} ({} parameters) on {}{}",
+        preset,
+        model.init(&Device::flex()).total_parameters(),
+        train_set.describe(),
+        val_set.as_ref().map(|v| format!(", validating on {}", v.describe())).unwrap_or_default()
+    );
+    let bar = ProgressBar::new(args.steps as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:30} {pos}/{len} steps  {msg}  [{elapsed_precise} < {eta_precise}]")
+            .expect("valid template"),
+    );
+    let mut progress = Progress { bar };
+    let device = args.backend.device();
+    let outcome =
+        training::train(&config, &train_set, val_set.as_ref(), &args.run, args.resume, &device, &mut progress)?;
+    progress.bar.finish();
+    eprintln!(
+        "trained {} steps in {:.0} s ({:.2} scenes/s this segment); run directory {}",
+        outcome.steps,
+        outcome.wall_seconds,
+        outcome.scenes_per_second,
+        args.run.display()
+    );
+    if let Some(dir) = &args.export {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let id = args.id.clone().unwrap_or_else(|| format!("{:?}", args.loss).to_lowercase());
+        let bytes = weights::to_bytes(&outcome.model, &model, args.precision)?;
+        let command =
+            std::env::args().map(|a| if a.contains(' ') { format!("'{a}'") } else { a }).collect::<Vec<_>>().join(" ");
+        let card = ModelCard {
+            id: id.clone(),
+            loss: config.loss,
+            preset,
+            config: model.clone(),
+            precision: args.precision,
+            parameters: weights::read_header(&bytes)?.parameters,
+            training: TrainingSummary {
+                data: train_set.describe(),
+                tasks: args.tasks.as_str().to_string(),
+                steps: outcome.steps,
+                batch_size: args.batch_size,
+                seed: args.seed,
+                scenes_per_second: outcome.scenes_per_second,
+                wall_seconds: outcome.wall_seconds,
+                backend: format!("{:?}", args.backend).to_lowercase(),
+                command,
+            },
+            validation: outcome.validation.map(|v| v.metrics).unwrap_or_default(),
+            validation_data: val_set.map(|v| v.describe()).unwrap_or_else(|| "none".into()),
+        };
+        let weights_path = dir.join(format!("{id}.{}", weights::FILE_EXTENSION));
+        training::checkpoint::write_atomically(&weights_path, &bytes)?;
+        let card_path = dir.join(format!("{id}{CARD_FILE_SUFFIX}"));
+        training::checkpoint::write_atomically(&card_path, card.to_json().as_bytes())?;
+        eprintln!("exported {} ({} bytes) and {}", weights_path.display(), bytes.len(), card_path.display());
+    }
+    Ok(())
+}

@@ -66,3 +66,113 @@ pub async fn fetch_scene(id: &str) -> Result<Scene, ApiError> {
     let bytes = js_sys::Uint8Array::new(&buffer).to_vec();
     Scene::from_binary(&bytes).map_err(|e| format!("scene {id}: {e}"))
 }
+
+/// One entry of `GET /api/models` (the fields the app reads).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+pub struct ModelListItem {
+    pub id: String,
+    pub loss: model::loss::LossFormulation,
+    pub preset: String,
+    pub parameters: usize,
+    pub size_bytes: usize,
+    pub sha256: String,
+    pub weights_url: String,
+    pub config: model::ModelConfig,
+    #[serde(default)]
+    pub validation: std::collections::BTreeMap<String, f64>,
+}
+
+#[derive(Deserialize)]
+struct ModelList {
+    models: Vec<ModelListItem>,
+}
+
+/// `GET /api/models`.
+pub async fn list_models() -> Result<Vec<ModelListItem>, ApiError> {
+    let response = fetch("/api/models", "application/json").await?;
+    let text = JsFuture::from(response.text().map_err(js_error)?).await.map_err(js_error)?;
+    let text = text.as_string().ok_or("model list is not text")?;
+    let list: ModelList = serde_json::from_str(&text).map_err(|e| format!("model list: {e}"))?;
+    Ok(list.models)
+}
+
+/// Name of the Cache API cache holding weights files (keyed by their content-addressed URL).
+pub const WEIGHTS_CACHE: &str = "scene-transformer-weights-v1";
+
+/// Where a weights file came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WeightsSource {
+    /// The browser's Cache API (no download).
+    Cache,
+    /// Downloaded from the server (and stored in the cache when it is available).
+    Network,
+}
+
+async fn open_cache() -> Option<web_sys::Cache> {
+    let window = web_sys::window()?;
+    let caches = window.caches().ok()?;
+    JsFuture::from(caches.open(WEIGHTS_CACHE)).await.ok()?.dyn_into().ok()
+}
+
+/// The weights at `url` (content-addressed: `?v=<sha256>`), from the Cache API when it holds
+/// them, else downloaded with `progress(bytes, total)` after each chunk and put in the cache.
+/// The bytes' SHA-256 is not recomputed here; the weights header's CRC-32 is checked on load.
+pub async fn fetch_weights(
+    url: &str,
+    expected_bytes: usize,
+    progress: impl Fn(usize, usize),
+) -> Result<(Vec<u8>, WeightsSource), ApiError> {
+    let cache = open_cache().await;
+    if let Some(cache) = &cache
+        && let Ok(hit) = JsFuture::from(cache.match_with_str(url)).await
+        && let Ok(response) = hit.dyn_into::<web_sys::Response>()
+    {
+        let buffer = JsFuture::from(response.array_buffer().map_err(js_error)?).await.map_err(js_error)?;
+        let bytes = js_sys::Uint8Array::new(&buffer).to_vec();
+        if bytes.len() == expected_bytes {
+            progress(bytes.len(), expected_bytes);
+            return Ok((bytes, WeightsSource::Cache));
+        }
+        // A cached body of the wrong size: drop it and download again.
+        let _ = JsFuture::from(cache.delete_with_str(url)).await;
+    }
+    let response = fetch(url, "application/vnd.scene-transformer.weights").await?;
+    let total =
+        response.headers().get("Content-Length").ok().flatten().and_then(|v| v.parse().ok()).unwrap_or(expected_bytes);
+    let mut bytes = Vec::with_capacity(total);
+    match response.body() {
+        Some(body) => {
+            let reader: web_sys::ReadableStreamDefaultReader = body.get_reader().unchecked_into();
+            loop {
+                let chunk = JsFuture::from(reader.read()).await.map_err(js_error)?;
+                let done = js_sys::Reflect::get(&chunk, &"done".into()).map_err(js_error)?.is_truthy();
+                if done {
+                    break;
+                }
+                let value = js_sys::Reflect::get(&chunk, &"value".into()).map_err(js_error)?;
+                bytes.extend_from_slice(&js_sys::Uint8Array::new(&value).to_vec());
+                progress(bytes.len(), total);
+            }
+        }
+        None => {
+            let buffer = JsFuture::from(response.array_buffer().map_err(js_error)?).await.map_err(js_error)?;
+            bytes = js_sys::Uint8Array::new(&buffer).to_vec();
+            progress(bytes.len(), total);
+        }
+    }
+    if bytes.len() != expected_bytes {
+        return Err(format!("{url}: {} bytes received, the model list says {expected_bytes}", bytes.len()));
+    }
+    if let Some(cache) = &cache {
+        let body = js_sys::Uint8Array::from(bytes.as_slice());
+        if let Ok(stored) = web_sys::Response::new_with_opt_buffer_source(Some(&body)) {
+            let _ = JsFuture::from(cache.put_with_str(url, &stored)).await;
+        }
+    }
+    Ok((bytes, WeightsSource::Network))
+}
+
+/// Reads a scene file the user opened: the binary encoding or JSON, validated.
+pub fn decode_scene_file(name: &str, bytes: &[u8]) -> Result<Scene, ApiError> {
+    Scene::from_bytes(bytes).map_err(|e| format!("{name}: {e}"))
+}

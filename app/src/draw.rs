@@ -1,7 +1,9 @@
 //! Drawing a scene at one step on a 2D canvas: road graph by kind, signals, agents as oriented
 //! boxes coloured by kind with a one-second trail, the AV and the agents to predict marked.
 
+use crate::inference::{ModelPrediction, heading_to_world, to_world};
 use crate::palette;
+use crate::query::{AgentMode, Query};
 use crate::view::ViewTransform;
 use model::Scene;
 use model::scene::PolylineFamily;
@@ -137,4 +139,316 @@ pub fn draw_scene(
         stats.agents += 1;
     }
     stats
+}
+
+/// What is drawn over the scene: predictions, ground truth, goals, masks and highlights.
+pub struct Overlay<'a> {
+    /// The predictions shown on this map and whether each is drawn dashed (the second model of
+    /// an overlay).
+    pub predictions: Vec<(&'a ModelPrediction, bool)>,
+    pub query: &'a Query,
+    pub selected_agent: Option<usize>,
+    pub selected_future: Option<usize>,
+    pub show_truth: bool,
+    pub show_uncertainty: bool,
+    /// Agents whose most likely futures overlap another's (any shown model).
+    pub overlapping: Vec<usize>,
+    /// Influence of the last change: agent, mean displacement in metres.
+    pub influence: Vec<(usize, f64)>,
+    /// Goal stars: agent, world position, whether the user set it.
+    pub stars: Vec<(usize, [f64; 2], bool)>,
+    /// Draggable waypoints of an edited future (world).
+    pub handles: Vec<[f64; 2]>,
+}
+
+/// Radius of a goal star in CSS pixels (also its hit radius).
+pub const STAR_RADIUS: f64 = 11.0;
+/// Radius of a waypoint handle in CSS pixels.
+pub const HANDLE_RADIUS: f64 = 6.0;
+
+fn path(ctx: &CanvasRenderingContext2d, view: &ViewTransform, points: impl Iterator<Item = [f64; 2]>) {
+    ctx.begin_path();
+    for (i, p) in points.enumerate() {
+        let (sx, sy) = view.to_screen(p[0], p[1]);
+        if i == 0 {
+            ctx.move_to(sx, sy);
+        } else {
+            ctx.line_to(sx, sy);
+        }
+    }
+}
+
+/// The agent's last valid position at or before step `s`.
+fn position_at(scene: &Scene, a: usize, s: usize) -> Option<[f64; 2]> {
+    let t = &scene.agents.get(a)?.track;
+    (0..=s.min(t.len().saturating_sub(1))).rev().find(|&k| t.valid[k]).map(|k| [t.x[k], t.y[k]])
+}
+
+fn star(ctx: &CanvasRenderingContext2d, sx: f64, sy: f64, r: f64) {
+    ctx.begin_path();
+    for i in 0..10 {
+        let rad = if i % 2 == 0 { r } else { 0.45 * r };
+        let ang = -std::f64::consts::FRAC_PI_2 + i as f64 * std::f64::consts::PI / 5.0;
+        let (x, y) = (sx + rad * ang.cos(), sy + rad * ang.sin());
+        if i == 0 {
+            ctx.move_to(x, y);
+        } else {
+            ctx.line_to(x, y);
+        }
+    }
+    ctx.close_path();
+}
+
+fn box_outline(ctx: &CanvasRenderingContext2d, scene: &Scene, a: usize, step: usize, view: &ViewTransform, pad: f64) {
+    let agent = &scene.agents[a];
+    let tr = &agent.track;
+    if !tr.valid.get(step).copied().unwrap_or(false) {
+        return;
+    }
+    let (sx, sy) = view.to_screen(tr.x[step], tr.y[step]);
+    let l = (agent.length as f64).max(MIN_BOX_M) * view.scale + 2.0 * pad;
+    let w = (agent.width as f64).max(MIN_BOX_M) * view.scale + 2.0 * pad;
+    ctx.save();
+    let _ = ctx.translate(sx, sy);
+    let _ = ctx.rotate(-(tr.heading[step] as f64));
+    ctx.stroke_rect(-0.5 * l, -0.5 * w, l, w);
+    ctx.restore();
+}
+
+/// Draws `overlay` over a scene drawn by [`draw_scene`] at `step`.
+pub fn draw_overlay(
+    ctx: &CanvasRenderingContext2d,
+    scene: &Scene,
+    step: usize,
+    view: &ViewTransform,
+    overlay: &Overlay,
+) {
+    let c = scene.timing.current_step;
+    ctx.set_line_cap("round");
+    ctx.set_line_join("round");
+
+    // Influence: a halo whose strength is the displacement (saturating at 3 m).
+    for &(a, d) in &overlay.influence {
+        if a >= scene.agents.len() || d < 0.05 {
+            continue;
+        }
+        let Some(p) = position_at(scene, a, step) else { continue };
+        let (sx, sy) = view.to_screen(p[0], p[1]);
+        let strength = (d / 3.0).min(1.0);
+        ctx.begin_path();
+        let _ = ctx.arc(sx, sy, 8.0 + 14.0 * strength, 0.0, std::f64::consts::TAU);
+        ctx.set_fill_style_str(&format!("rgba(255, 200, 40, {:.3})", 0.15 + 0.45 * strength));
+        ctx.fill();
+    }
+
+    // Ground truth of the shown agents.
+    if overlay.show_truth {
+        let shown: Vec<usize> =
+            overlay.predictions.iter().flat_map(|(p, _)| p.forecast.agents.iter().map(|a| a.agent)).collect();
+        for &a in &shown {
+            let tr = &scene.agents[a].track;
+            let pts: Vec<[f64; 2]> = (c..tr.len()).filter(|&s| tr.valid[s]).map(|s| [tr.x[s], tr.y[s]]).collect();
+            if pts.len() < 2 {
+                continue;
+            }
+            path(ctx, view, pts.into_iter());
+            ctx.set_stroke_style_str(palette::TRUTH);
+            ctx.set_line_width(1.5);
+            let _ = ctx.set_line_dash(&js_sys::Array::of2(&2.0.into(), &4.0.into()));
+            ctx.stroke();
+            let _ = ctx.set_line_dash(&js_sys::Array::new());
+        }
+    }
+
+    for (prediction, dashed) in &overlay.predictions {
+        let frame = prediction.frame;
+        let stride = prediction.time_stride;
+        let forecast = &prediction.forecast;
+        let best = forecast.best_futures();
+        for (i, agent) in forecast.agents.iter().enumerate() {
+            let a = agent.agent;
+            if overlay.query.mode(a) == AgentMode::Condition {
+                continue;
+            }
+            let Some(start) = position_at(scene, a, c) else { continue };
+            let max_p = agent.probabilities.iter().copied().fold(0.0f32, f32::max).max(1e-6);
+            let highlighted = |f: usize| match overlay.selected_future {
+                Some(sel) => sel == f && (forecast.joint.is_some() || overlay.selected_agent.is_none_or(|s| s == a)),
+                None => false,
+            };
+            // Least likely first, so the likely ones are on top.
+            let mut order: Vec<usize> = (0..agent.positions.len()).collect();
+            order.sort_by(|&x, &y| agent.probabilities[x].total_cmp(&agent.probabilities[y]));
+            for f in order {
+                let world: Vec<[f64; 2]> = agent.positions[f].iter().map(|p| to_world(&frame, *p)).collect();
+                let alpha = 0.12 + 0.88 * (agent.probabilities[f] / max_p) as f64;
+                let hl = highlighted(f);
+                ctx.set_global_alpha(if hl { 1.0 } else { alpha });
+                ctx.set_stroke_style_str(palette::future(f));
+                ctx.set_line_width(if hl {
+                    4.0
+                } else if f == best[i] {
+                    2.5
+                } else {
+                    1.6
+                });
+                if *dashed {
+                    let _ = ctx.set_line_dash(&js_sys::Array::of2(&6.0.into(), &4.0.into()));
+                }
+                path(ctx, view, std::iter::once(start).chain(world.iter().copied()));
+                ctx.stroke();
+                let _ = ctx.set_line_dash(&js_sys::Array::new());
+                // A dot per predicted step (0.5 s apart for the small preset).
+                ctx.set_fill_style_str(palette::future(f));
+                for p in &world {
+                    let (sx, sy) = view.to_screen(p[0], p[1]);
+                    ctx.begin_path();
+                    let _ = ctx.arc(sx, sy, if hl { 2.8 } else { 1.8 }, 0.0, std::f64::consts::TAU);
+                    ctx.fill();
+                }
+                ctx.set_global_alpha(1.0);
+            }
+            let shown_future = match overlay.selected_future {
+                Some(f) if f < agent.positions.len() => f,
+                _ => best[i],
+            };
+            // Laplace scales along the predicted heading, one ellipse per step.
+            if overlay.show_uncertainty {
+                ctx.set_stroke_style_str(palette::future(shown_future));
+                ctx.set_line_width(1.0);
+                ctx.set_global_alpha(0.6);
+                for (k, p) in agent.positions[shown_future].iter().enumerate() {
+                    let w = to_world(&frame, *p);
+                    let (sx, sy) = view.to_screen(w[0], w[1]);
+                    let [bx, by] = agent.scales[shown_future][k];
+                    let h = heading_to_world(&frame, agent.headings[shown_future][k]);
+                    ctx.begin_path();
+                    let _ = ctx.ellipse(
+                        sx,
+                        sy,
+                        (bx as f64 * view.scale).max(1.0),
+                        (by as f64 * view.scale).max(1.0),
+                        -h,
+                        0.0,
+                        std::f64::consts::TAU,
+                    );
+                    ctx.stroke();
+                }
+                ctx.set_global_alpha(1.0);
+            }
+            // The predicted box at the shown step, when it is in the future.
+            if step > c {
+                let k = (step - c) as f64 / stride as f64 - 1.0;
+                let pts = &agent.positions[shown_future];
+                if !pts.is_empty() && k <= (pts.len() - 1) as f64 {
+                    let at = |i: isize| {
+                        if i < 0 { start } else { to_world(&frame, pts[i as usize]) }
+                    };
+                    let i0 = k.floor() as isize;
+                    let frac = k - i0 as f64;
+                    let (p0, p1) = (at(i0), at(i0 + 1));
+                    let p = [p0[0] + frac * (p1[0] - p0[0]), p0[1] + frac * (p1[1] - p0[1])];
+                    let (sx, sy) = view.to_screen(p[0], p[1]);
+                    let ag = &scene.agents[a];
+                    let heading = heading_to_world(
+                        &frame,
+                        agent.headings[shown_future][(i0.max(0) as usize + 1).min(pts.len() - 1)],
+                    );
+                    ctx.save();
+                    let _ = ctx.translate(sx, sy);
+                    let _ = ctx.rotate(-heading);
+                    let (l, w) =
+                        ((ag.length as f64).max(MIN_BOX_M) * view.scale, (ag.width as f64).max(MIN_BOX_M) * view.scale);
+                    ctx.set_stroke_style_str(palette::future(shown_future));
+                    ctx.set_line_width(2.0);
+                    ctx.stroke_rect(-0.5 * l, -0.5 * w, l, w);
+                    ctx.restore();
+                }
+            }
+        }
+    }
+
+    // Mask states and highlights on the boxes at the shown step.
+    for a in 0..scene.agents.len() {
+        match overlay.query.mode(a) {
+            AgentMode::Condition => {
+                ctx.set_stroke_style_str(palette::CONDITIONED);
+                ctx.set_line_width(2.5);
+                box_outline(ctx, scene, a, step, view, 3.0);
+                let tr = &scene.agents[a].track;
+                let edited = overlay.query.edited.get(&a);
+                let pts: Vec<[f64; 2]> = match edited {
+                    Some(e) => std::iter::once([tr.x[c], tr.y[c]]).chain(e.iter().copied()).collect(),
+                    None => (c..tr.len()).filter(|&s| tr.valid[s]).map(|s| [tr.x[s], tr.y[s]]).collect(),
+                };
+                path(ctx, view, pts.into_iter());
+                ctx.set_line_width(3.0);
+                ctx.stroke();
+            }
+            AgentMode::Remove => {
+                if let Some(p) = position_at(scene, a, step) {
+                    let (sx, sy) = view.to_screen(p[0], p[1]);
+                    ctx.set_stroke_style_str(palette::REMOVED);
+                    ctx.set_line_width(2.5);
+                    ctx.begin_path();
+                    ctx.move_to(sx - 7.0, sy - 7.0);
+                    ctx.line_to(sx + 7.0, sy + 7.0);
+                    ctx.move_to(sx + 7.0, sy - 7.0);
+                    ctx.line_to(sx - 7.0, sy + 7.0);
+                    ctx.stroke();
+                }
+            }
+            AgentMode::Predict => {}
+        }
+    }
+    for &a in &overlay.overlapping {
+        if a < scene.agents.len() {
+            ctx.set_stroke_style_str(palette::OVERLAP);
+            ctx.set_line_width(2.0);
+            let _ = ctx.set_line_dash(&js_sys::Array::of2(&3.0.into(), &3.0.into()));
+            box_outline(ctx, scene, a, step, view, 6.0);
+            let _ = ctx.set_line_dash(&js_sys::Array::new());
+        }
+    }
+    if let Some(a) = overlay.selected_agent.filter(|&a| a < scene.agents.len()) {
+        ctx.set_stroke_style_str(palette::SELECTED);
+        ctx.set_line_width(1.5);
+        box_outline(ctx, scene, a, step, view, 9.0);
+    }
+
+    // Waypoint handles of the edited future.
+    for p in &overlay.handles {
+        let (sx, sy) = view.to_screen(p[0], p[1]);
+        ctx.begin_path();
+        let _ = ctx.arc(sx, sy, HANDLE_RADIUS, 0.0, std::f64::consts::TAU);
+        ctx.set_fill_style_str(palette::CONDITIONED);
+        ctx.fill();
+        ctx.set_stroke_style_str("#000");
+        ctx.set_line_width(1.0);
+        ctx.stroke();
+    }
+
+    // Goal stars, with a line from the agent to its star.
+    for &(a, p, set) in &overlay.stars {
+        let (sx, sy) = view.to_screen(p[0], p[1]);
+        if let Some(q) = position_at(scene, a, c) {
+            let (qx, qy) = view.to_screen(q[0], q[1]);
+            ctx.begin_path();
+            ctx.move_to(qx, qy);
+            ctx.line_to(sx, sy);
+            ctx.set_stroke_style_str(palette::STAR);
+            ctx.set_global_alpha(0.35);
+            ctx.set_line_width(1.0);
+            ctx.stroke();
+            ctx.set_global_alpha(1.0);
+        }
+        star(ctx, sx, sy, STAR_RADIUS);
+        ctx.set_fill_style_str(palette::STAR);
+        ctx.set_global_alpha(if set { 1.0 } else { 0.65 });
+        ctx.fill();
+        ctx.set_global_alpha(1.0);
+        ctx.set_stroke_style_str(if set { "#ffffff" } else { "#000000" });
+        ctx.set_line_width(1.5);
+        ctx.stroke();
+    }
 }

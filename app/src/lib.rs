@@ -8,7 +8,10 @@
 pub mod api;
 pub mod components;
 pub mod draw;
+pub mod inference;
 pub mod palette;
+pub mod query;
+pub mod share;
 pub mod view;
 
 pub use components::App;

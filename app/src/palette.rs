@@ -5,6 +5,18 @@ use model::scene::{AgentKind, PolylineFamily, SignalState};
 pub const BACKGROUND: &str = "#14171c";
 pub const AV: &str = "#e8457c";
 pub const PREDICTED_OUTLINE: &str = "#ffffff";
+pub const TRUTH: &str = "#e6e6e6";
+pub const CONDITIONED: &str = "#3ee07a";
+pub const REMOVED: &str = "#ff5050";
+pub const OVERLAP: &str = "#ff3030";
+pub const SELECTED: &str = "#ffe060";
+pub const STAR: &str = "#ffc400";
+
+/// Colour of future `k` (the same `k` is one joint future across agents).
+pub fn future(k: usize) -> &'static str {
+    const FUTURES: [&str; 8] = ["#00d5ff", "#ff7ad9", "#b6f23a", "#ff9d2e", "#a78bff", "#4dffc3", "#ffd84d", "#ff6060"];
+    FUTURES[k % FUTURES.len()]
+}
 
 pub fn agent(kind: AgentKind) -> &'static str {
     match kind {

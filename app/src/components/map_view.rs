@@ -1,7 +1,12 @@
-//! The map: a canvas that draws the scene at the current step, with drag to pan, wheel to zoom
-//! and double-click to fit. Its container reports what was drawn in `data-*` attributes.
+//! The map: a canvas that draws the scene at the current step with the predictions over it.
+//! Drag a goal star to move a goal, drag a waypoint to edit a future, click an agent to select
+//! it, drag anywhere else to pan, wheel to zoom, double-click (or F) to fit. Its container
+//! reports what was drawn in `data-*` attributes (read by the end-to-end tests).
 
-use crate::draw::{DrawStats, draw_scene};
+use super::Analysis;
+use crate::draw::{DrawStats, HANDLE_RADIUS, Overlay, STAR_RADIUS, draw_overlay, draw_scene};
+use crate::inference::{ModelPrediction, to_world};
+use crate::query::AgentMode;
 use crate::view::{ViewTransform, scene_bounds};
 use leptos::html::Canvas;
 use leptos::prelude::*;
@@ -9,13 +14,106 @@ use model::Scene;
 use std::sync::Arc;
 use wasm_bindgen::JsCast;
 
+/// What a pointer drag does.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Drag {
+    Pan {
+        x: f64,
+        y: f64,
+    },
+    Goal {
+        agent: usize,
+    },
+    Waypoint {
+        agent: usize,
+        index: usize,
+    },
+    /// Pressed on an agent: a click selects it unless the pointer moves.
+    Agent {
+        agent: usize,
+        x: f64,
+        y: f64,
+    },
+}
+
+/// Rounds a world coordinate to the centimetre (short, exact share links).
+fn cm(x: f64) -> f64 {
+    (x * 100.0).round() / 100.0
+}
+
+/// The star of `agent`: its goal, else the end of its most likely predicted future, else its
+/// last recorded position.
+pub fn star_position(a: &Analysis, scene: &Scene, agent: usize) -> Option<[f64; 2]> {
+    if let Some(g) = a.query.with(|q| q.goals.get(&agent).copied()) {
+        return Some(g);
+    }
+    let from_prediction = a.round.with(|r| {
+        let p = r.predictions.first()?;
+        let f = p.forecast.agents.iter().position(|x| x.agent == agent)?;
+        let best = p.forecast.best_futures()[f];
+        let end = *p.forecast.agents[f].positions[best].last()?;
+        Some(to_world(&p.frame, end))
+    });
+    from_prediction.or_else(|| {
+        let t = &scene.agents.get(agent)?.track;
+        t.valid_steps().last().map(|s| [t.x[s], t.y[s]])
+    })
+}
+
+/// The waypoints of `agent`'s future as the editor shows them: its edit, else its recorded
+/// future at the model's steps (held at the last valid position where the record ends).
+pub fn waypoints(a: &Analysis, scene: &Scene, agent: usize) -> Vec<[f64; 2]> {
+    if let Some(e) = a.query.with(|q| q.edited.get(&agent).cloned()) {
+        return e;
+    }
+    let stride = a
+        .selected_models
+        .with(|m| m.first().cloned())
+        .and_then(|m| a.model_item(&m))
+        .map_or(1, |m| m.config.time_stride.max(1));
+    let t = &scene.agents[agent].track;
+    let c = scene.timing.current_step;
+    let mut last = [t.x[c], t.y[c]];
+    (c + stride..scene.timing.num_steps)
+        .step_by(stride)
+        .map(|s| {
+            if t.valid[s] {
+                last = [t.x[s], t.y[s]];
+            }
+            last
+        })
+        .collect()
+}
+
+/// Which goal stars are shown: the AV's always, and the selected agent's when it is predicted.
+fn star_agents(a: &Analysis, scene: &Scene) -> Vec<usize> {
+    let q = a.query.get();
+    let mut v: Vec<usize> = scene.av.into_iter().collect();
+    v.extend(q.goals.keys().copied());
+    if let Some(s) = a.selected_agent.get()
+        && !a.editing.get()
+    {
+        v.push(s);
+    }
+    v.retain(|&x| x < scene.agents.len() && q.mode(x) == AgentMode::Predict);
+    v.sort_unstable();
+    v.dedup();
+    v
+}
+
 #[component]
-pub fn MapView(scene: Memo<Option<Arc<Scene>>>, step: ReadSignal<usize>) -> impl IntoView {
+pub fn MapView(
+    /// DOM id of the container (`map` for the first map).
+    map_id: &'static str,
+    /// Which of the round's predictions this map draws: all (`None`) or one.
+    model_index: impl Fn() -> Option<usize> + Send + Sync + Copy + 'static,
+) -> impl IntoView {
+    let a = expect_context::<Analysis>();
     let canvas = NodeRef::<Canvas>::new();
-    let (view_tf, set_view_tf) = signal(None::<ViewTransform>);
     let (drawn, set_drawn) = signal(DrawStats::default());
     let (resized, set_resized) = signal(0u32);
-    let drag = StoredValue::new(None::<(f64, f64)>);
+    let drag = StoredValue::new(None::<Drag>);
+    let (star_screen, set_star_screen) = signal(String::new());
 
     let handle = window_event_listener(leptos::ev::resize, move |_| set_resized.update(|n| *n += 1));
     on_cleanup(move || handle.remove());
@@ -26,22 +124,36 @@ pub fn MapView(scene: Memo<Option<Arc<Scene>>>, step: ReadSignal<usize>) -> impl
             (rect.width().max(1.0), rect.height().max(1.0))
         })
     };
+    // The shared view at this canvas's size.
+    let local_view = move || -> Option<ViewTransform> {
+        let (w, h) = canvas_size()?;
+        a.view.get_untracked().map(|v| v.resized(w, h))
+    };
     let fit = move || {
-        if let (Some(s), Some((w, h))) = (scene.get_untracked(), canvas_size()) {
-            set_view_tf.set(scene_bounds(&s).map(|b| ViewTransform::fit(b, w, h)));
+        if let (Some(s), Some((w, h))) = (a.scene_untracked(), canvas_size()) {
+            a.view.set(scene_bounds(&s).map(|b| ViewTransform::fit(b, w, h)));
         }
     };
-
-    // A new scene: fit it.
-    Effect::new(move |_| {
-        scene.track();
-        fit();
+    Effect::new(move |prev: Option<u32>| {
+        let n = a.fit_request.get();
+        if prev != Some(n) && map_id == "map" {
+            fit();
+        }
+        n
     });
 
-    // Redraw on any change of scene, step, view or size.
+    // The predictions this map draws, and whether dashed.
+    let shown = move || -> Vec<(ModelPrediction, bool)> {
+        a.round.with(|r| match model_index() {
+            Some(i) => r.predictions.get(i).cloned().map(|p| vec![(p, false)]).unwrap_or_default(),
+            None => r.predictions.iter().enumerate().map(|(i, p)| (p.clone(), i > 0)).collect(),
+        })
+    };
+
+    // Redraw on any change.
     Effect::new(move |_| {
         resized.track();
-        let (Some(c), Some(s), Some(tf)) = (canvas.get(), scene.get(), view_tf.get()) else {
+        let (Some(c), Some(s), Some(tf)) = (canvas.get(), a.scene(), a.view.get()) else {
             return;
         };
         let Some((w, h)) = canvas_size() else { return };
@@ -57,52 +169,180 @@ pub fn MapView(scene: Memo<Option<Arc<Scene>>>, step: ReadSignal<usize>) -> impl
         else {
             return;
         };
-        set_drawn.set(draw_scene(&ctx, &s, step.get(), &tf, ratio));
+        let step = a.step.get();
+        let stats = draw_scene(&ctx, &s, step, &tf, ratio);
+        let predictions = shown();
+        let query = a.query.get();
+        let selected_agent = a.selected_agent.get();
+        let stars: Vec<(usize, [f64; 2], bool)> = star_agents(&a, &s)
+            .into_iter()
+            .filter_map(|ag| Some((ag, star_position(&a, &s, ag)?, query.goals.contains_key(&ag))))
+            .collect();
+        if let Some(&(_, p, _)) = stars.iter().find(|(ag, _, _)| Some(*ag) == s.av) {
+            let (sx, sy) = tf.to_screen(p[0], p[1]);
+            set_star_screen.set(format!("{sx:.2},{sy:.2}"));
+        } else {
+            set_star_screen.set(String::new());
+        }
+        let handles = match selected_agent {
+            Some(ag) if a.editing.get() && ag < s.agents.len() => waypoints(&a, &s, ag),
+            _ => Vec::new(),
+        };
+        let overlapping: Vec<usize> = predictions
+            .iter()
+            .flat_map(|(p, _)| p.forecast.agents.iter().zip(&p.overlaps).filter(|(_, o)| **o).map(|(x, _)| x.agent))
+            .collect();
+        let influence = super::analysis_panel::influence(&a);
+        let overlay = Overlay {
+            predictions: predictions.iter().map(|(p, d)| (p, *d)).collect(),
+            query: &query,
+            selected_agent,
+            selected_future: a.selected_future.get(),
+            show_truth: a.show_truth.get(),
+            show_uncertainty: a.show_uncertainty.get(),
+            overlapping,
+            influence,
+            stars,
+            handles,
+        };
+        draw_overlay(&ctx, &s, step, &tf, &overlay);
+        set_drawn.set(stats);
     });
+
+    let hit = move |sx: f64, sy: f64| -> Option<Drag> {
+        let s = a.scene_untracked()?;
+        let tf = local_view()?;
+        let near = |p: [f64; 2], r: f64| {
+            let (px, py) = tf.to_screen(p[0], p[1]);
+            (px - sx).hypot(py - sy) <= r
+        };
+        if let Some(ag) = a.selected_agent.get_untracked()
+            && a.editing.get_untracked()
+            && ag < s.agents.len()
+        {
+            let pts = waypoints(&a, &s, ag);
+            if let Some(i) = pts.iter().rposition(|p| near(*p, HANDLE_RADIUS + 3.0)) {
+                return Some(Drag::Waypoint { agent: ag, index: i });
+            }
+        }
+        for ag in star_agents(&a, &s).into_iter().rev() {
+            if let Some(p) = star_position(&a, &s, ag)
+                && near(p, STAR_RADIUS + 3.0)
+            {
+                return Some(Drag::Goal { agent: ag });
+            }
+        }
+        let step = a.step.get_untracked();
+        let (wx, wy) = tf.to_world(sx, sy);
+        let mut best: Option<(f64, usize)> = None;
+        for (i, ag) in s.agents.iter().enumerate() {
+            let t = &ag.track;
+            if !t.valid.get(step).copied().unwrap_or(false) {
+                continue;
+            }
+            let d = (t.x[step] - wx).hypot(t.y[step] - wy);
+            let reach = 0.5 * (ag.length.max(ag.width) as f64).max(1.0) + 6.0 / tf.scale;
+            if d <= reach && best.is_none_or(|(bd, _)| d < bd) {
+                best = Some((d, i));
+            }
+        }
+        best.map(|(_, i)| Drag::Agent { agent: i, x: sx, y: sy })
+    };
 
     let on_wheel = move |ev: web_sys::WheelEvent| {
         ev.prevent_default();
         let factor = (-ev.delta_y() * 0.0015).exp();
-        set_view_tf.update(|tf| {
-            if let Some(tf) = tf {
-                tf.zoom_at(ev.offset_x() as f64, ev.offset_y() as f64, factor);
-            }
-        });
+        if let Some(mut tf) = local_view() {
+            tf.zoom_at(ev.offset_x() as f64, ev.offset_y() as f64, factor);
+            a.view.set(Some(tf));
+        }
+    };
+    let offset = move |ev: &web_sys::PointerEvent| -> (f64, f64) {
+        let rect = canvas.get_untracked().map(|c| c.get_bounding_client_rect());
+        let (l, t) = rect.map_or((0.0, 0.0), |r| (r.left(), r.top()));
+        (ev.client_x() as f64 - l, ev.client_y() as f64 - t)
     };
     let on_pointer_down = move |ev: web_sys::PointerEvent| {
-        drag.set_value(Some((ev.client_x() as f64, ev.client_y() as f64)));
+        let (sx, sy) = offset(&ev);
+        let d = hit(sx, sy).unwrap_or(Drag::Pan { x: ev.client_x() as f64, y: ev.client_y() as f64 });
+        drag.set_value(Some(d));
         if let Some(c) = canvas.get_untracked() {
             let _ = c.set_pointer_capture(ev.pointer_id());
             let _ = c.class_list().add_1("dragging");
         }
     };
-    let on_pointer_move = move |ev: web_sys::PointerEvent| {
-        let Some((x0, y0)) = drag.get_value() else { return };
-        let (x, y) = (ev.client_x() as f64, ev.client_y() as f64);
-        drag.set_value(Some((x, y)));
-        set_view_tf.update(|tf| {
-            if let Some(tf) = tf {
+    let move_to = move |d: Drag, ev: &web_sys::PointerEvent| {
+        let (sx, sy) = offset(ev);
+        let Some(tf) = local_view() else { return };
+        let (wx, wy) = tf.to_world(sx, sy);
+        match d {
+            Drag::Pan { x: x0, y: y0 } => {
+                let (x, y) = (ev.client_x() as f64, ev.client_y() as f64);
+                drag.set_value(Some(Drag::Pan { x, y }));
+                let mut tf = tf;
                 tf.pan(x - x0, y - y0);
+                a.view.set(Some(tf));
             }
-        });
+            Drag::Goal { agent } => a.query.update(|q| q.set_goal(agent, [cm(wx), cm(wy)])),
+            Drag::Waypoint { agent, index } => {
+                let Some(s) = a.scene_untracked() else { return };
+                let mut pts = waypoints(&a, &s, agent);
+                let Some(old) = pts.get(index).copied() else { return };
+                let (dx, dy) = (wx - old[0], wy - old[1]);
+                // Neighbours follow with a Gaussian falloff over about two steps.
+                for (i, p) in pts.iter_mut().enumerate() {
+                    let w = (-((i as f64 - index as f64).powi(2)) / (2.0 * 1.5f64.powi(2))).exp();
+                    *p = [cm(p[0] + w * dx), cm(p[1] + w * dy)];
+                }
+                a.query.update(|q| {
+                    q.set_mode(agent, AgentMode::Condition);
+                    q.edited.insert(agent, pts);
+                });
+            }
+            Drag::Agent { agent, x, y } => {
+                if (sx - x).hypot(sy - y) > 4.0 {
+                    // Not a click: pan from here.
+                    let _ = agent;
+                    drag.set_value(Some(Drag::Pan { x: ev.client_x() as f64, y: ev.client_y() as f64 }));
+                }
+            }
+        }
     };
-    let on_pointer_up = move |_ev: web_sys::PointerEvent| {
+    let on_pointer_move = move |ev: web_sys::PointerEvent| {
+        if let Some(d) = drag.get_value() {
+            move_to(d, &ev);
+        }
+    };
+    let on_pointer_up = move |ev: web_sys::PointerEvent| {
+        match drag.get_value() {
+            Some(Drag::Agent { agent, .. }) => {
+                if a.selected_agent.get_untracked() != Some(agent) {
+                    a.editing.set(false);
+                }
+                a.selected_agent.set(Some(agent));
+            }
+            Some(d @ (Drag::Goal { .. } | Drag::Waypoint { .. })) => move_to(d, &ev),
+            _ => {}
+        }
         drag.set_value(None);
         if let Some(c) = canvas.get_untracked() {
             let _ = c.class_list().remove_1("dragging");
         }
     };
 
+    let scene: Memo<Option<Arc<Scene>>> = Memo::new(move |_| a.scene());
     view! {
         <div
-            id="map"
+            id=map_id
+            class="map-canvas"
             style="width:100%;height:100%"
             data-scene-id=move || scene.get().map(|s| s.id.clone()).unwrap_or_default()
-            data-step=move || step.get().to_string()
+            data-step=move || a.step.get().to_string()
             data-drawn-agents=move || drawn.get().agents.to_string()
             data-drawn-polylines=move || drawn.get().polylines.to_string()
+            data-goal-star=move || star_screen.get()
             data-view=move || {
-                view_tf.get().map(|tf| format!("{:.4},{:.4},{:.6}", tf.center_x, tf.center_y, tf.scale)).unwrap_or_default()
+                a.view.get().map(|tf| format!("{:.4},{:.4},{:.6}", tf.center_x, tf.center_y, tf.scale)).unwrap_or_default()
             }
         >
             <canvas
@@ -111,13 +351,17 @@ pub fn MapView(scene: Memo<Option<Arc<Scene>>>, step: ReadSignal<usize>) -> impl
                 on:pointerdown=on_pointer_down
                 on:pointermove=on_pointer_move
                 on:pointerup=on_pointer_up
-                on:pointercancel=on_pointer_up
+                on:pointercancel=move |_| drag.set_value(None)
                 on:dblclick=move |_| fit()
             ></canvas>
             <div class="overlay" style="left:auto;right:8px">
                 {move || {
                     let d = drawn.get();
-                    format!("{} agents · {} road elements · {} signals", d.agents, d.polylines, d.signals)
+                    let label = match model_index() {
+                        Some(i) => a.round.with(|r| r.predictions.get(i).map(|p| format!("{} · ", p.model))).unwrap_or_default(),
+                        None => String::new(),
+                    };
+                    format!("{label}{} agents · {} road elements · {} signals", d.agents, d.polylines, d.signals)
                 }}
             </div>
         </div>

@@ -1,18 +1,13 @@
-//! Timeline: scrub and play the observed and ground-truth future steps.
+//! Timeline: scrub and play the observed and future steps (space plays, arrows step).
 
+use super::{Analysis, toggle_play};
 use leptos::prelude::*;
-use model::Scene;
-use std::sync::Arc;
 use std::time::Duration;
 
 #[component]
-pub fn Timeline(
-    scene: Memo<Option<Arc<Scene>>>,
-    step: ReadSignal<usize>,
-    set_step: WriteSignal<usize>,
-) -> impl IntoView {
-    let (playing, set_playing) = signal(false);
-    let timing = move || scene.get().map(|s| s.timing);
+pub fn Timeline() -> impl IntoView {
+    let a = expect_context::<Analysis>();
+    let timing = move || a.scene().map(|s| s.timing);
 
     // One tick per scene step while playing; stops at the last step.
     let dt_ms = move || timing().map_or(100, |t| (t.dt * 1000.0).round().max(10.0) as u64);
@@ -20,17 +15,17 @@ pub fn Timeline(
         if let Some(Some(handle)) = prev {
             handle.clear();
         }
-        if !playing.get() {
+        if !a.playing.get() {
             return None;
         }
         let last = timing().map_or(0, |t| t.num_steps.saturating_sub(1));
         set_interval_with_handle(
             move || {
-                let s = step.get_untracked();
+                let s = a.step.get_untracked();
                 if s >= last {
-                    set_playing.set(false);
+                    a.playing.set(false);
                 } else {
-                    set_step.set(s + 1);
+                    a.step.set(s + 1);
                 }
             },
             Duration::from_millis(dt_ms()),
@@ -39,37 +34,33 @@ pub fn Timeline(
     });
 
     let toggle = move |_| {
-        if let Some(t) = timing()
-            && !playing.get_untracked()
-            && step.get_untracked() + 1 >= t.num_steps
-        {
-            set_step.set(0);
+        if let Some(t) = timing() {
+            toggle_play(a, t.num_steps.saturating_sub(1));
         }
-        set_playing.update(|p| *p = !*p);
     };
 
     view! {
         <div class="timeline">
-            <button id="play" on:click=toggle disabled=move || scene.get().is_none()>
-                {move || if playing.get() { "Pause" } else { "Play" }}
+            <button id="play" on:click=toggle disabled=move || a.scene().is_none()>
+                {move || if a.playing.get() { "Pause" } else { "Play" }}
             </button>
             <input
                 id="timeline"
                 type="range"
                 min="0"
                 max=move || timing().map_or(0, |t| t.num_steps.saturating_sub(1)).to_string()
-                prop:value=move || step.get().to_string()
+                prop:value=move || a.step.get().to_string()
                 on:input=move |ev| {
                     if let Ok(s) = event_target_value(&ev).parse::<usize>() {
-                        set_step.set(s);
+                        a.step.set(s);
                     }
                 }
             />
-            <span class="step" id="step-label" class:future=move || timing().is_some_and(|t| step.get() > t.current_step)>
+            <span class="step" id="step-label" class:future=move || timing().is_some_and(|t| a.step.get() > t.current_step)>
                 {move || match timing() {
                     None => String::new(),
                     Some(t) => {
-                        let s = step.get();
+                        let s = a.step.get();
                         let rel = (s as f32 - t.current_step as f32) * t.dt;
                         let phase = if s > t.current_step { "future" } else { "observed" };
                         format!("step {s}/{} · t = {rel:+.1} s · {phase}", t.num_steps - 1)

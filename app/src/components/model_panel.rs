@@ -1,0 +1,155 @@
+//! Models (with weights download progress and their source), the backend in use with the last
+//! inference time and a switch, the comparison layout and the drawing toggles.
+
+use super::{Analysis, WeightsState};
+use crate::api::WeightsSource;
+use crate::inference::{Backend, GpuStatus};
+use crate::share::Layout;
+use leptos::prelude::*;
+
+fn mb(bytes: usize) -> String {
+    format!("{:.1} MB", bytes as f64 / 1e6)
+}
+
+#[component]
+pub fn ModelPanel() -> impl IntoView {
+    let a = expect_context::<Analysis>();
+    let toggle_model = move |id: String| {
+        a.selected_models.update(|m| {
+            if let Some(i) = m.iter().position(|x| *x == id) {
+                if m.len() > 1 {
+                    m.remove(i);
+                }
+            } else {
+                m.push(id);
+                if m.len() > 2 {
+                    m.remove(0);
+                }
+            }
+        });
+    };
+    let models = move || {
+        match a.models.get() {
+        None => view! { <div class="muted">"Loading models…"</div> }.into_any(),
+        Some(Err(e)) => view! { <div class="error">"Cannot list models: " {e}</div> }.into_any(),
+        Some(Ok(list)) if list.is_empty() => {
+            view! { <div class="error" id="no-models">"The server has no models: nothing to predict with."</div> }.into_any()
+        }
+        Some(Ok(list)) => view! {
+            <ul class="model-list" id="model-list">
+                {list
+                    .into_iter()
+                    .map(|m| {
+                        let id = m.id.clone();
+                        let id2 = id.clone();
+                        let id3 = id.clone();
+                        let checked = move || a.selected_models.get().contains(&id2);
+                        let status = move || match a.weights.get().get(&id3) {
+                            None => String::new(),
+                            Some(WeightsState::Downloading { bytes, total }) => {
+                                format!("downloading {} / {}", mb(*bytes), mb(*total))
+                            }
+                            Some(WeightsState::Ready(WeightsSource::Cache)) => "ready (from the browser cache)".into(),
+                            Some(WeightsState::Ready(WeightsSource::Network)) => "ready (downloaded)".into(),
+                            Some(WeightsState::Failed(e)) => format!("failed: {e}"),
+                        };
+                        let progress = {
+                            let id4 = id.clone();
+                            move || match a.weights.get().get(&id4) {
+                                Some(WeightsState::Downloading { bytes, total }) if *total > 0 => {
+                                    Some(view! { <progress max=total.to_string() value=bytes.to_string()></progress> })
+                                }
+                                _ => None,
+                            }
+                        };
+                        let state_attr = {
+                            let id5 = id.clone();
+                            move || match a.weights.get().get(&id5) {
+                                Some(WeightsState::Ready(WeightsSource::Cache)) => "cache",
+                                Some(WeightsState::Ready(WeightsSource::Network)) => "network",
+                                Some(WeightsState::Downloading { .. }) => "downloading",
+                                Some(WeightsState::Failed(_)) => "failed",
+                                None => "",
+                            }
+                        };
+                        let id_attr = id.clone();
+                        let id_box = format!("model-{id}");
+                        view! {
+                            <li data-model-id=id_attr data-weights=state_attr>
+                                <label>
+                                    <input type="checkbox" id=id_box prop:checked=checked
+                                        on:change=move |_| toggle_model(id.clone()) />
+                                    <strong>{m.id.clone()}</strong>
+                                    {format!(" · {:?} · {} · {} params · {}", m.loss, m.preset, m.parameters, mb(m.size_bytes))}
+                                </label>
+                                <div class="meta">{status}</div>
+                                {progress}
+                            </li>
+                        }
+                    })
+                    .collect_view()}
+            </ul>
+        }
+        .into_any(),
+    }
+    };
+    let backend_text = move || {
+        let round = a.round.get();
+        let ms: Vec<String> = round.predictions.iter().map(|p| format!("{} {:.0} ms", p.model, p.ms)).collect();
+        match a.backend.get() {
+            None => "starting WebGPU…".to_string(),
+            Some(b) => {
+                let mut s = b.label().to_string();
+                if !ms.is_empty() {
+                    s.push_str(&format!(" · last inference {}", ms.join(", ")));
+                }
+                s
+            }
+        }
+    };
+    let gpu_note = move || match a.gpu.get() {
+        GpuStatus::Unavailable(reason) => Some(format!("WebGPU unavailable ({reason}): running on the CPU.")),
+        _ => None,
+    };
+    view! {
+        <section>
+            <h2>"Models"</h2>
+            {models}
+            <div class="row">
+                <label>"Backend "
+                    <select id="backend-select"
+                        prop:value=move || match a.backend.get() { Some(Backend::WebGpu) => "webgpu", _ => "cpu" }
+                        on:change=move |ev| {
+                            let v = event_target_value(&ev);
+                            a.backend.set(Some(if v == "webgpu" && a.gpu.get_untracked() == GpuStatus::Ready { Backend::WebGpu } else { Backend::Cpu }));
+                        }>
+                        <option value="webgpu" disabled=move || a.gpu.get() != GpuStatus::Ready>"WebGPU"</option>
+                        <option value="cpu">"CPU (ndarray)"</option>
+                    </select>
+                </label>
+            </div>
+            <div id="backend" class="backend"
+                data-backend=move || a.backend.get().map(|b| b.label()).unwrap_or("")
+                data-busy=move || a.busy.get().to_string()
+            >{backend_text}</div>
+            {move || gpu_note().map(|n| view! { <div class="muted" id="gpu-note">{n}</div> })}
+            {move || a.inference_error.get().map(|e| view! { <div class="error" id="inference-error">{e}</div> })}
+            <div class="row">
+                <label>"Compare "
+                    <select id="layout"
+                        prop:value=move || if a.layout.get() == Layout::SideBySide { "side" } else { "overlay" }
+                        on:change=move |ev| a.layout.set(if event_target_value(&ev) == "side" { Layout::SideBySide } else { Layout::Overlay })>
+                        <option value="overlay">"overlaid (second model dashed)"</option>
+                        <option value="side">"side by side"</option>
+                    </select>
+                </label>
+            </div>
+            <div class="row">
+                <label><input type="checkbox" id="show-truth" prop:checked=move || a.show_truth.get()
+                    on:change=move |_| a.show_truth.update(|v| *v = !*v) />" recorded future"</label>
+                <label><input type="checkbox" id="show-uncertainty" prop:checked=move || a.show_uncertainty.get()
+                    on:change=move |_| a.show_uncertainty.update(|v| *v = !*v) />" uncertainty"</label>
+            </div>
+        </section>
+    }
+}

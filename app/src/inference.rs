@@ -1,0 +1,340 @@
+//! The inference service: loads weights onto a burn device (WebGPU through burn-wgpu when the
+//! browser gives an adapter, else ndarray on the CPU) and answers a [`Query`] on a scene with the
+//! model's futures, their scores, the overlap and the metrics against the ground truth.
+//!
+//! Inference runs on the page's thread (Trunk 0.21.14 and a burn worker were not wired up): the
+//! service yields to the event loop before each run, and [`crate::components`] throttles runs so
+//! at most one is in flight and only the latest query waits. On WebGPU the kernels run on the GPU
+//! process and the read-back is awaited; on the CPU the forward pass blocks the page for its
+//! duration (the figures in README.md).
+
+use crate::query::{Query, build};
+use burn::tensor::{Device, TensorData};
+use model::SceneTransformer;
+use model::batch::batch;
+use model::config::ModelConfig;
+use model::features::{SceneFeatures, SceneFrame, scene_features};
+use model::forecast::{AgentTruth, Forecast, HostOutput};
+use model::loss::LossFormulation;
+use model::metrics::{Horizon, MissCriterion, agent_metrics, scene_metrics};
+use model::overlap::inter_prediction_overlaps;
+use model::scene::Scene;
+use std::cell::RefCell;
+use std::collections::HashMap;
+use std::rc::Rc;
+use wasm_bindgen::JsCast;
+use wasm_bindgen_futures::JsFuture;
+
+/// Where the model runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Backend {
+    /// burn-wgpu on WebGPU.
+    WebGpu,
+    /// burn's ndarray backend on the CPU.
+    Cpu,
+}
+
+impl Backend {
+    pub fn label(self) -> &'static str {
+        match self {
+            Backend::WebGpu => "WebGPU",
+            Backend::Cpu => "CPU",
+        }
+    }
+}
+
+/// Whether WebGPU could be started.
+#[derive(Clone, Debug, PartialEq)]
+pub enum GpuStatus {
+    NotTried,
+    Ready,
+    Unavailable(String),
+}
+
+/// A model loaded on one device.
+struct Loaded {
+    config: ModelConfig,
+    model: SceneTransformer,
+}
+
+#[derive(Default)]
+struct Inner {
+    gpu: Option<Device>,
+    gpu_status: Option<GpuStatus>,
+    cpu: Option<Device>,
+    weights: HashMap<String, Rc<Vec<u8>>>,
+    loaded: HashMap<(String, Backend), Rc<Loaded>>,
+}
+
+/// The service; clones share the same devices and models.
+#[derive(Clone, Default)]
+pub struct InferenceService {
+    inner: Rc<RefCell<Inner>>,
+}
+
+/// One model's answer to one query, in the scene frame of its features.
+#[derive(Clone, Debug)]
+pub struct ModelPrediction {
+    pub model: String,
+    pub loss: LossFormulation,
+    pub backend: Backend,
+    /// Query → futures on the host: features, forward, read-back, forecast (ms).
+    pub ms: f64,
+    pub time_stride: usize,
+    /// Current step of the prepared scene.
+    pub current_step: usize,
+    pub frame: SceneFrame,
+    /// The futures as this model scores them: joint futures for a joint model, per-agent
+    /// marginal futures for a marginal model.
+    pub forecast: Forecast,
+    /// The same futures as joint scene futures (marginal-as-joint for a marginal model).
+    pub as_joint: Forecast,
+    pub truths: Vec<AgentTruth>,
+    /// Per agent of `forecast`: its box overlaps another's on the most likely futures.
+    pub overlaps: Vec<bool>,
+    pub metrics: PredictionMetrics,
+    /// Scene agent indices the model kept (its agent slots).
+    pub slots: Vec<usize>,
+}
+
+/// Metrics of one prediction against the recorded future of the predicted agents, over the
+/// model's whole horizon (distance in metres).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PredictionMetrics {
+    /// Mean over agents of the per-agent minimum over futures.
+    pub min_ade: Option<f32>,
+    pub min_fde: Option<f32>,
+    /// Minimum over joint futures of the mean over agents.
+    pub min_sade: Option<f32>,
+    /// Share of agents whose most likely future overlaps another's.
+    pub overlap_rate: Option<f32>,
+}
+
+/// Why a prediction failed, in words.
+pub type InferenceError = String;
+
+fn now_ms() -> f64 {
+    web_sys::window().and_then(|w| w.performance()).map_or(0.0, |p| p.now())
+}
+
+/// Lets the browser handle pending input and paint before a blocking step.
+pub async fn yield_now() {
+    let promise = js_sys::Promise::new(&mut |resolve, _| {
+        if let Some(w) = web_sys::window() {
+            let _ = w.set_timeout_with_callback_and_timeout_and_arguments_0(&resolve, 0);
+        }
+    });
+    let _ = JsFuture::from(promise).await;
+}
+
+/// Whether `navigator.gpu` gives an adapter; the reason in words when it does not.
+pub async fn probe_webgpu() -> Result<(), String> {
+    let navigator = web_sys::window().ok_or("no window")?.navigator();
+    let gpu = js_sys::Reflect::get(&navigator, &"gpu".into()).map_err(|_| "navigator is not an object")?;
+    if gpu.is_undefined() || gpu.is_null() {
+        return Err("this browser has no WebGPU (navigator.gpu is missing)".into());
+    }
+    let request = js_sys::Reflect::get(&gpu, &"requestAdapter".into())
+        .ok()
+        .and_then(|f| f.dyn_into::<js_sys::Function>().ok())
+        .ok_or("navigator.gpu.requestAdapter is not a function")?;
+    let promise = request.call0(&gpu).map_err(|e| format!("requestAdapter threw: {e:?}"))?;
+    let adapter =
+        JsFuture::from(js_sys::Promise::from(promise)).await.map_err(|e| format!("requestAdapter failed: {e:?}"))?;
+    if adapter.is_null() || adapter.is_undefined() {
+        return Err("WebGPU gave no adapter (navigator.gpu.requestAdapter() returned null)".into());
+    }
+    Ok(())
+}
+
+fn read(data: TensorData) -> Result<Vec<f32>, InferenceError> {
+    data.convert::<f32>().try_into_vec::<f32>().map_err(|e| format!("read-back: {e:?}"))
+}
+
+impl InferenceService {
+    pub fn new() -> InferenceService {
+        InferenceService::default()
+    }
+
+    /// Starts WebGPU once (later calls return the first answer).
+    pub async fn init_webgpu(&self) -> GpuStatus {
+        if let Some(status) = self.inner.borrow().gpu_status.clone() {
+            return status;
+        }
+        let status = match probe_webgpu().await {
+            Err(reason) => GpuStatus::Unavailable(reason),
+            Ok(()) => match Device::wgpu_options().init_async().await {
+                Ok(device) => {
+                    self.inner.borrow_mut().gpu = Some(device);
+                    GpuStatus::Ready
+                }
+                Err(e) => GpuStatus::Unavailable(format!("burn-wgpu could not start: {e:?}")),
+            },
+        };
+        self.inner.borrow_mut().gpu_status = Some(status.clone());
+        status
+    }
+
+    pub fn gpu_status(&self) -> GpuStatus {
+        self.inner.borrow().gpu_status.clone().unwrap_or(GpuStatus::NotTried)
+    }
+
+    fn device(&self, backend: Backend) -> Result<Device, InferenceError> {
+        let mut inner = self.inner.borrow_mut();
+        match backend {
+            Backend::WebGpu => inner.gpu.clone().ok_or_else(|| "WebGPU is not available".to_string()),
+            Backend::Cpu => {
+                #[allow(deprecated)] // ndarray is the CPU backend that builds for wasm32 here
+                let d = inner.cpu.get_or_insert_with(Device::ndarray).clone();
+                Ok(d)
+            }
+        }
+    }
+
+    /// Registers the bytes of a weights file under `model` (checked when first loaded).
+    pub fn add_weights(&self, model: &str, bytes: Vec<u8>) {
+        let mut inner = self.inner.borrow_mut();
+        inner.weights.insert(model.to_string(), Rc::new(bytes));
+        inner.loaded.retain(|(m, _), _| m != model);
+    }
+
+    pub fn has_weights(&self, model: &str) -> bool {
+        self.inner.borrow().weights.contains_key(model)
+    }
+
+    /// The configuration in a model's weights header.
+    pub fn config(&self, model: &str) -> Option<ModelConfig> {
+        let bytes = self.inner.borrow().weights.get(model).cloned()?;
+        model::weights::read_header(&bytes).ok().map(|h| h.config)
+    }
+
+    fn loaded(&self, model: &str, backend: Backend) -> Result<Rc<Loaded>, InferenceError> {
+        if let Some(l) = self.inner.borrow().loaded.get(&(model.to_string(), backend)) {
+            return Ok(l.clone());
+        }
+        let bytes =
+            self.inner.borrow().weights.get(model).cloned().ok_or_else(|| format!("weights of {model} not loaded"))?;
+        let device = self.device(backend)?;
+        let (config, net) =
+            model::weights::from_bytes(&bytes, &device).map_err(|e| format!("weights of {model}: {e}"))?;
+        let loaded = Rc::new(Loaded { config, model: net });
+        self.inner.borrow_mut().loaded.insert((model.to_string(), backend), loaded.clone());
+        Ok(loaded)
+    }
+
+    /// Runs `model` on `query` over `scene` (the original scene) on `backend`, for the agents
+    /// `agents` (scene indices; those the model dropped or the query removed are left out).
+    pub async fn predict(
+        &self,
+        model: &str,
+        loss: LossFormulation,
+        backend: Backend,
+        scene: &Scene,
+        query: &Query,
+        agents: &[usize],
+    ) -> Result<ModelPrediction, InferenceError> {
+        yield_now().await;
+        let start = now_ms();
+        let loaded = self.loaded(model, backend)?;
+        let device = self.device(backend)?;
+        let (prepared, mask) = build(scene, &loaded.config, query);
+        let features = scene_features(&prepared, &mask, &loaded.config.features()).map_err(|e| e.to_string())?;
+        let input =
+            batch(std::slice::from_ref(&features), loaded.config.embedding_dim, &device).map_err(|e| e.to_string())?;
+        let output = loaded.model.forward(input.input);
+        let dims = output.trajectories.dims();
+        let trajectories = read(output.trajectories.into_data_async().await.map_err(|e| format!("{e:?}"))?)?;
+        let joint_logits = read(output.joint_logits.into_data_async().await.map_err(|e| format!("{e:?}"))?)?;
+        let marginal_logits = read(output.marginal_logits.into_data_async().await.map_err(|e| format!("{e:?}"))?)?;
+        let host = HostOutput {
+            trajectories: &trajectories,
+            dims,
+            joint_logits: &joint_logits,
+            marginal_logits: &marginal_logits,
+        };
+        let removed = query.removed();
+        let shown: Vec<usize> = agents.iter().copied().filter(|a| !removed.contains(a)).collect();
+        let prediction = assemble(model, loss, backend, &loaded.config, &prepared, scene, &features, host, &shown);
+        Ok(ModelPrediction { ms: now_ms() - start, ..prediction })
+    }
+}
+
+/// The forecast, overlap and metrics of one model output. Ground truth comes from the original
+/// scene (prepared the same way), not from an edited future.
+#[allow(clippy::too_many_arguments)]
+fn assemble(
+    model: &str,
+    loss: LossFormulation,
+    backend: Backend,
+    config: &ModelConfig,
+    prepared: &Scene,
+    original: &Scene,
+    features: &SceneFeatures,
+    host: HostOutput<'_>,
+    agents: &[usize],
+) -> ModelPrediction {
+    let c = prepared.timing.current_step;
+    let joint_model = loss == LossFormulation::Joint;
+    let forecast = Forecast::from_output(host, 0, features, c, agents, joint_model);
+    let as_joint = if joint_model { forecast.clone() } else { forecast.marginal_as_joint(forecast.num_futures()) };
+    let truth_scene = config.prepare(original);
+    let truths: Vec<AgentTruth> =
+        forecast.agents.iter().map(|a| AgentTruth::from_scene(&truth_scene, a.agent, &features.frame)).collect();
+    let overlaps = inter_prediction_overlaps(&forecast, &truths);
+    let metrics = metrics(&forecast, &as_joint, &truths, prepared, &overlaps);
+    ModelPrediction {
+        model: model.to_string(),
+        loss,
+        backend,
+        ms: 0.0,
+        time_stride: config.time_stride.max(1),
+        current_step: c,
+        frame: features.frame,
+        forecast,
+        as_joint,
+        truths,
+        overlaps,
+        metrics,
+        slots: features.agent_indices.clone(),
+    }
+}
+
+fn metrics(
+    forecast: &Forecast,
+    as_joint: &Forecast,
+    truths: &[AgentTruth],
+    prepared: &Scene,
+    overlaps: &[bool],
+) -> PredictionMetrics {
+    let future_steps = prepared.timing.num_steps - prepared.timing.current_step - 1;
+    if future_steps == 0 {
+        return PredictionMetrics::default();
+    }
+    let horizon = Horizon { seconds: future_steps as f32 * prepared.timing.dt, steps: future_steps };
+    let criterion = MissCriterion::Waymo;
+    let per_agent: Vec<_> = forecast
+        .agents
+        .iter()
+        .filter_map(|a| truths.iter().find(|t| t.agent == a.agent).map(|t| agent_metrics(a, t, horizon, criterion)))
+        .collect();
+    let mean = |v: Vec<f32>| (!v.is_empty()).then(|| v.iter().sum::<f32>() / v.len() as f32);
+    PredictionMetrics {
+        min_ade: mean(per_agent.iter().filter_map(|m| m.min_ade()).collect()),
+        min_fde: mean(per_agent.iter().filter_map(|m| m.min_fde()).collect()),
+        min_sade: scene_metrics(as_joint, truths, horizon, criterion).map(|m| m.min_sade),
+        overlap_rate: (!overlaps.is_empty())
+            .then(|| overlaps.iter().filter(|o| **o).count() as f32 / overlaps.len() as f32),
+    }
+}
+
+/// Frame → world position.
+pub fn to_world(frame: &SceneFrame, p: [f32; 3]) -> [f64; 2] {
+    let (s, c) = frame.heading.sin_cos();
+    let (x, y) = (p[0] as f64, p[1] as f64);
+    [frame.origin[0] + c * x - s * y, frame.origin[1] + s * x + c * y]
+}
+
+/// Frame → world heading.
+pub fn heading_to_world(frame: &SceneFrame, h: f32) -> f64 {
+    h as f64 + frame.heading
+}

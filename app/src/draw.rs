@@ -375,12 +375,7 @@ pub fn draw_overlay(
                 ctx.set_stroke_style_str(palette::CONDITIONED);
                 ctx.set_line_width(2.5);
                 box_outline(ctx, scene, a, step, view, 3.0);
-                let tr = &scene.agents[a].track;
-                let edited = overlay.query.edited.get(&a);
-                let pts: Vec<[f64; 2]> = match edited {
-                    Some(e) => std::iter::once([tr.x[c], tr.y[c]]).chain(e.iter().copied()).collect(),
-                    None => (c..tr.len()).filter(|&s| tr.valid[s]).map(|s| [tr.x[s], tr.y[s]]).collect(),
-                };
+                let pts = crate::query::conditioned_future(scene, overlay.query, a);
                 path(ctx, view, pts.into_iter());
                 ctx.set_line_width(3.0);
                 ctx.stroke();

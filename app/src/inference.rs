@@ -89,6 +89,8 @@ pub struct ModelPrediction {
     pub forecast: Forecast,
     /// The same futures as joint scene futures (marginal-as-joint for a marginal model).
     pub as_joint: Forecast,
+    /// The futures with each agent's own marginal scores (either model has both heads).
+    pub marginal: Forecast,
     pub truths: Vec<AgentTruth>,
     /// Per agent of `forecast`: its box overlaps another's on the most likely futures.
     pub overlaps: Vec<bool>,
@@ -147,6 +149,24 @@ pub async fn probe_webgpu() -> Result<(), String> {
     Ok(())
 }
 
+thread_local! {
+    /// The page's one WebGPU device: burn-wgpu registers one per page and refuses a second.
+    static WEBGPU: RefCell<Option<Result<Device, String>>> = const { RefCell::new(None) };
+}
+
+/// The page's WebGPU device, started on first use (later calls give the first answer).
+pub async fn webgpu_device() -> Result<Device, String> {
+    if let Some(answer) = WEBGPU.with(|g| g.borrow().clone()) {
+        return answer;
+    }
+    let answer = match probe_webgpu().await {
+        Err(reason) => Err(reason),
+        Ok(()) => Device::wgpu_options().init_async().await.map_err(|e| format!("burn-wgpu could not start: {e:?}")),
+    };
+    WEBGPU.with(|g| *g.borrow_mut() = Some(answer.clone()));
+    answer
+}
+
 fn read(data: TensorData) -> Result<Vec<f32>, InferenceError> {
     data.convert::<f32>().try_into_vec::<f32>().map_err(|e| format!("read-back: {e:?}"))
 }
@@ -161,15 +181,12 @@ impl InferenceService {
         if let Some(status) = self.inner.borrow().gpu_status.clone() {
             return status;
         }
-        let status = match probe_webgpu().await {
+        let status = match webgpu_device().await {
+            Ok(device) => {
+                self.inner.borrow_mut().gpu = Some(device);
+                GpuStatus::Ready
+            }
             Err(reason) => GpuStatus::Unavailable(reason),
-            Ok(()) => match Device::wgpu_options().init_async().await {
-                Ok(device) => {
-                    self.inner.borrow_mut().gpu = Some(device);
-                    GpuStatus::Ready
-                }
-                Err(e) => GpuStatus::Unavailable(format!("burn-wgpu could not start: {e:?}")),
-            },
         };
         self.inner.borrow_mut().gpu_status = Some(status.clone());
         status
@@ -277,6 +294,7 @@ fn assemble(
     let joint_model = loss == LossFormulation::Joint;
     let forecast = Forecast::from_output(host, 0, features, c, agents, joint_model);
     let as_joint = if joint_model { forecast.clone() } else { forecast.marginal_as_joint(forecast.num_futures()) };
+    let marginal = Forecast::from_output(host, 0, features, c, agents, false);
     let truth_scene = config.prepare(original);
     let truths: Vec<AgentTruth> =
         forecast.agents.iter().map(|a| AgentTruth::from_scene(&truth_scene, a.agent, &features.frame)).collect();
@@ -292,6 +310,7 @@ fn assemble(
         frame: features.frame,
         forecast,
         as_joint,
+        marginal,
         truths,
         overlaps,
         metrics,

@@ -198,3 +198,14 @@ pub fn apply_edits(prepared: &mut Scene, edited: &BTreeMap<usize, Vec<[f64; 2]>>
         }
     }
 }
+
+/// The future of a conditioned agent as the model is shown it and the map draws it, in world
+/// coordinates from the current step: its edit, else its recorded valid steps.
+pub fn conditioned_future(scene: &Scene, query: &Query, agent: usize) -> Vec<[f64; 2]> {
+    let tr = &scene.agents[agent].track;
+    let c = scene.timing.current_step;
+    match query.edited.get(&agent) {
+        Some(e) => std::iter::once([tr.x[c], tr.y[c]]).chain(e.iter().copied()).collect(),
+        None => (c..tr.len()).filter(|&s| tr.valid[s]).map(|s| [tr.x[s], tr.y[s]]).collect(),
+    }
+}

@@ -51,8 +51,8 @@ async fn burn_matmul_on_webgpu() {
         !gpu.is_undefined(),
         "navigator.gpu is missing: start Chromium with --enable-unsafe-webgpu (app/webdriver.json)"
     );
-    let device =
-        Device::wgpu_options().init_async().await.expect("a WebGPU adapter (SwiftShader in headless Chromium)");
+    // The page's one WebGPU device (burn-wgpu refuses a second registration in the same page).
+    let device = app::inference::webgpu_device().await.expect("a WebGPU adapter (SwiftShader in headless Chromium)");
     let (a, b) = matmul_inputs(&device);
     // A chain of kernels (fused by burn), not just one matmul.
     let out = ((a.matmul(b) / 100.0).exp().log() * 100.0).into_data_async().await.expect("GPU readback");
@@ -82,4 +82,258 @@ fn view_transform_round_trips_and_zooms_about_the_pointer() {
     assert!((before.0 - after.0).abs() < 1e-9 && (before.1 - after.1).abs() < 1e-9, "the world follows the drag");
     let degenerate = ViewTransform::fit(Bounds { min_x: 5.0, min_y: 5.0, max_x: 5.0, max_y: 5.0 }, 800.0, 600.0);
     assert!(degenerate.scale.is_finite() && degenerate.scale <= ViewTransform::MAX_SCALE);
+}
+
+// ---- Share links ---------------------------------------------------------------------------
+
+use app::query::{AgentMode, Query, mask_for};
+use app::share::{Layout, ShareState, SharedView, decode_component, encode_component};
+use model::masks::{Goal, TaskKind, TaskMask};
+
+#[wasm_bindgen_test]
+fn share_link_round_trips_every_field() {
+    for s in ["plain", "with space", "a:b;c,d&e=f#g%h", "ünïcødé"] {
+        assert_eq!(decode_component(&encode_component(s)).as_deref(), Some(s));
+    }
+    let mut state = ShareState::new();
+    state.scene = Some("synthetic signalised/0".into());
+    state.models = vec!["joint".into(), "marginal".into()];
+    state.layout = Layout::SideBySide;
+    state.modes.insert("vehicle-3".into(), AgentMode::Condition);
+    state.modes.insert("ped;1".into(), AgentMode::Remove);
+    state.goals.insert("vehicle-33".into(), [12.34, -5.678_901_234_5]);
+    state.edited.insert("vehicle-7".into(), vec![[1.0, 2.0], [3.5, -4.25], [0.1 + 0.2, 1e-7]]);
+    state.selected_agent = Some("vehicle-7".into());
+    state.selected_future = Some(3);
+    state.step = Some(42);
+    state.view = Some(SharedView { center_x: -3.25, center_y: 1.0 / 3.0, scale: 7.5 });
+    state.show_truth = false;
+    state.show_uncertainty = true;
+    let fragment = state.to_fragment();
+    let (back, problems) = ShareState::parse(&format!("#{fragment}"));
+    assert!(problems.is_empty(), "{problems:?}");
+    assert_eq!(back, state, "every field, every float bit for bit");
+    // The empty fragment is the default state, silently.
+    assert_eq!(ShareState::parse(""), (ShareState::new(), vec![]));
+}
+
+#[wasm_bindgen_test]
+fn a_broken_link_restores_what_it_can_and_names_the_rest() {
+    let (state, problems) =
+        ShareState::parse("#v=1&scene=s1&step=abc&goal=av:1,2;bad&mask=x:q&view=1,2&zzz=1&models=joint");
+    assert_eq!(state.scene.as_deref(), Some("s1"));
+    assert_eq!(state.models, vec!["joint".to_string()]);
+    assert_eq!(state.goals.get("av"), Some(&[1.0, 2.0]));
+    assert_eq!(state.step, None);
+    let text = problems.join("\n");
+    for needle in ["step", "goal: “bad”", "mask: “x:q”", "view", "unknown field “zzz”"] {
+        assert!(text.contains(needle), "{needle} missing from {text}");
+    }
+    assert_eq!(problems.len(), 5, "{text}");
+    let (_, problems) = ShareState::parse("#garbage%%%");
+    assert!(!problems.is_empty(), "garbage is reported");
+    let (_, problems) = ShareState::parse("#v=7&scene=a");
+    assert!(problems.iter().any(|p| p.contains("version 7")), "{problems:?}");
+    // Stale: agents the scene does not have are left out, by name.
+    let scene = Scene::from_binary(DEFAULT_SCENE).expect("decodes");
+    let mut link = ShareState::new();
+    link.goals.insert("no-such-agent".into(), [0.0, 0.0]);
+    link.modes.insert(scene.agents[2].id.clone(), AgentMode::Condition);
+    let (query, _, problems) = link.resolve(&scene, Some(16));
+    assert_eq!(query.mode(2), AgentMode::Condition);
+    assert!(query.goals.is_empty());
+    assert!(problems.len() == 1 && problems[0].contains("no-such-agent"), "{problems:?}");
+}
+
+// ---- Masks from UI state -------------------------------------------------------------------
+
+/// The tiny model of the cross-backend fixture (`model/examples/cross_backend_fixture.rs`).
+const TINY_WEIGHTS: &[u8] = include_bytes!("fixtures/tiny.stw");
+const FIXTURE_OUTPUTS: &str = include_str!("fixtures/expected.json");
+
+fn tiny_config() -> model::ModelConfig {
+    model::weights::read_header(TINY_WEIGHTS).expect("fixture header").config
+}
+
+#[wasm_bindgen_test]
+fn masks_built_from_ui_state_follow_the_model_rules() {
+    let scene = Scene::from_binary(DEFAULT_SCENE).expect("decodes");
+    let prepared = tiny_config().prepare(&scene);
+    let av = prepared.av.expect("AV");
+    let others: Vec<usize> = prepared.to_predict.iter().copied().filter(|&a| a != av).collect();
+    let (p0, p1) = (others[0], others[1]);
+    let last = prepared.timing.num_steps - 1;
+    let c = prepared.timing.current_step;
+
+    // Nothing set: motion prediction.
+    assert_eq!(mask_for(&prepared, &Query::default()), TaskMask::motion_prediction(&prepared));
+    // Condition: CMP on exactly those agents.
+    let mut q = Query::default();
+    q.set_mode(p0, AgentMode::Condition);
+    assert_eq!(mask_for(&prepared, &q), TaskMask::conditional(&prepared, &[p0]));
+    // A goal: GCP with a position-only goal at the last step, at the agent's current height.
+    let mut q = Query::default();
+    q.set_goal(av, [10.5, -3.25]);
+    let z = prepared.agents[av].track.z[c];
+    let want = TaskMask::with_goals(
+        &prepared,
+        vec![Goal { agent: av, step: last, position: [10.5, -3.25, z], heading: None }],
+    );
+    assert_eq!(mask_for(&prepared, &q), want);
+    // Remove: the agent becomes padding, as the model's agent dropout.
+    let mut q = Query::default();
+    q.set_mode(p1, AgentMode::Remove);
+    let mut want = TaskMask::motion_prediction(&prepared);
+    want.drop_agents(&[p1]);
+    assert_eq!(mask_for(&prepared, &q), want);
+    // All three: the goal, the CMP row and the dropped agent, as a custom task.
+    let mut q = Query::default();
+    q.set_goal(av, [10.5, -3.25]);
+    q.set_mode(p0, AgentMode::Condition);
+    q.set_mode(p1, AgentMode::Remove);
+    let m = mask_for(&prepared, &q);
+    assert_eq!(m.kind, TaskKind::Custom);
+    assert_eq!(m.goals.len(), 1);
+    assert!(m.hidden[p0].iter().all(|h| !h));
+    assert!(m.hidden[p1].iter().all(|h| *h));
+    assert_eq!(m.hidden[av], TaskMask::motion_prediction(&prepared).hidden[av]);
+    // Cycling the mode of an agent with a goal drops the goal; a goal sets predict again.
+    q.set_mode(av, AgentMode::Condition);
+    assert!(q.goals.is_empty());
+    q.set_goal(av, [1.0, 1.0]);
+    assert_eq!(q.mode(av), AgentMode::Predict);
+    // An edited future is written into the prepared scene and shown to the model.
+    let mut q = Query::default();
+    let horizon = last - c;
+    let edit: Vec<[f64; 2]> = (0..horizon).map(|k| [100.0 + k as f64, 50.0]).collect();
+    q.edited.insert(p0, edit.clone());
+    q.modes.insert(p0, AgentMode::Condition);
+    let (edited_scene, mask) = app::query::build(&scene, &tiny_config(), &q);
+    let t = &edited_scene.agents[p0].track;
+    for (k, p) in edit.iter().enumerate() {
+        let s = c + 1 + k;
+        assert_eq!([t.x[s], t.y[s]], *p);
+        assert!(t.valid[s]);
+    }
+    assert!((t.heading[c + 2] - 0.0).abs() < 1e-6, "heading along the edit (+x)");
+    assert_eq!(mask, TaskMask::conditional(&edited_scene, &[p0]));
+}
+
+// ---- Inference on both backends against the native fixture --------------------------------
+
+use app::inference::{Backend, GpuStatus, InferenceService};
+use model::loss::LossFormulation;
+
+fn fixture_query(q: &serde_json::Value) -> Query {
+    let mut query = Query::default();
+    if let Some(goal) = q["goal"].as_object() {
+        let a = goal["agent"].as_u64().expect("agent") as usize;
+        query.set_goal(a, [goal["x"].as_f64().expect("x"), goal["y"].as_f64().expect("y")]);
+    }
+    for a in q["condition"].as_array().expect("condition") {
+        query.set_mode(a.as_u64().expect("index") as usize, AgentMode::Condition);
+    }
+    for a in q["remove"].as_array().expect("remove") {
+        query.set_mode(a.as_u64().expect("index") as usize, AgentMode::Remove);
+    }
+    query
+}
+
+fn softmax(v: &[f32]) -> Vec<f32> {
+    let m = v.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let e: Vec<f32> = v.iter().map(|x| (x - m).exp()).collect();
+    let s: f32 = e.iter().sum();
+    e.iter().map(|x| x / s).collect()
+}
+
+/// Runs the fixture's queries on `backends` and checks every future position and score against
+/// the native outputs (1e-3), and the backends against each other. Returns the largest difference.
+async fn check_against_native(backends: &[Backend]) -> f32 {
+    let scene = Scene::from_binary(DEFAULT_SCENE).expect("decodes");
+    let expected: serde_json::Value = serde_json::from_str(FIXTURE_OUTPUTS).expect("fixture JSON");
+    let service = InferenceService::new();
+    if backends.contains(&Backend::WebGpu) {
+        assert_eq!(service.init_webgpu().await, GpuStatus::Ready, "WebGPU (SwiftShader) starts in headless Chromium");
+    }
+    service.add_weights("tiny", TINY_WEIGHTS.to_vec());
+    let prepared = tiny_config().prepare(&scene);
+    let c = prepared.timing.current_step;
+    let mut worst = 0.0f32;
+    for q in expected["queries"].as_array().expect("queries") {
+        let name = q["name"].as_str().expect("name");
+        let query = fixture_query(q);
+        let slots: Vec<usize> =
+            q["agent_indices"].as_array().expect("slots").iter().map(|x| x.as_u64().expect("i") as usize).collect();
+        let dims: Vec<usize> =
+            q["dims"].as_array().expect("dims").iter().map(|x| x.as_u64().expect("d") as usize).collect();
+        let traj: Vec<f32> =
+            q["trajectories"].as_array().expect("t").iter().map(|x| x.as_f64().expect("f") as f32).collect();
+        let joint = softmax(
+            &q["joint_logits"].as_array().expect("j").iter().map(|x| x.as_f64().expect("f") as f32).collect::<Vec<_>>(),
+        );
+        let marginal_logits: Vec<f32> =
+            q["marginal_logits"].as_array().expect("m").iter().map(|x| x.as_f64().expect("f") as f32).collect();
+        let (nf, na, nt, nc) = (dims[1], dims[2], dims[3], dims[4]);
+        let shown: Vec<usize> = scene.av.into_iter().chain(scene.to_predict.iter().copied()).collect();
+        let mut per_backend = Vec::new();
+        for &backend in backends {
+            let p = service
+                .predict("tiny", LossFormulation::Joint, backend, &scene, &query, &shown)
+                .await
+                .expect("prediction");
+            assert_eq!(p.slots, slots, "{name}: the same agents kept");
+            assert!(!p.forecast.agents.is_empty());
+            for (ag, marginal) in p.forecast.agents.iter().zip(&p.marginal.agents) {
+                let slot = slots.iter().position(|&s| s == ag.agent).expect("shown agent has a slot");
+                for f in 0..nf {
+                    for (k, pos) in ag.positions[f].iter().enumerate() {
+                        let t = c + 1 + k;
+                        for d in 0..3 {
+                            let want = traj[(((f * na) + slot) * nt + t) * nc + d];
+                            let diff = (pos[d] - want).abs();
+                            worst = worst.max(diff);
+                            assert!(
+                                diff <= 1e-3,
+                                "{name} {backend:?}: agent {} future {f} step {t}: {} vs native {want}",
+                                ag.agent,
+                                pos[d]
+                            );
+                        }
+                    }
+                }
+                let want_marginal = softmax(&(0..nf).map(|f| marginal_logits[f * na + slot]).collect::<Vec<_>>());
+                for (got, want) in [(&ag.probabilities, &joint), (&marginal.probabilities, &want_marginal)] {
+                    for (g, w) in got.iter().zip(want) {
+                        assert!((g - w).abs() <= 1e-3, "{name} {backend:?}: probabilities {got:?} vs native {want:?}");
+                    }
+                }
+            }
+            let removed = query.removed();
+            assert!(!p.forecast.agents.iter().any(|a| removed.contains(&a.agent)), "removed agents are not shown");
+            per_backend.push(p);
+        }
+        // The backends agree with each other as well.
+        let (first, last) = (&per_backend[0], &per_backend[per_backend.len() - 1]);
+        for (a, b) in first.forecast.agents.iter().zip(&last.forecast.agents) {
+            for (fa, fb) in a.positions.iter().zip(&b.positions) {
+                for (pa, pb) in fa.iter().zip(fb) {
+                    assert!((pa[0] - pb[0]).abs() <= 1e-3 && (pa[1] - pb[1]).abs() <= 1e-3);
+                }
+            }
+        }
+    }
+    web_sys::console::log_1(&format!("{backends:?}: largest difference from the native fixture: {worst:e}").into());
+    worst
+}
+
+#[wasm_bindgen_test]
+async fn inference_on_the_cpu_gives_the_native_futures() {
+    check_against_native(&[Backend::Cpu]).await;
+}
+
+/// The first WebGPU run compiles every kernel on SwiftShader: tens of seconds on this machine
+/// (scripts/test.sh raises WASM_BINDGEN_TEST_TIMEOUT).
+#[wasm_bindgen_test]
+async fn inference_on_webgpu_gives_the_native_futures_and_the_cpu_ones() {
+    check_against_native(&[Backend::Cpu, Backend::WebGpu]).await;
 }

@@ -191,12 +191,17 @@ fn summary(a: &Analysis, round: &Round) -> String {
                 .iter()
                 .enumerate()
                 .map(|(i, x)| {
+                    let mode = round.query.mode(x.agent);
+                    // What the map draws for a conditioned agent: its edit or its recorded future.
+                    let shown_future = (mode == AgentMode::Condition)
+                        .then(|| crate::query::conditioned_future(&scene, &round.query, x.agent));
                     let ends: Vec<[f64; 2]> =
                         x.positions.iter().map(|f| f.last().map_or([0.0; 2], |q| to_world(&p.frame, *q))).collect();
                     json!({
                         "index": x.agent,
                         "id": scene.agents[x.agent].id,
-                        "mode": round.query.mode(x.agent).label(),
+                        "mode": mode.label(),
+                        "shown_future": shown_future,
                         "best": best[i],
                         "best_end": ends[best[i]],
                         "ends": ends,

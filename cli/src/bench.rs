@@ -113,6 +113,7 @@ fn input(config: &ModelConfig, size: ForwardSize, device: &Device) -> EncoderInp
         dynamic_mask: Tensor::ones([1, gd], device),
         static_road_graph: r([1, gs, MAX_POLYLINE_POINTS, config.static_input_dim()]),
         static_point_mask: Tensor::ones([1, gs, MAX_POLYLINE_POINTS], device),
+        anchors: None,
     }
 }
 

@@ -62,6 +62,25 @@ pub struct ModelConfig {
     /// the nearest. Default: all.
     #[config(default = "None")]
     pub max_agents: Option<usize>,
+    /// Metres per unit of the trajectory head's x, y, z outputs. Default: 1.0 (the paper).
+    ///
+    /// Scene-frame positions reach tens of metres; with unit outputs a short CPU training run
+    /// spends most of its steps growing the head's weights while the Laplace scales grow to
+    /// cover the error (measured: a `D = 32` model after 400 steps predicted 29 m off, yet its
+    /// likelihood was already low). A scale of 10 makes one output unit 10 m, as a 10× learning
+    /// rate on that head would.
+    #[config(default = 1.0)]
+    pub position_scale: f64,
+    /// Predict each agent's positions as offsets from its anchor (the position of its last
+    /// visible step at or before the current one; [`crate::features::SceneFeatures::anchors`]).
+    /// Default: false (the paper predicts scene-frame positions directly).
+    ///
+    /// Measured: a `D = 32` model with direct outputs, after 150–400 steps, put every agent at
+    /// about the same place (overlap rate 1.0, minADE 30 m against constant velocity's 5.8 m):
+    /// reading a position back out of its sinusoidal embedding takes far more training than this
+    /// machine gives. The anchor uses visible inputs only, so masks and leakage are unchanged.
+    #[config(default = false)]
+    pub anchored_outputs: bool,
 }
 
 impl ModelConfig {
@@ -77,11 +96,16 @@ impl ModelConfig {
 
     /// The browser and CPU-training model, sized by measurement (README, "Model"): `D = 32`, 4
     /// heads, `k = 4`, `F = 6`, every 5th step (0.5 s: 19 steps of a WOMD scene) and at most 16
-    /// agents. At full resolution (40 agents × 91 steps) a `D = 64` model trained at 0.2 scenes/s
+    /// agents, positions in units of 10 m ([`Self::position_scale`]) from each agent's anchor
+    /// ([`Self::anchored_outputs`]). At full resolution (40 agents × 91 steps) a `D = 64` model trained at 0.2 scenes/s
     /// on this machine's 2 cores; this one trains at about 8 scenes/s. Its browser latency is
     /// measured by the app's benchmark (README).
     pub fn small() -> Self {
-        ModelConfig::new(32, 4, 32).with_time_stride(5).with_max_agents(Some(16))
+        ModelConfig::new(32, 4, 32)
+            .with_time_stride(5)
+            .with_max_agents(Some(16))
+            .with_position_scale(10.0)
+            .with_anchored_outputs(true)
     }
 
     /// The scene as this model sees it: subsampled in time by [`Self::time_stride`].
@@ -122,7 +146,10 @@ impl ModelConfig {
 
     /// The decoder configuration.
     pub fn decoder(&self) -> DecoderConfig {
-        DecoderConfig::new(self.layer(), self.num_futures).with_flat_attention(self.flat_attention)
+        DecoderConfig::new(self.layer(), self.num_futures)
+            .with_flat_attention(self.flat_attention)
+            .with_position_scale(self.position_scale)
+            .with_anchored(self.anchored_outputs)
     }
 
     /// Builds the model.

@@ -48,6 +48,10 @@ pub struct EncoderInput {
     pub static_road_graph: Tensor<4>,
     /// Real points `[batch, polylines, points]`.
     pub static_point_mask: Tensor<3>,
+    /// Each agent's anchor `[batch, agents, 3]`: the position of its last visible step at or
+    /// before the current one (else its first visible step, a goal included); read only by an
+    /// anchored decoder ([`crate::ModelConfig::anchored_outputs`]), never by the encoder.
+    pub anchors: Option<Tensor<3>>,
 }
 
 /// What the encoder produces.
@@ -173,6 +177,7 @@ mod tests {
             dynamic_mask: Tensor::ones([b, 2], device),
             static_road_graph: Tensor::random([b, 3, 4, config.static_input_dim], n, device),
             static_point_mask: Tensor::ones([b, 3, 4], device),
+            anchors: None,
         }
     }
 

@@ -134,6 +134,10 @@ pub struct SceneFeatures {
     pub ground_truth_valid: Vec<bool>,
     /// `[agents]`: the agent is one the scene asks to predict.
     pub predicted: Vec<bool>,
+    /// `[agents, 3]`: position of the last visible step at or before the current one, else of the
+    /// first visible step after it (a goal included), else 0: what an anchored decoder adds to
+    /// its outputs. Built from visible inputs only.
+    pub anchors: Vec<f32>,
     /// Number of static polyline pieces `G_S`.
     pub num_polylines: usize,
     /// `[G_S, MAX_POLYLINE_POINTS, static_input_dim]`.
@@ -241,6 +245,17 @@ pub fn scene_features(scene: &Scene, mask: &TaskMask, config: &FeatureConfig) ->
     let mut ground_truth = vec![0.0f32; n * t_len * 4];
     let mut ground_truth_valid = vec![false; n * t_len];
     let mut predicted = vec![false; n];
+    let current = scene.timing.current_step;
+    // Per slot: the last visible position at or before the current step, the first after it.
+    let mut anchor_before: Vec<Option<[f32; 3]>> = vec![None; n];
+    let mut anchor_after: Vec<Option<[f32; 3]>> = vec![None; n];
+    let mut seen = |slot: usize, s: usize, q: [f32; 3]| {
+        if s <= current {
+            anchor_before[slot] = Some(q);
+        } else if anchor_after[slot].is_none() {
+            anchor_after[slot] = Some(q);
+        }
+    };
     for (slot, &a) in agent_indices.iter().enumerate() {
         let agent = &scene.agents[a];
         let track = &agent.track;
@@ -270,6 +285,7 @@ pub fn scene_features(scene: &Scene, mask: &TaskMask, config: &FeatureConfig) ->
                 }
                 hidden[slot * t_len + s] = false;
                 agent_present[slot] = true;
+                seen(slot, s, q);
                 continue;
             }
             let visible = !mask.is_hidden(a, s);
@@ -291,8 +307,11 @@ pub fn scene_features(scene: &Scene, mask: &TaskMask, config: &FeatureConfig) ->
             }
             hidden[slot * t_len + s] = false;
             agent_present[slot] = true;
+            seen(slot, s, q);
         }
     }
+    let anchors: Vec<f32> =
+        (0..n).flat_map(|slot| anchor_before[slot].or(anchor_after[slot]).unwrap_or([0.0; 3])).collect();
 
     // Static road graph: polylines split into pieces of at most MAX_POLYLINE_POINTS points.
     let fs = 3 * e + STATIC_EXTRA_FEATURES;
@@ -347,6 +366,7 @@ pub fn scene_features(scene: &Scene, mask: &TaskMask, config: &FeatureConfig) ->
         ground_truth,
         ground_truth_valid,
         predicted,
+        anchors,
         num_polylines: pieces.len(),
         static_points,
         static_point_mask,

@@ -72,8 +72,18 @@ impl SceneTransformer {
     /// - output: `trajectories [batch, futures, agents, time, 7]`, `joint_logits [batch, futures]`,
     ///   `marginal_logits [batch, futures, agents]`
     pub fn forward(&self, input: SceneTransformerInput) -> SceneTransformerOutput {
+        let anchors = input.anchors.clone();
         let encoded = self.encoder.forward(input);
         let DecoderOutput { trajectories, score_logits } = self.decoder.forward(encoded.features, encoded.agent_mask);
+        let trajectories = match anchors.filter(|_| self.decoder.anchored) {
+            Some(anchors) => {
+                // [batch, agents, 3] → [batch, 1, agents, 1, 7] with zeros for scales and heading.
+                let [b, a, _] = anchors.dims();
+                let offset = Tensor::cat(vec![anchors.clone(), Tensor::zeros([b, a, 4], &anchors.device())], 2);
+                trajectories.add(offset.reshape([b, 1, a, 1, 7]))
+            }
+            None => trajectories,
+        };
         let [b, f, a1] = score_logits.dims();
         let joint_logits = score_logits.clone().slice([0..b, 0..f, a1 - 1..a1]).reshape([b, f]);
         let marginal_logits = score_logits.slice([0..b, 0..f, 0..a1 - 1]);
@@ -154,6 +164,7 @@ mod tests {
             dynamic_mask: Tensor::ones([b, gd], device),
             static_road_graph: Tensor::random([b, gs, p, config.static_input_dim()], n, device),
             static_point_mask: Tensor::ones([b, gs, p], device),
+            anchors: None,
         }
     }
 

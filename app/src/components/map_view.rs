@@ -266,6 +266,7 @@ pub fn MapView(
         let (sx, sy) = offset(&ev);
         let d = hit(sx, sy).unwrap_or(Drag::Pan { x: ev.client_x() as f64, y: ev.client_y() as f64 });
         drag.set_value(Some(d));
+        a.dragging.set(matches!(d, Drag::Goal { .. } | Drag::Waypoint { .. }));
         if let Some(c) = canvas.get_untracked() {
             let _ = c.set_pointer_capture(ev.pointer_id());
             let _ = c.class_list().add_1("dragging");
@@ -325,6 +326,7 @@ pub fn MapView(
             _ => {}
         }
         drag.set_value(None);
+        a.dragging.set(false);
         if let Some(c) = canvas.get_untracked() {
             let _ = c.class_list().remove_1("dragging");
         }
@@ -351,7 +353,10 @@ pub fn MapView(
                 on:pointerdown=on_pointer_down
                 on:pointermove=on_pointer_move
                 on:pointerup=on_pointer_up
-                on:pointercancel=move |_| drag.set_value(None)
+                on:pointercancel=move |_| {
+                    drag.set_value(None);
+                    a.dragging.set(false);
+                }
                 on:dblclick=move |_| fit()
             ></canvas>
             <div class="overlay" style="left:auto;right:8px">

@@ -84,6 +84,10 @@ pub struct Analysis {
     /// Problems of the link the page was opened with.
     pub link_problems: RwSignal<Vec<String>>,
     pub show_help: RwSignal<bool>,
+    /// A goal or waypoint drag is in progress.
+    pub dragging: RwSignal<bool>,
+    /// `performance.now()` of the last change of the query.
+    pub last_change_ms: StoredValue<f64>,
     pub service: StoredValue<InferenceService, LocalStorage>,
 }
 
@@ -188,6 +192,8 @@ pub fn App() -> impl IntoView {
         inference_error: RwSignal::new(None),
         link_problems: RwSignal::new(Vec::new()),
         show_help: RwSignal::new(false),
+        dragging: RwSignal::new(false),
+        last_change_ms: StoredValue::new(0.0),
         service: StoredValue::new_local(InferenceService::new()),
     };
     provide_context(a);
@@ -335,6 +341,7 @@ pub fn App() -> impl IntoView {
             a.selected_agent.get(),
         );
         let _ = inputs;
+        a.last_change_ms.set_value(now_ms());
         generation.update_value(|g| *g += 1);
         if !running.get_value() {
             running.set_value(true);
@@ -516,12 +523,32 @@ async fn next_frame() {
     let _ = wasm_bindgen_futures::JsFuture::from(promise).await;
 }
 
-/// Runs rounds until the inputs stop changing. Each round runs every selected model on the
-/// current query; between rounds the page gets a frame, so a drag keeps moving.
+/// While a drag moves, the model reruns once the pointer has rested this long (and on release):
+/// the drag itself stays smooth, and a CPU inference does not block every move.
+pub const DRAG_PAUSE_MS: f64 = 120.0;
+
+fn now_ms() -> f64 {
+    web_sys::window().and_then(|w| w.performance()).map_or(0.0, |p| p.now())
+}
+
+async fn sleep_ms(ms: i32) {
+    let promise = js_sys::Promise::new(&mut |resolve, _| {
+        if let Some(w) = web_sys::window() {
+            let _ = w.set_timeout_with_callback_and_timeout_and_arguments_0(&resolve, ms);
+        }
+    });
+    let _ = wasm_bindgen_futures::JsFuture::from(promise).await;
+}
+
+/// Runs rounds until the inputs stop changing: at most one in flight, the latest query next.
+/// Between rounds the page gets a frame; during a drag, a round waits for the pointer to rest.
 async fn inference_loop(a: Analysis, generation: StoredValue<u64>, running: StoredValue<bool>) {
     loop {
-        let started_at = generation.get_value();
         next_frame().await;
+        while a.dragging.get_untracked() && now_ms() - a.last_change_ms.get_value() < DRAG_PAUSE_MS {
+            sleep_ms(30).await;
+        }
+        let started_at = generation.get_value();
         run_round(a).await;
         if generation.get_value() == started_at {
             break;

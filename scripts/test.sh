@@ -27,6 +27,8 @@ step "native tests (unit, integration, browser end-to-end)"
 cargo test --locked
 
 step "wasm tests in headless Chromium (wasm-pack test --headless --chrome)"
-wasm-pack test --headless --chrome --chromedriver "$CHROMEDRIVER" app
+# The first WebGPU inference compiles every kernel on SwiftShader (about 40 s here): the runner's
+# default of 20 s for the whole run is too short (app/webdriver.json raises ChromeDriver's).
+WASM_BINDGEN_TEST_TIMEOUT=600 wasm-pack test --headless --chrome --chromedriver "$CHROMEDRIVER" app
 
 step "all tests passed in $(( $(date +%s) - start )) s"

@@ -1,5 +1,7 @@
 //! Shared harness of the browser tests: the real server on a free loopback port, ChromeDriver,
 //! and a headless Chromium session driven through WebDriver (fantoccini).
+//! Each test crate uses part of it.
+#![allow(dead_code)]
 
 use fantoccini::{Client, ClientBuilder};
 use server::{AppState, ModelStore, SceneStore};
@@ -40,9 +42,20 @@ pub struct TestServer {
 }
 
 pub async fn start_server() -> TestServer {
+    start_server_with(ModelStore::empty()).await
+}
+
+/// The server with the models of `dirs` (and the embedded defaults, if any).
+pub async fn start_server_with_models(dirs: &[PathBuf]) -> TestServer {
+    let models = ModelStore::load(dirs);
+    assert!(models.rejected().is_empty(), "test models rejected: {:?}", models.rejected());
+    start_server_with(models).await
+}
+
+async fn start_server_with(models: ModelStore) -> TestServer {
     let scenes = Arc::new(SceneStore::load(&[]));
     assert!(scenes.rejected().is_empty(), "embedded scenes rejected: {:?}", scenes.rejected());
-    let app = server::router(AppState { scenes: scenes.clone(), models: Arc::new(ModelStore::empty()) }, &dist_dir());
+    let app = server::router(AppState { scenes: scenes.clone(), models: Arc::new(models) }, &dist_dir());
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind a loopback port");
     let url = format!("http://{}", listener.local_addr().expect("bound address"));
     tokio::spawn(async move { axum::serve(listener, app).await.expect("server runs") });

@@ -1,0 +1,157 @@
+//! Benchmark of the analysis app in headless Chromium (not a test): for each model and backend,
+//! page load → first prediction, goal release → redrawn futures (median of several drags), the
+//! frame rate of a drag while inference runs, and the weights size.
+//!
+//! ```sh
+//! trunk build && cargo run -p e2e --example bench_app -- [--models DIR]... [--scene ID] [--drags N] [--backend cpu|webgpu|both]
+//! ```
+//! Without `--models` it measures the models the server embeds (`static/models`). The CPU runs
+//! start Chromium without `--enable-unsafe-webgpu` (the app falls back by itself); the WebGPU runs
+//! with it (SwiftShader here).
+
+#[path = "../tests/support/mod.rs"]
+mod support;
+
+use fantoccini::Client;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+use support::{BrowserOptions, js, start_browser, start_server_with_models, wait_for};
+
+struct Args {
+    models: Vec<PathBuf>,
+    scene: Option<String>,
+    drags: usize,
+    /// Which backends: `false` = CPU (no WebGPU flag), `true` = WebGPU.
+    backends: Vec<bool>,
+}
+
+fn args() -> Args {
+    let mut a = Args { models: Vec::new(), scene: None, drags: 5, backends: vec![false, true] };
+    let mut it = std::env::args().skip(1);
+    while let Some(x) = it.next() {
+        match x.as_str() {
+            "--models" => a.models.push(it.next().expect("--models DIR").into()),
+            "--scene" => a.scene = Some(it.next().expect("--scene ID")),
+            "--drags" => a.drags = it.next().expect("--drags N").parse().expect("a number"),
+            "--backend" => {
+                a.backends = match it.next().as_deref() {
+                    Some("cpu") => vec![false],
+                    Some("webgpu") => vec![true],
+                    Some("both") => vec![false, true],
+                    _ => panic!("--backend cpu|webgpu|both"),
+                }
+            }
+            other => panic!("unknown argument {other}; see the header of tests/examples/bench_app.rs"),
+        }
+    }
+    a
+}
+
+async fn generation(client: &Client) -> u64 {
+    js(client, "const p = document.getElementById('predictions'); return p ? Number(p.dataset.generation) : 0;")
+        .await
+        .as_u64()
+        .unwrap_or(0)
+}
+
+/// Drags the AV's star by (dx, dy) pixels; resolves with the ms from pointerup to the frame
+/// after the page reports the new round (the futures are redrawn in that flush).
+const DRAG_AND_TIME: &str = "
+const [dx, dy, done] = [arguments[0], arguments[1], arguments[arguments.length - 1]];
+const map = document.getElementById('map'); const c = map.querySelector('canvas');
+const r = c.getBoundingClientRect(); const [sx, sy] = map.dataset.goalStar.split(',').map(Number);
+const p = document.getElementById('predictions'); const g0 = Number(p.dataset.generation);
+const ev = (type, x, y) => c.dispatchEvent(new PointerEvent(type, { pointerId: 1, isPrimary: true,
+  clientX: r.left + x, clientY: r.top + y, bubbles: true, cancelable: true }));
+ev('pointerdown', sx, sy); ev('pointermove', sx + dx / 2, sy + dy / 2); ev('pointerup', sx + dx, sy + dy);
+const t0 = performance.now();
+const check = () => {
+  if (Number(p.dataset.generation) > g0 && document.getElementById('backend').dataset.busy === 'false') {
+    requestAnimationFrame(() => done(performance.now() - t0));
+  } else { setTimeout(check, 1); }
+};
+check();";
+
+/// Drags the star for `ms`: moving every animation frame for 400 ms, then resting 250 ms (the
+/// model reruns in each rest), and so on. Resolves with the frame rate, the longest frame and
+/// the rounds finished during the drag.
+const DRAG_FPS: &str = "
+const [ms, done] = [arguments[0], arguments[arguments.length - 1]];
+const map = document.getElementById('map'); const c = map.querySelector('canvas');
+const r = c.getBoundingClientRect(); const [sx, sy] = map.dataset.goalStar.split(',').map(Number);
+const p = document.getElementById('predictions'); const g0 = Number(p.dataset.generation);
+const ev = (type, x, y) => c.dispatchEvent(new PointerEvent(type, { pointerId: 1, isPrimary: true,
+  clientX: r.left + x, clientY: r.top + y, bubbles: true, cancelable: true }));
+ev('pointerdown', sx, sy);
+const t0 = performance.now(); let frames = 0; let last = t0; let worst = 0;
+const step = (t) => {
+  frames++; worst = Math.max(worst, t - last); last = t;
+  const k = (t - t0) / ms;
+  if ((t - t0) % 650 < 400) ev('pointermove', sx + 40 * Math.sin(6.28 * k), sy + 25 * Math.cos(6.28 * k));
+  if (t - t0 < ms) requestAnimationFrame(step);
+  else { ev('pointerup', sx, sy); done([frames * 1000 / (t - t0), worst, Number(p.dataset.generation) - g0]); }
+};
+requestAnimationFrame(step);";
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+#[tokio::main(flavor = "multi_thread", worker_threads = 2)]
+async fn main() {
+    let args = args();
+    let server = start_server_with_models(&args.models).await;
+    // The same store the server loaded: ids and weights sizes.
+    let models: Vec<(String, u64)> =
+        server::ModelStore::load(&args.models).iter().map(|m| (m.id().to_string(), m.weights.len() as u64)).collect();
+    assert!(!models.is_empty(), "no models to measure: pass --models DIR or add static/models");
+    let scene = args.scene.clone().unwrap_or_else(|| server.scenes.iter().next().expect("a scene").summary.id.clone());
+    println!(
+        "scene {scene}; {} drags per run; machine: {} CPUs",
+        args.drags,
+        std::thread::available_parallelism().map_or(0, |n| n.get())
+    );
+    println!(
+        "| model | weights | backend | load → first prediction | goal release → redrawn (median) | inference (median) | 3 s drag: frames/s, longest frame, reruns |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    for (id, size) in &models {
+        for &webgpu in &args.backends {
+            let (_driver, client) = start_browser(BrowserOptions { webgpu }).await;
+            let start = Instant::now();
+            client.goto(&format!("{}/#v=1&scene={scene}&models={id}", server.url)).await.expect("open");
+            wait_for(Duration::from_secs(600), "the first prediction", || async {
+                (generation(&client).await > 0).then_some(())
+            })
+            .await;
+            let first = start.elapsed().as_secs_f64();
+            let backend = js(&client, "return document.getElementById('backend').dataset.backend;").await;
+            let mut release = Vec::new();
+            let mut inference = Vec::new();
+            for i in 0..args.drags {
+                let (dx, dy) = if i % 2 == 0 { (40.0, -25.0) } else { (-40.0, 25.0) };
+                let ms = client.execute_async(DRAG_AND_TIME, vec![dx.into(), dy.into()]).await.expect("drag");
+                release.push(ms.as_f64().expect("ms"));
+                let s = js(
+                    &client,
+                    "return JSON.parse(document.getElementById('predictions').dataset.summary).models[0].ms;",
+                )
+                .await;
+                inference.push(s.as_f64().expect("ms"));
+            }
+            let fps = client.execute_async(DRAG_FPS, vec![3000.into()]).await.expect("fps");
+            println!(
+                "| {id} | {:.2} MB | {} | {first:.1} s | {:.0} ms | {:.0} ms | {:.1} frames/s, {:.0} ms, {} |",
+                *size as f64 / 1e6,
+                backend.as_str().unwrap_or("?"),
+                median(&mut release),
+                median(&mut inference),
+                fps[0].as_f64().unwrap_or(0.0),
+                fps[1].as_f64().unwrap_or(0.0),
+                fps[2].as_u64().unwrap_or(0),
+            );
+            let _ = client.close().await;
+        }
+    }
+}

@@ -1,0 +1,373 @@
+//! The analysis app end to end: the real server with small models and the built app in headless
+//! Chromium. Without `--enable-unsafe-webgpu` the app falls back to the CPU by itself; the goal
+//! star is dragged with pointer events and the AV's futures become the goal-conditioned ones; an agent is conditioned
+//! and its recorded future is what is drawn; the joint and the marginal model run side by side
+//! with both overlap figures; a share link restores the same state and predictions in a new
+//! session; a corrupted link says what it could not restore. Screenshots go to `tests/artifacts/`.
+//!
+//! The model is the committed cross-backend fixture (`app/tests/fixtures/tiny.stw`, random
+//! weights), written to a temporary directory with model cards as a joint and a marginal model;
+//! the goal test compares the browser's futures with the same model run natively.
+
+mod support;
+
+use fantoccini::Client;
+use model::model_card::{ModelCard, TrainingSummary};
+use model::weights;
+use serde_json::Value;
+use std::path::Path;
+use std::time::Duration;
+use support::{BrowserOptions, TempDir, js, screenshot, start_browser, start_server_with_models, wait_for};
+
+const TINY: &[u8] = include_bytes!("../../app/tests/fixtures/tiny.stw");
+
+/// Writes `<id>.stw` and its card into `dir`.
+fn write_model(dir: &Path, id: &str, bytes: &[u8], loss: model::loss::LossFormulation, note: &str) {
+    let header = weights::read_header(bytes).expect("fixture weights header");
+    let card = ModelCard {
+        id: id.into(),
+        loss,
+        preset: "tiny".into(),
+        config: header.config.clone(),
+        precision: header.precision,
+        parameters: header.parameters,
+        training: TrainingSummary {
+            data: note.into(),
+            tasks: "multitask".into(),
+            steps: 0,
+            batch_size: 0,
+            seed: 0,
+            scenes_per_second: 0.0,
+            wall_seconds: 0.0,
+            backend: "flex".into(),
+            command: "test fixture".into(),
+        },
+        validation: Default::default(),
+        validation_data: "none".into(),
+    };
+    std::fs::write(dir.join(format!("{id}.stw")), bytes).expect("write weights");
+    std::fs::write(dir.join(format!("{id}.card.json")), card.to_json()).expect("write card");
+}
+
+fn models_dir() -> TempDir {
+    use model::loss::LossFormulation::{Joint, Marginal};
+    let dir = TempDir::new("e2e-models");
+    write_model(&dir.0, "tiny-joint", TINY, Joint, "random weights (app/tests/fixtures/tiny.stw)");
+    write_model(&dir.0, "tiny-marginal", TINY, Marginal, "random weights, scored as a marginal model");
+    dir
+}
+
+/// The round the page reports once its generation passes `after`.
+async fn round_after(client: &Client, after: u64, what: &str) -> Value {
+    wait_for(Duration::from_secs(120), what, || async {
+        let v = js(client, "const p = document.getElementById('predictions'); return p ? [p.dataset.generation, p.dataset.summary] : null;").await;
+        let a = v.as_array()?;
+        let g: u64 = a[0].as_str()?.parse().ok()?;
+        (g > after).then(|| serde_json::from_str(a[1].as_str()?).ok()).flatten()
+    })
+    .await
+}
+
+fn generation(round: &Value) -> u64 {
+    round["generation"].as_u64().expect("generation")
+}
+
+fn agent<'a>(round: &'a Value, model: usize, id: &str) -> &'a Value {
+    round["models"][model]["agents"]
+        .as_array()
+        .expect("agents")
+        .iter()
+        .find(|a| a["id"] == id)
+        .unwrap_or_else(|| panic!("agent {id} in {round}"))
+}
+
+fn point(v: &Value) -> [f64; 2] {
+    [v[0].as_f64().expect("x"), v[1].as_f64().expect("y")]
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+/// The end point of every future of the AV in `round` (first model).
+fn ends(round: &Value, id: &str) -> Vec<[f64; 2]> {
+    agent(round, 0, id)["ends"].as_array().expect("ends").iter().map(point).collect()
+}
+
+fn assert_close(got: &[[f64; 2]], want: &[[f64; 2]], what: &str) {
+    assert_eq!(got.len(), want.len(), "{what}: number of futures");
+    for (g, w) in got.iter().zip(want) {
+        assert!(dist(*g, *w) < 1e-3, "{what}: {got:?} vs {want:?}");
+    }
+}
+
+/// The AV's future end points (world) from the fixture model run natively on the CPU, as the
+/// app runs it: the scene prepared by the model's stride, motion prediction or a position-only
+/// goal at the last step at the AV's current height, joint scores.
+fn native_av_ends(scene: &model::Scene, goal: Option<[f64; 2]>) -> Vec<[f64; 2]> {
+    use model::masks::{Goal, TaskMask};
+    let device = burn::tensor::Device::flex();
+    let (config, net) = weights::from_bytes(TINY, &device).expect("fixture weights");
+    let prepared = config.prepare(scene);
+    let av = prepared.av.expect("AV");
+    let mask = match goal {
+        None => TaskMask::motion_prediction(&prepared),
+        Some(g) => {
+            let track = &prepared.agents[av].track;
+            let c = prepared.timing.current_step;
+            let z = (0..=c).rev().find(|&s| track.valid[s]).map_or(0.0, |s| track.z[s]);
+            let step = prepared.timing.num_steps - 1;
+            TaskMask::with_goals(&prepared, vec![Goal { agent: av, step, position: [g[0], g[1], z], heading: None }])
+        }
+    };
+    let features = model::features::scene_features(&prepared, &mask, &config.features()).expect("features");
+    let input = model::batch::batch(std::slice::from_ref(&features), config.embedding_dim, &device).expect("batch");
+    let out = net.forward(input.input);
+    let dims = out.trajectories.dims();
+    let read = |d: burn::tensor::TensorData| d.convert::<f32>().try_into_vec::<f32>().expect("f32");
+    let (t, j, m) =
+        (read(out.trajectories.into_data()), read(out.joint_logits.into_data()), read(out.marginal_logits.into_data()));
+    let host = model::forecast::HostOutput { trajectories: &t, dims, joint_logits: &j, marginal_logits: &m };
+    let f = model::forecast::Forecast::from_output(host, 0, &features, prepared.timing.current_step, &[av], true);
+    let frame = features.frame;
+    let (s, c) = frame.heading.sin_cos();
+    f.agents[0]
+        .positions
+        .iter()
+        .map(|p| {
+            let q = p.last().expect("a future step");
+            let (x, y) = (q[0] as f64, q[1] as f64);
+            [frame.origin[0] + c * x - s * y, frame.origin[1] + s * x + c * y]
+        })
+        .collect()
+}
+
+/// Drags from canvas point `from` to `to` (CSS pixels in the canvas) with pointer events.
+async fn drag(client: &Client, from: (f64, f64), to: (f64, f64)) {
+    let script = format!(
+        "const c = document.querySelector('#map canvas'); const r = c.getBoundingClientRect();
+         const ev = (type, x, y) => c.dispatchEvent(new PointerEvent(type, {{ pointerId: 1, isPrimary: true, button: 0,
+           clientX: r.left + x, clientY: r.top + y, bubbles: true, cancelable: true }}));
+         const [x0, y0, x1, y1] = [{}, {}, {}, {}];
+         ev('pointerdown', x0, y0);
+         for (let i = 1; i <= 8; i++) ev('pointermove', x0 + (x1 - x0) * i / 8, y0 + (y1 - y0) * i / 8);
+         ev('pointerup', x1, y1); return true;",
+        from.0, from.1, to.0, to.1
+    );
+    js(client, &script).await;
+}
+
+/// The AV's goal star on the canvas, as the map reports it.
+async fn star(client: &Client) -> (f64, f64) {
+    wait_for(Duration::from_secs(30), "the goal star", || async {
+        let s = js(client, "return document.getElementById('map').dataset.goalStar;").await;
+        let s = s.as_str()?.to_string();
+        let p: Vec<f64> = s.split(',').filter_map(|x| x.parse().ok()).collect();
+        (p.len() == 2).then(|| (p[0], p[1]))
+    })
+    .await
+}
+
+/// The map's view: centre x, centre y, scale.
+async fn view(client: &Client) -> (f64, f64, f64) {
+    let v = js(client, "return document.getElementById('map').dataset.view;").await;
+    let p: Vec<f64> = v.as_str().expect("data-view").split(',').map(|x| x.parse().expect("number")).collect();
+    (p[0], p[1], p[2])
+}
+
+async fn canvas_size(client: &Client) -> (f64, f64) {
+    let v = js(
+        client,
+        "const r = document.querySelector('#map canvas').getBoundingClientRect(); return [r.width, r.height];",
+    )
+    .await;
+    (v[0].as_f64().expect("w"), v[1].as_f64().expect("h"))
+}
+
+/// World → canvas CSS pixels with the page's view.
+async fn to_screen(client: &Client, p: [f64; 2]) -> (f64, f64) {
+    let (cx, cy, s) = view(client).await;
+    let (w, h) = canvas_size(client).await;
+    (0.5 * w + (p[0] - cx) * s, 0.5 * h - (p[1] - cy) * s)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn without_webgpu_the_cpu_predicts_and_the_goal_star_conditions_the_av() {
+    let models = models_dir();
+    let server = start_server_with_models(std::slice::from_ref(&models.0)).await;
+    let (_driver, client) = start_browser(BrowserOptions { webgpu: false }).await;
+    let scene_id = "synthetic-merge-0";
+    let entry = server.scenes.get(scene_id).expect("default scene");
+    let av_id = entry.scene.agents[entry.scene.av.expect("AV")].id.clone();
+    client.goto(&format!("{}/#v=1&scene={scene_id}&models=tiny-joint", server.url)).await.expect("open the app");
+
+    let first = round_after(&client, 0, "the first prediction on the CPU").await;
+    let backend = js(&client, "return [document.getElementById('backend').dataset.backend, (document.getElementById('gpu-note') || {}).textContent || ''];").await;
+    assert_eq!(backend[0], "CPU", "without --enable-unsafe-webgpu the app runs on the CPU");
+    assert!(backend[1].as_str().is_some_and(|n| n.contains("WebGPU unavailable")), "and says why: {backend}");
+    assert_eq!(first["models"][0]["backend"], "CPU");
+    screenshot(&client, "analysis-cpu-first-prediction").await;
+
+    // Drag the AV's star 15 m from its predicted end point (pointer events). The page reruns as
+    // goal-conditioned prediction: the AV's futures are then exactly what the model gives natively
+    // for that goal, and not the motion-prediction ones. (Whether they move *toward* the goal
+    // depends on training; these weights are random.)
+    let end0 = point(&agent(&first, 0, &av_id)["best_end"]);
+    let native_mp = native_av_ends(&entry.scene, None);
+    assert_close(&ends(&first, &av_id), &native_mp, "motion prediction, browser vs native");
+    let aim = [end0[0] + 12.0, end0[1] - 9.0];
+    let from = star(&client).await;
+    let to = to_screen(&client, aim).await;
+    drag(&client, from, to).await;
+    let round = round_after(&client, generation(&first), "the goal-conditioned prediction").await;
+    let hash = js(&client, "return location.hash;").await;
+    let set = hash
+        .as_str()
+        .expect("hash")
+        .split('&')
+        .find_map(|p| p.strip_prefix("goal="))
+        .expect("the URL has the goal")
+        .to_string();
+    let (who, xy) = set.split_once(':').expect("agent:x,y");
+    assert_eq!(who, av_id, "the goal is the AV's");
+    let xy: Vec<f64> = xy.split(',').map(|v| v.parse().expect("number")).collect();
+    let goal = [xy[0], xy[1]];
+    assert!(dist(goal, aim) < 0.5, "the goal landed where the star was dropped: {goal:?} vs {aim:?}");
+    let native_gcp = native_av_ends(&entry.scene, Some(goal));
+    assert_close(&ends(&round, &av_id), &native_gcp, "goal-conditioned prediction, browser vs native");
+    let moved = native_gcp.iter().zip(&native_mp).map(|(a, b)| dist(*a, *b)).fold(0.0, f64::max);
+    assert!(moved > 1e-3, "the goal changes the AV's futures (by {moved} m)");
+    let star_now = star(&client).await;
+    assert!((star_now.0 - to.0).hypot(star_now.1 - to.1) < 2.0, "the star stays where it was dropped");
+    screenshot(&client, "analysis-goal-dragged").await;
+    client.close().await.expect("close");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn conditioning_side_by_side_and_a_share_link_in_a_new_session() {
+    let models = models_dir();
+    let server = start_server_with_models(std::slice::from_ref(&models.0)).await;
+    let scene_id = "synthetic-signalised-0";
+    let entry = server.scenes.get(scene_id).expect("default scene");
+    let scene = &entry.scene;
+    let av = scene.av.expect("AV");
+    let target = *scene.to_predict.iter().find(|&&a| a != av).expect("a predicted agent besides the AV");
+    let target_id = scene.agents[target].id.clone();
+
+    let (driver, client) = start_browser(BrowserOptions { webgpu: false }).await;
+    client
+        .goto(&format!("{}/#v=1&scene={scene_id}&models=tiny-joint,tiny-marginal&layout=side", server.url))
+        .await
+        .expect("open the app");
+    let first = round_after(&client, 0, "both models' first prediction").await;
+    let models: Vec<&str> =
+        first["models"].as_array().expect("models").iter().map(|m| m["model"].as_str().expect("id")).collect();
+    assert_eq!(models, ["tiny-joint", "tiny-marginal"]);
+    assert_eq!(first["models"][0]["loss"], "Joint");
+    assert_eq!(first["models"][1]["loss"], "Marginal");
+    assert!(
+        first["models"][0]["joint"].is_array() && first["models"][1]["joint"].is_null(),
+        "joint vs per-agent scores"
+    );
+    // Both overlap figures are shown, and they are the page's own numbers.
+    let cells = js(
+        &client,
+        "return [...document.querySelectorAll('.overlap-rate')].map(c => [c.dataset.model, c.textContent]);",
+    )
+    .await;
+    let cells = cells.as_array().expect("cells");
+    assert_eq!(cells.len(), 2, "{cells:?}");
+    for (i, cell) in cells.iter().enumerate() {
+        let rate = first["models"][i]["overlap_rate"].as_f64().expect("an overlap rate");
+        assert!((0.0..=1.0).contains(&rate));
+        assert_eq!(cell[1].as_str().expect("text"), format!("{:.1} %", 100.0 * rate));
+    }
+    assert!(js(&client, "return !!document.getElementById('map-2');").await.as_bool().unwrap_or(false), "side by side");
+    screenshot(&client, "analysis-joint-vs-marginal-side-by-side").await;
+
+    // Condition an agent: the mode button cycles predict → condition, and its recorded future is
+    // what the map shows for it.
+    let button = format!("#agents li[data-agent-id='{target_id}'] button.mode");
+    client.find(fantoccini::Locator::Css(&button)).await.expect("mode button").click().await.expect("click");
+    let conditioned = round_after(&client, generation(&first), "the conditioned prediction").await;
+    assert_eq!(agent(&conditioned, 0, &target_id)["mode"], "condition");
+    let shown = agent(&conditioned, 0, &target_id)["shown_future"].as_array().expect("the drawn future").clone();
+    let track = &scene.agents[target].track;
+    let recorded: Vec<[f64; 2]> = (scene.timing.current_step..scene.timing.num_steps)
+        .filter(|&s| track.valid[s])
+        .map(|s| [track.x[s], track.y[s]])
+        .collect();
+    assert_eq!(shown.len(), recorded.len());
+    for (s, r) in shown.iter().zip(&recorded) {
+        assert!(dist(point(s), *r) < 1e-9, "the recorded future is drawn: {s} vs {r:?}");
+    }
+    let moved: Vec<Value> =
+        js(&client, "return [...document.querySelectorAll('#influence li')].map(li => li.textContent);")
+            .await
+            .as_array()
+            .cloned()
+            .unwrap_or_default();
+    assert!(!moved.is_empty(), "the influence view lists how the other agents' predictions moved");
+    screenshot(&client, "analysis-conditioned").await;
+
+    // The share link, in a new session: same state, same predictions.
+    let link =
+        js(&client, "return document.getElementById('share-link').value;").await.as_str().expect("link").to_string();
+    assert!(link.contains(&format!("mask={}:c", target_id)), "{link}");
+    client.close().await.expect("close");
+    drop(driver);
+    let (_driver2, client2) = start_browser(BrowserOptions { webgpu: false }).await;
+    client2.goto(&link).await.expect("open the link");
+    let restored = round_after(&client2, 0, "the restored prediction").await;
+    let link2 = js(&client2, "return document.getElementById('share-link').value;").await;
+    let frag = |l: &str| l.split_once('#').map(|(_, f)| f.to_string()).unwrap_or_default();
+    assert_eq!(frag(link2.as_str().expect("link")), frag(&link), "the same state");
+    assert!(
+        js(&client2, "return !document.getElementById('link-error');").await.as_bool().unwrap_or(false),
+        "no link problem"
+    );
+    for m in 0..2 {
+        for (a, b) in conditioned["models"][m]["agents"]
+            .as_array()
+            .expect("agents")
+            .iter()
+            .zip(restored["models"][m]["agents"].as_array().expect("agents"))
+        {
+            assert_eq!(a["id"], b["id"]);
+            assert_eq!(a["mode"], b["mode"]);
+            assert_eq!(a["ends"], b["ends"], "the same futures for {}", a["id"]);
+            assert_eq!(a["probabilities"], b["probabilities"]);
+        }
+        assert_eq!(conditioned["models"][m]["overlap_rate"], restored["models"][m]["overlap_rate"]);
+    }
+    screenshot(&client2, "analysis-share-link-restored").await;
+    client2.close().await.expect("close");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_corrupted_link_says_what_it_could_not_restore() {
+    let models = models_dir();
+    let server = start_server_with_models(std::slice::from_ref(&models.0)).await;
+    let (_driver, client) = start_browser(BrowserOptions { webgpu: false }).await;
+    client
+        .goto(&format!("{}/#v=1&scene=no-such-scene&models=tiny-joint,gone&step=abc&goal=nobody:1,2&zz%", server.url))
+        .await
+        .expect("open the app");
+    let text = wait_for(Duration::from_secs(60), "the link message", || async {
+        let v = js(&client, "const e = document.getElementById('link-error'); return e ? e.textContent : null;").await;
+        let t = v.as_str()?.to_string();
+        // Scene and model problems arrive with the lists; wait for both.
+        (t.contains("no-such-scene") && t.contains("gone")).then_some(t)
+    })
+    .await;
+    for needle in ["could not be restored", "step", "no-such-scene", "gone", "zz%"] {
+        assert!(text.contains(needle), "{needle:?} missing from the message: {text}");
+    }
+    // The scene still opens with what could be restored, and predicts.
+    let round = round_after(&client, 0, "a prediction despite the link").await;
+    assert_eq!(round["models"][0]["model"], "tiny-joint");
+    let first_scene = server.scenes.iter().next().expect("a scene").summary.id.clone();
+    assert_eq!(round["scene"], first_scene.as_str());
+    screenshot(&client, "analysis-corrupted-link").await;
+    client.close().await.expect("close");
+}

@@ -72,6 +72,16 @@ pub struct EvalArgs {
     /// Print JSON instead of tables.
     #[arg(long)]
     json: bool,
+    /// The paper's findings 1–5: --weights is the joint model, --marginal-weights the marginal
+    /// one (and --flat-weights a flat-attention model for finding 6), on the same scenes.
+    #[arg(long, requires = "marginal_weights")]
+    findings: bool,
+    /// The marginal model of --findings.
+    #[arg(long)]
+    marginal_weights: Option<PathBuf>,
+    /// A flat-attention model trained at the same budget, for finding 6.
+    #[arg(long)]
+    flat_weights: Option<PathBuf>,
     /// CPU backend.
     #[arg(long, value_enum, default_value = "flex")]
     backend: Backend,
@@ -146,6 +156,23 @@ pub fn print_tables(title: &str, model: &MetricsReport, baseline: &MetricsReport
 }
 
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
+    if args.findings {
+        let device = args.backend.device();
+        let joint = crate::findings::load(&args.weights, &device)?;
+        let marginal_path = args.marginal_weights.as_ref().expect("clap requires it");
+        let marginal = crate::findings::load(marginal_path, &device)?;
+        let flat = args.flat_weights.as_ref().map(|p| crate::findings::load(p, &device)).transpose()?;
+        let set = scene_set(&args.scene_dirs, args.synthetic, args.split, args.data_seed)?.materialize()?;
+        let found =
+            crate::findings::findings(&joint, &marginal, flat.as_ref(), &set, parse_miss(&args.miss)?, &device)?;
+        if args.json {
+            println!("{}", serde_json::to_string_pretty(&found)?);
+        } else {
+            println!("findings on {}", set.describe());
+            crate::findings::print(&found);
+        }
+        return Ok(());
+    }
     let bytes = std::fs::read(&args.weights).with_context(|| format!("cannot read {}", args.weights.display()))?;
     let device = args.backend.device();
     let (config, model) =

@@ -2,6 +2,7 @@
 
 mod bench;
 mod eval;
+mod findings;
 mod generate;
 mod import;
 mod info;

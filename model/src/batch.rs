@@ -53,7 +53,7 @@ pub fn batch(scenes: &[SceneFeatures], embedding_dim: usize, device: &Device) ->
             && s.ground_truth.len() == n * t * 4
             && s.ground_truth_valid.len() == n * t
             && s.predicted.len() == n
-            && s.anchors.len() == n * 3
+            && s.anchors.len() == n * t * 3
             && s.static_points.len() == s.num_polylines * p * fs
             && s.static_point_mask.len() == s.num_polylines * p
             && s.dynamic.len() == s.num_signals * t * fd
@@ -68,7 +68,7 @@ pub fn batch(scenes: &[SceneFeatures], embedding_dim: usize, device: &Device) ->
     let mut gt = vec![0.0f32; b * a * t * 4];
     let mut gt_valid = vec![0.0f32; b * a * t];
     let mut predicted = vec![0.0f32; b * a];
-    let mut anchors = vec![0.0f32; b * a * 3];
+    let mut anchors = vec![0.0f32; b * a * t * 3];
     let mut hidden = vec![1.0f32; b * a * t];
     let mut statics = vec![0.0f32; b * gs * p * fs];
     let mut point_mask = vec![0.0f32; b * gs * p];
@@ -84,7 +84,7 @@ pub fn batch(scenes: &[SceneFeatures], embedding_dim: usize, device: &Device) ->
         place(&mut gt_valid, &valid, i * a * t);
         let pred: Vec<f32> = (0..n).map(|k| if s.predicted[k] && s.agent_present[k] { 1.0 } else { 0.0 }).collect();
         place(&mut predicted, &pred, i * a);
-        place(&mut anchors, &s.anchors, i * a * 3);
+        place(&mut anchors, &s.anchors, i * a * t * 3);
         place(&mut hidden, &float(&s.hidden), i * a * t);
         place(&mut statics, &s.static_points, i * gs * p * fs);
         place(&mut point_mask, &float(&s.static_point_mask), i * gs * p);
@@ -102,7 +102,7 @@ pub fn batch(scenes: &[SceneFeatures], embedding_dim: usize, device: &Device) ->
             dynamic_mask: t2(dynamic_mask, [b, gd]),
             static_road_graph: t4(statics, [b, gs, p, fs]),
             static_point_mask: t3(point_mask, [b, gs, p]),
-            anchors: Some(t3(anchors, [b, a, 3])),
+            anchors: Some(t4(anchors, [b, a, t, 3])),
         },
         ground_truth: t4(gt, [b, a, t, 4]),
         ground_truth_valid: t3(gt_valid, [b, a, t]),

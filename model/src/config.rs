@@ -71,14 +71,17 @@ pub struct ModelConfig {
     /// rate on that head would.
     #[config(default = 1.0)]
     pub position_scale: f64,
-    /// Predict each agent's positions as offsets from its anchor (the position of its last
-    /// visible step at or before the current one; [`crate::features::SceneFeatures::anchors`]).
-    /// Default: false (the paper predicts scene-frame positions directly).
+    /// Predict each agent's positions as offsets from its anchor trajectory: constant velocity
+    /// from its last visible step at or before the current one
+    /// ([`crate::features::SceneFeatures::anchors`]). Default: false (the paper predicts
+    /// scene-frame positions directly).
     ///
     /// Measured: a `D = 32` model with direct outputs, after 150–400 steps, put every agent at
     /// about the same place (overlap rate 1.0, minADE 30 m against constant velocity's 5.8 m):
     /// reading a position back out of its sinusoidal embedding takes far more training than this
-    /// machine gives. The anchor uses visible inputs only, so masks and leakage are unchanged.
+    /// machine gives; with a fixed-position anchor it stayed at the level of a stationary
+    /// predictor (22 m) after 200 steps. The anchor uses visible inputs only, so masks and leakage
+    /// are unchanged.
     #[config(default = false)]
     pub anchored_outputs: bool,
 }
@@ -96,16 +99,11 @@ impl ModelConfig {
 
     /// The browser and CPU-training model, sized by measurement (README, "Model"): `D = 32`, 4
     /// heads, `k = 4`, `F = 6`, every 5th step (0.5 s: 19 steps of a WOMD scene) and at most 16
-    /// agents, positions in units of 10 m ([`Self::position_scale`]) from each agent's anchor
-    /// ([`Self::anchored_outputs`]). At full resolution (40 agents × 91 steps) a `D = 64` model trained at 0.2 scenes/s
+    /// agents, positions as offsets from each agent's anchor ([`Self::anchored_outputs`]). At full resolution (40 agents × 91 steps) a `D = 64` model trained at 0.2 scenes/s
     /// on this machine's 2 cores; this one trains at about 8 scenes/s. Its browser latency is
     /// measured by the app's benchmark (README).
     pub fn small() -> Self {
-        ModelConfig::new(32, 4, 32)
-            .with_time_stride(5)
-            .with_max_agents(Some(16))
-            .with_position_scale(10.0)
-            .with_anchored_outputs(true)
+        ModelConfig::new(32, 4, 32).with_time_stride(5).with_max_agents(Some(16)).with_anchored_outputs(true)
     }
 
     /// The scene as this model sees it: subsampled in time by [`Self::time_stride`].

@@ -48,10 +48,10 @@ pub struct EncoderInput {
     pub static_road_graph: Tensor<4>,
     /// Real points `[batch, polylines, points]`.
     pub static_point_mask: Tensor<3>,
-    /// Each agent's anchor `[batch, agents, 3]`: the position of its last visible step at or
-    /// before the current one (else its first visible step, a goal included); read only by an
-    /// anchored decoder ([`crate::ModelConfig::anchored_outputs`]), never by the encoder.
-    pub anchors: Option<Tensor<3>>,
+    /// Each agent's anchor trajectory `[batch, agents, time, 3]` (see
+    /// [`crate::features::SceneFeatures::anchors`]); read only by an anchored decoder
+    /// ([`crate::ModelConfig::anchored_outputs`]), never by the encoder.
+    pub anchors: Option<Tensor<4>>,
 }
 
 /// What the encoder produces.

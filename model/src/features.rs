@@ -134,9 +134,10 @@ pub struct SceneFeatures {
     pub ground_truth_valid: Vec<bool>,
     /// `[agents]`: the agent is one the scene asks to predict.
     pub predicted: Vec<bool>,
-    /// `[agents, 3]`: position of the last visible step at or before the current one, else of the
-    /// first visible step after it (a goal included), else 0: what an anchored decoder adds to
-    /// its outputs. Built from visible inputs only.
+    /// `[agents, T, 3]`: each agent's constant-velocity extrapolation from its anchor state (the
+    /// last visible step at or before the current one, else the first visible step after it, a
+    /// goal included with zero velocity; 0 without any): what an anchored decoder adds to its
+    /// outputs. Built from visible inputs only.
     pub anchors: Vec<f32>,
     /// Number of static polyline pieces `G_S`.
     pub num_polylines: usize,
@@ -247,13 +248,15 @@ pub fn scene_features(scene: &Scene, mask: &TaskMask, config: &FeatureConfig) ->
     let mut predicted = vec![false; n];
     let current = scene.timing.current_step;
     // Per slot: the last visible position at or before the current step, the first after it.
-    let mut anchor_before: Vec<Option<[f32; 3]>> = vec![None; n];
-    let mut anchor_after: Vec<Option<[f32; 3]>> = vec![None; n];
-    let mut seen = |slot: usize, s: usize, q: [f32; 3]| {
+    type AnchorState = (usize, [f32; 3], [f32; 2]);
+    let mut anchor_before: Vec<Option<AnchorState>> = vec![None; n];
+    let mut anchor_after: Vec<Option<AnchorState>> = vec![None; n];
+    let mut seen = |slot: usize, s: usize, q: [f32; 3], v: [f32; 2]| {
+        let v = if v[0].is_finite() && v[1].is_finite() { v } else { [0.0; 2] };
         if s <= current {
-            anchor_before[slot] = Some(q);
+            anchor_before[slot] = Some((s, q, v));
         } else if anchor_after[slot].is_none() {
-            anchor_after[slot] = Some(q);
+            anchor_after[slot] = Some((s, q, v));
         }
     };
     for (slot, &a) in agent_indices.iter().enumerate() {
@@ -285,7 +288,7 @@ pub fn scene_features(scene: &Scene, mask: &TaskMask, config: &FeatureConfig) ->
                 }
                 hidden[slot * t_len + s] = false;
                 agent_present[slot] = true;
-                seen(slot, s, q);
+                seen(slot, s, q, [0.0; 2]);
                 continue;
             }
             let visible = !mask.is_hidden(a, s);
@@ -307,11 +310,22 @@ pub fn scene_features(scene: &Scene, mask: &TaskMask, config: &FeatureConfig) ->
             }
             hidden[slot * t_len + s] = false;
             agent_present[slot] = true;
-            seen(slot, s, q);
+            seen(slot, s, q, vel);
         }
     }
-    let anchors: Vec<f32> =
-        (0..n).flat_map(|slot| anchor_before[slot].or(anchor_after[slot]).unwrap_or([0.0; 3])).collect();
+    let dt = scene.timing.dt;
+    let anchors: Vec<f32> = (0..n)
+        .flat_map(|slot| {
+            let state = anchor_before[slot].or(anchor_after[slot]);
+            (0..t_len).flat_map(move |s| match state {
+                Some((s0, q, v)) => {
+                    let elapsed = (s as f32 - s0 as f32) * dt;
+                    [q[0] + v[0] * elapsed, q[1] + v[1] * elapsed, q[2]]
+                }
+                None => [0.0; 3],
+            })
+        })
+        .collect();
 
     // Static road graph: polylines split into pieces of at most MAX_POLYLINE_POINTS points.
     let fs = 3 * e + STATIC_EXTRA_FEATURES;

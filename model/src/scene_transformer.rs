@@ -77,10 +77,10 @@ impl SceneTransformer {
         let DecoderOutput { trajectories, score_logits } = self.decoder.forward(encoded.features, encoded.agent_mask);
         let trajectories = match anchors.filter(|_| self.decoder.anchored) {
             Some(anchors) => {
-                // [batch, agents, 3] → [batch, 1, agents, 1, 7] with zeros for scales and heading.
-                let [b, a, _] = anchors.dims();
-                let offset = Tensor::cat(vec![anchors.clone(), Tensor::zeros([b, a, 4], &anchors.device())], 2);
-                trajectories.add(offset.reshape([b, 1, a, 1, 7]))
+                // [batch, agents, time, 3] → [batch, 1, agents, time, 7], zeros for scales and heading.
+                let [b, a, t, _] = anchors.dims();
+                let offset = Tensor::cat(vec![anchors.clone(), Tensor::zeros([b, a, t, 4], &anchors.device())], 3);
+                trajectories.add(offset.reshape([b, 1, a, t, 7]))
             }
             None => trajectories,
         };

@@ -1,0 +1,131 @@
+//! `scene-transformer eval --findings`: the paper's findings 1–5 on the same scenes, each with
+//! its numbers and whether it reproduces (finding 6, factorized against flat attention, needs a
+//! flat model trained at the same budget: `--flat-weights`).
+
+use crate::eval::card_beside;
+use burn::tensor::Device;
+use model::loss::LossFormulation;
+use model::metrics::{MetricsReport, MissCriterion};
+use model::{ModelConfig, SceneTransformer};
+use serde::Serialize;
+use std::path::Path;
+use training::SceneSet;
+use training::evaluate::{EvalOptions, EvalTask, evaluate};
+
+#[derive(Serialize)]
+pub struct Finding {
+    pub number: usize,
+    pub claim: &'static str,
+    pub metric: String,
+    /// The value the claim says should be lower (or, for "beats", the winner's).
+    pub expected_lower: f64,
+    pub other: f64,
+    pub reproduces: bool,
+}
+
+pub struct Loaded {
+    pub config: ModelConfig,
+    pub model: SceneTransformer,
+    pub loss: LossFormulation,
+}
+
+pub fn load(path: &Path, device: &Device) -> anyhow::Result<Loaded> {
+    let bytes = std::fs::read(path).map_err(|e| anyhow::anyhow!("cannot read {}: {e}", path.display()))?;
+    let (config, model) =
+        model::weights::from_bytes(&bytes, device).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let card = card_beside(path)?.ok_or_else(|| anyhow::anyhow!("no model card beside {}", path.display()))?;
+    Ok(Loaded { config, model, loss: card.loss })
+}
+
+fn report(
+    m: &Loaded,
+    set: &SceneSet,
+    task: EvalTask,
+    criterion: MissCriterion,
+    device: &Device,
+) -> anyhow::Result<MetricsReport> {
+    let options = EvalOptions { task, criterion, ..EvalOptions::default() };
+    Ok(evaluate(&m.model, &m.config, m.loss, set, &options, device)?.model)
+}
+
+fn last_horizon(r: &MetricsReport) -> String {
+    r.joint.last().map(|row| row.horizon.clone()).unwrap_or_default()
+}
+
+/// Findings 1–6 (6 only with a flat model).
+pub fn findings(
+    joint: &Loaded,
+    marginal: &Loaded,
+    flat: Option<&Loaded>,
+    set: &SceneSet,
+    criterion: MissCriterion,
+    device: &Device,
+) -> anyhow::Result<Vec<Finding>> {
+    let j = report(joint, set, EvalTask::Mp, criterion, device)?;
+    let m = report(marginal, set, EvalTask::Mp, criterion, device)?;
+    let h = last_horizon(&j);
+    let jr = j.joint_row(&h).ok_or_else(|| anyhow::anyhow!("no joint row at {h}"))?;
+    let mr = m.joint_row(&h).ok_or_else(|| anyhow::anyhow!("no joint row at {h}"))?;
+    let jm = j.marginal_row(&h, "all").ok_or_else(|| anyhow::anyhow!("no marginal row at {h}"))?;
+    let mm = m.marginal_row(&h, "all").ok_or_else(|| anyhow::anyhow!("no marginal row at {h}"))?;
+    let mut out = Vec::new();
+    let mut push = |number, claim, metric: String, lower: Option<f64>, other: Option<f64>| {
+        if let (Some(a), Some(b)) = (lower, other) {
+            out.push(Finding { number, claim, metric, expected_lower: a, other: b, reproduces: a < b });
+        }
+    };
+    let claim1 = "joint beats marginal-as-joint";
+    push(1, claim1, format!("minSADE@{h}"), jr.min_sade, mr.min_sade);
+    push(1, claim1, format!("minSFDE@{h}"), jr.min_sfde, mr.min_sfde);
+    push(1, claim1, format!("SMR@{h}"), jr.smr, mr.smr);
+    let claim2 = "marginal beats joint-as-marginal";
+    push(2, claim2, format!("minADE@{h}"), mm.min_ade, jm.min_ade);
+    push(2, claim2, format!("minFDE@{h}"), mm.min_fde, jm.min_fde);
+    push(2, claim2, format!("MR@{h}"), mm.miss_rate, jm.miss_rate);
+    push(3, "joint overlaps less than marginal", "overlapRate".into(), j.overlap.rate, m.overlap.rate);
+    let minade = |r: &MetricsReport| r.marginal_row(&h, "all").and_then(|row| row.min_ade);
+    let gcp = report(joint, set, EvalTask::GcpAv, criterion, device)?;
+    let mp_av = report(joint, set, EvalTask::MpAv, criterion, device)?;
+    push(4, "GCP lowers the AV's minADE (joint model)", format!("minADE@{h} AV"), minade(&gcp), minade(&mp_av));
+    let cmp = report(joint, set, EvalTask::CmpOthers, criterion, device)?;
+    let mp_others = report(joint, set, EvalTask::MpOthers, criterion, device)?;
+    push(
+        5,
+        "CMP lowers the other agents' minADE (joint model)",
+        format!("minADE@{h} others"),
+        minade(&cmp),
+        minade(&mp_others),
+    );
+    if let Some(flat) = flat {
+        let f = report(flat, set, EvalTask::Mp, criterion, device)?;
+        let same_loss = |r: &MetricsReport| match flat.loss {
+            LossFormulation::Joint => r.joint_row(&h).and_then(|row| row.min_sade),
+            LossFormulation::Marginal => r.marginal_row(&h, "all").and_then(|row| row.min_ade),
+        };
+        let factorized = if flat.loss == LossFormulation::Joint { &j } else { &m };
+        push(
+            6,
+            "factorized beats flat attention",
+            format!("{}@{h}", if flat.loss == LossFormulation::Joint { "minSADE" } else { "minADE" }),
+            same_loss(factorized),
+            same_loss(&f),
+        );
+    }
+    Ok(out)
+}
+
+pub fn print(findings: &[Finding]) {
+    println!("| # | claim | metric | expected lower | other | reproduces |");
+    println!("|---|---|---|---|---|---|");
+    for f in findings {
+        println!(
+            "| {} | {} | {} | {:.3} | {:.3} | {} |",
+            f.number,
+            f.claim,
+            f.metric,
+            f.expected_lower,
+            f.other,
+            if f.reproduces { "yes" } else { "no" }
+        );
+    }
+}

@@ -77,9 +77,23 @@ pub struct ModelListItem {
     pub size_bytes: usize,
     pub sha256: String,
     pub weights_url: String,
-    pub config: model::ModelConfig,
+    /// What the app reads of the card's configuration before the weights arrive (the weights
+    /// header, read by `model::weights`, is the authority).
+    pub config: CardConfig,
     #[serde(default)]
     pub validation: std::collections::BTreeMap<String, f64>,
+}
+
+/// The part of a model card's configuration the app needs up front; other fields are ignored, so
+/// a card from a newer or older model version still lists.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+pub struct CardConfig {
+    #[serde(default = "one")]
+    pub time_stride: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 #[derive(Deserialize)]

@@ -240,6 +240,14 @@ async fn without_webgpu_the_cpu_predicts_and_the_goal_star_conditions_the_av() {
     let star_now = star(&client).await;
     assert!((star_now.0 - to.0).hypot(star_now.1 - to.1) < 2.0, "the star stays where it was dropped");
     screenshot(&client, "analysis-goal-dragged").await;
+
+    // A reload takes the weights from the Cache API, not the network, and restores the goal.
+    let weights_state = "const l = document.querySelector(\"#model-list li[data-model-id='tiny-joint']\"); return l ? l.dataset.weights : null;";
+    assert_eq!(js(&client, weights_state).await, "network");
+    client.refresh().await.expect("reload");
+    let reloaded = round_after(&client, 0, "the prediction after a reload").await;
+    assert_eq!(js(&client, weights_state).await, "cache", "the weights come from the browser cache");
+    assert_close(&ends(&reloaded, &av_id), &native_gcp, "after a reload, the same goal and futures");
     client.close().await.expect("close");
 }
 

@@ -20,6 +20,7 @@ pub struct Finding {
     /// The value the claim says should be lower (or, for "beats", the winner's).
     pub expected_lower: f64,
     pub other: f64,
+    /// The claimed side is lower by at least 1 % of the larger value.
     pub reproduces: bool,
 }
 
@@ -71,7 +72,9 @@ pub fn findings(
     let mut out = Vec::new();
     let mut push = |number, claim, metric: String, lower: Option<f64>, other: Option<f64>| {
         if let (Some(a), Some(b)) = (lower, other) {
-            out.push(Finding { number, claim, metric, expected_lower: a, other: b, reproduces: a < b });
+            // A difference under 1 % of the larger value is not counted as a reproduction.
+            let reproduces = a < b && (b - a) >= 0.01 * a.abs().max(b.abs());
+            out.push(Finding { number, claim, metric, expected_lower: a, other: b, reproduces });
         }
     };
     let claim1 = "joint beats marginal-as-joint";
@@ -115,16 +118,17 @@ pub fn findings(
 }
 
 pub fn print(findings: &[Finding]) {
-    println!("| # | claim | metric | expected lower | other | reproduces |");
-    println!("|---|---|---|---|---|---|");
+    println!("| # | claim | metric | expected lower | other | difference | reproduces (≥ 1 %) |");
+    println!("|---|---|---|---|---|---|---|");
     for f in findings {
         println!(
-            "| {} | {} | {} | {:.3} | {:.3} | {} |",
+            "| {} | {} | {} | {:.3} | {:.3} | {:+.2} % | {} |",
             f.number,
             f.claim,
             f.metric,
             f.expected_lower,
             f.other,
+            if f.other != 0.0 { 100.0 * (f.expected_lower - f.other) / f.other.abs() } else { 0.0 },
             if f.reproduces { "yes" } else { "no" }
         );
     }

@@ -114,13 +114,30 @@ pub fn predict(
     options: &EvalOptions,
     device: &Device,
 ) -> Result<Vec<Prediction>, SampleError> {
+    let masks: Vec<TaskMask> = scenes.iter().map(|s| options.task.mask(s)).collect();
+    let scored: Vec<Vec<usize>> = scenes.iter().map(|s| options.task.scored(s)).collect();
+    predict_with_masks(model, config, scenes, &masks, &scored, options, device)
+}
+
+/// Runs `model` on prepared `scenes`, scene `i` under `masks[i]`, scoring the agents `scored[i]`.
+pub fn predict_with_masks(
+    model: &SceneTransformer,
+    config: &ModelConfig,
+    scenes: &[Scene],
+    masks: &[TaskMask],
+    scored: &[Vec<usize>],
+    options: &EvalOptions,
+    device: &Device,
+) -> Result<Vec<Prediction>, SampleError> {
     let features_config = config.features();
     let mut out = Vec::with_capacity(scenes.len());
-    for chunk in scenes.chunks(options.batch_size.max(1)) {
+    let size = options.batch_size.max(1);
+    for (start, chunk) in (0..scenes.len()).step_by(size).zip(scenes.chunks(size)) {
         let features = chunk
             .iter()
-            .map(|s| {
-                scene_features(s, &options.task.mask(s), &features_config)
+            .zip(&masks[start..])
+            .map(|(s, mask)| {
+                scene_features(s, mask, &features_config)
                     .map_err(|source| SampleError::Features { id: s.id.clone(), source })
             })
             .collect::<Result<Vec<_>, _>>()?;
@@ -138,11 +155,11 @@ pub fn predict(
             marginal_logits: &marginal_logits,
         };
         for (b, (scene, f)) in chunk.iter().zip(features).enumerate() {
-            let scored = options.task.scored(scene);
+            let agents = &scored[start + b];
             let c = scene.timing.current_step;
-            let joint = Forecast::from_output(host, b, &f, c, &scored, true);
-            let marginal = Forecast::from_output(host, b, &f, c, &scored, false);
-            let truths = scored.iter().map(|&a| AgentTruth::from_scene(scene, a, &f.frame)).collect();
+            let joint = Forecast::from_output(host, b, &f, c, agents, true);
+            let marginal = Forecast::from_output(host, b, &f, c, agents, false);
+            let truths = agents.iter().map(|&a| AgentTruth::from_scene(scene, a, &f.frame)).collect();
             out.push(Prediction { scene_id: scene.id.clone(), features: f, joint, marginal, truths });
         }
     }

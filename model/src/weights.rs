@@ -137,6 +137,26 @@ pub fn to_bytes(model: &SceneTransformer, config: &ModelConfig, precision: Preci
     Ok(out)
 }
 
+/// Parses the JSON header. Configuration fields added after a file was written (they all have
+/// defaults) are filled with their defaults, so older files keep loading.
+fn parse_header(json: &[u8]) -> Result<WeightsHeader, WeightsError> {
+    let bad = |e: String| WeightsError::Header(e);
+    let mut value: serde_json::Value = serde_json::from_slice(json).map_err(|e| bad(e.to_string()))?;
+    if let Some(config) = value.get("config").and_then(|c| c.as_object()) {
+        let field = |name: &str| config.get(name).and_then(|v| v.as_u64()).map(|v| v as usize);
+        if let (Some(d), Some(h), Some(e)) = (field("d_model"), field("num_heads"), field("embedding_dim")) {
+            let mut full = serde_json::to_value(ModelConfig::new(d, h, e)).map_err(|e| bad(e.to_string()))?;
+            if let Some(full) = full.as_object_mut() {
+                for (k, v) in config {
+                    full.insert(k.clone(), v.clone());
+                }
+            }
+            value["config"] = full;
+        }
+    }
+    serde_json::from_value(value).map_err(|e| bad(e.to_string()))
+}
+
 /// Splits a weights file into its checked header and payload.
 fn split(bytes: &[u8]) -> Result<(WeightsHeader, &[u8]), WeightsError> {
     if bytes.len() < 4 {
@@ -162,8 +182,7 @@ fn split(bytes: &[u8]) -> Result<(WeightsHeader, &[u8]), WeightsError> {
     if rest.len() < header_len {
         return Err(WeightsError::Truncated(format!("header of {header_len} bytes, {} present", rest.len())));
     }
-    let header: WeightsHeader =
-        serde_json::from_slice(&rest[..header_len]).map_err(|e| WeightsError::Header(e.to_string()))?;
+    let header = parse_header(&rest[..header_len])?;
     let payload = &rest[header_len..];
     if payload.len() != header.payload_bytes {
         return Err(WeightsError::Truncated(format!(
@@ -263,6 +282,28 @@ mod tests {
         for (x, y) in parameter_values(&model).iter().zip(parameter_values(&loaded)) {
             assert!((x - y).abs() <= x.abs() * 1e-3 + 1e-7, "{x} vs {y}");
         }
+    }
+
+    #[test]
+    fn a_header_without_newer_config_fields_loads_with_their_defaults() {
+        let device = Device::flex();
+        let config = tiny();
+        let bytes = to_bytes(&config.init(&device), &config, Precision::F32).expect("save");
+        let header_len = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize;
+        let mut header: serde_json::Value = serde_json::from_slice(&bytes[12..12 + header_len]).expect("json");
+        for newer in ["anchored_outputs", "position_scale", "time_stride", "max_agents"] {
+            header["config"].as_object_mut().expect("object").remove(newer);
+        }
+        let header = serde_json::to_vec(&header).expect("json");
+        let mut old = Vec::new();
+        old.extend_from_slice(&bytes[..8]);
+        old.extend_from_slice(&(header.len() as u32).to_le_bytes());
+        old.extend_from_slice(&header);
+        old.extend_from_slice(&bytes[12 + header_len..]);
+        let (loaded, _) = from_bytes(&old, &device).expect("older header loads");
+        assert_eq!(loaded, config);
+        // A header missing a required field is still an error that names it.
+        assert!(parse_header(br#"{"config":{"num_heads":2}}"#).expect_err("missing").to_string().contains("d_model"));
     }
 
     #[test]

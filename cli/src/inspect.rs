@@ -1,12 +1,12 @@
 //! `scene-transformer inspect PATH`: a JSON summary of a scene file or directory.
 
-use crate::scene_files::scene_files_in;
 use anyhow::Context;
 use model::Scene;
 use model::scene::SceneSummary;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use training::dataset::scene_files;
 
 #[derive(clap::Args)]
 pub struct InspectArgs {
@@ -64,7 +64,7 @@ fn inspect_file(path: &Path) -> FileReport {
 
 pub fn run(args: InspectArgs) -> anyhow::Result<()> {
     let meta = std::fs::metadata(&args.path).with_context(|| format!("cannot open {}", args.path.display()))?;
-    let files = if meta.is_dir() { scene_files_in(&args.path)? } else { vec![args.path.clone()] };
+    let files = if meta.is_dir() { scene_files(&args.path)? } else { vec![args.path.clone()] };
     let files: Vec<FileReport> = files.iter().map(|p| inspect_file(p)).collect();
     let mut report = Report {
         path: args.path.display().to_string(),

@@ -62,15 +62,6 @@ pub struct ModelConfig {
     /// the nearest. Default: all.
     #[config(default = "None")]
     pub max_agents: Option<usize>,
-    /// Metres per unit of the trajectory head's x, y, z outputs. Default: 1.0 (the paper).
-    ///
-    /// Scene-frame positions reach tens of metres; with unit outputs a short CPU training run
-    /// spends most of its steps growing the head's weights while the Laplace scales grow to
-    /// cover the error (measured: a `D = 32` model after 400 steps predicted 29 m off, yet its
-    /// likelihood was already low). A scale of 10 makes one output unit 10 m, as a 10× learning
-    /// rate on that head would.
-    #[config(default = 1.0)]
-    pub position_scale: f64,
     /// Predict each agent's positions as offsets from its anchor trajectory: constant velocity
     /// from its last visible step at or before the current one
     /// ([`crate::features::SceneFeatures::anchors`]). Default: false (the paper predicts
@@ -146,7 +137,6 @@ impl ModelConfig {
     pub fn decoder(&self) -> DecoderConfig {
         DecoderConfig::new(self.layer(), self.num_futures)
             .with_flat_attention(self.flat_attention)
-            .with_position_scale(self.position_scale)
             .with_anchored(self.anchored_outputs)
     }
 

@@ -25,9 +25,6 @@ pub struct DecoderConfig {
     /// Replace each factorized pair by one flat attention over agents × time.
     #[config(default = false)]
     pub flat_attention: bool,
-    /// Metres per unit of the head's x, y, z outputs. Default: 1.0 (the paper).
-    #[config(default = 1.0)]
-    pub position_scale: f64,
     /// Add each agent's anchor to its predicted positions. Default: false (the paper).
     #[config(default = false)]
     pub anchored: bool,
@@ -71,8 +68,6 @@ pub struct Decoder {
     pub trajectory_head: Linear,
     /// `F`.
     pub num_futures: usize,
-    /// See [`DecoderConfig::position_scale`].
-    pub position_scale: f64,
     /// See [`DecoderConfig::anchored`].
     pub anchored: bool,
 }
@@ -95,7 +90,6 @@ impl DecoderConfig {
             },
             trajectory_head: LinearConfig::new(d, TRAJECTORY_OUTPUTS).init(device),
             num_futures: f,
-            position_scale: self.position_scale,
             anchored: self.anchored,
         }
     }
@@ -125,13 +119,6 @@ impl Decoder {
             .trajectory_head
             .forward(x.clone().slice([0..b * f, 0..a1 - 1, 0..t1 - 1, 0..d]))
             .reshape([b, f, a1 - 1, t1 - 1, TRAJECTORY_OUTPUTS]);
-        let trajectories = if self.position_scale == 1.0 {
-            trajectories
-        } else {
-            let p = self.position_scale as f32;
-            let scale = Tensor::<1>::from_floats([p, p, p, 1.0, 1.0, 1.0, 1.0], &device);
-            trajectories.mul(scale.reshape([1, 1, 1, 1, TRAJECTORY_OUTPUTS]))
-        };
         let summary = x.slice([0..b * f, 0..a1, t1 - 1..t1, 0..d]).reshape([b * f * a1, d]);
         let head = &self.score_head;
         let hidden = head.norm.forward(head.hidden.forward(summary), mask.reshape([b * f * a1, 1]));

@@ -90,11 +90,6 @@ impl AgentTruth {
                 .map(|s| (pos(s), frame.heading_to_frame(track.heading[s]), speed(scene, a, s))),
         }
     }
-
-    /// Ground truth of each agent the scene asks to predict.
-    pub fn predicted(scene: &Scene, frame: &SceneFrame) -> Vec<AgentTruth> {
-        scene.to_predict.iter().map(|&a| AgentTruth::from_scene(scene, a, frame)).collect()
-    }
 }
 
 fn softplus(x: f32) -> f32 {

@@ -82,6 +82,13 @@ pub struct EvalArgs {
     /// A flat-attention model trained at the same budget, for finding 6.
     #[arg(long)]
     flat_weights: Option<PathBuf>,
+    /// Write SVG plots here: metrics against the horizon, error against the number of agents
+    /// (and the training curves with --training-log).
+    #[arg(long, value_name = "DIR")]
+    plot: Option<PathBuf>,
+    /// The run's metrics log (`<run>/metrics.jsonl`) for the loss and validation plots.
+    #[arg(long, value_name = "FILE", requires = "plot")]
+    training_log: Option<PathBuf>,
     /// CPU backend.
     #[arg(long, value_enum, default_value = "flex")]
     backend: Backend,
@@ -155,6 +162,23 @@ pub fn print_tables(title: &str, model: &MetricsReport, baseline: &MetricsReport
     );
 }
 
+/// Prints minADE by the number of agents in the scene.
+fn print_agent_counts(report: &EvalReport) {
+    let Some(first) = report.by_agent_count.first() else { return };
+    println!("  by agents    scenes  agents  minADE@{} (cv)", first.horizon);
+    for row in &report.by_agent_count {
+        println!(
+            "  {:>3}–{:<3}     {:>6}  {:>6}  {:>7} ({:>7})",
+            row.min_agents,
+            row.max_agents,
+            row.scenes,
+            row.agents,
+            fmt(row.min_ade),
+            fmt(row.cv_min_ade)
+        );
+    }
+}
+
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     if args.findings {
         let device = args.backend.device();
@@ -207,6 +231,12 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             report.scenes
         );
         print_tables(&title, &report.model, &report.constant_velocity);
+        print_agent_counts(&report);
+    }
+    if let Some(dir) = &args.plot {
+        for path in crate::plot::write_plots(dir, &report, args.training_log.as_deref())? {
+            eprintln!("wrote {}", path.display());
+        }
     }
     Ok(())
 }

@@ -7,6 +7,7 @@ mod generate;
 mod import;
 mod info;
 mod inspect;
+mod plot;
 mod scene_files;
 mod scene_sets;
 mod train;

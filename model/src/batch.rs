@@ -3,7 +3,7 @@
 //! without a road graph or signals still has well-formed, fully padded tensors).
 
 use crate::config::{AGENT_EXTRA_FEATURES, DYNAMIC_EXTRA_FEATURES, STATIC_EXTRA_FEATURES};
-use crate::encoder::EncoderInput;
+use crate::encoder::{ANCHOR_CHANNELS, EncoderInput};
 use crate::features::{FeatureError, MAX_POLYLINE_POINTS, SceneFeatures};
 use burn::tensor::{Device, Tensor, TensorData};
 
@@ -54,6 +54,9 @@ pub fn batch(scenes: &[SceneFeatures], embedding_dim: usize, device: &Device) ->
             && s.ground_truth_valid.len() == n * t
             && s.predicted.len() == n
             && s.anchors.len() == n * t * 3
+            && s.anchor_extrapolation.len() == n * t * 3
+            && s.anchor_gap.len() == n * t
+            && s.anchor_heading.len() == n * t
             && s.static_points.len() == s.num_polylines * p * fs
             && s.static_point_mask.len() == s.num_polylines * p
             && s.dynamic.len() == s.num_signals * t * fd
@@ -68,7 +71,7 @@ pub fn batch(scenes: &[SceneFeatures], embedding_dim: usize, device: &Device) ->
     let mut gt = vec![0.0f32; b * a * t * 4];
     let mut gt_valid = vec![0.0f32; b * a * t];
     let mut predicted = vec![0.0f32; b * a];
-    let mut anchors = vec![0.0f32; b * a * t * 3];
+    let mut anchors = vec![0.0f32; b * a * t * ANCHOR_CHANNELS];
     let mut hidden = vec![1.0f32; b * a * t];
     let mut statics = vec![0.0f32; b * gs * p * fs];
     let mut point_mask = vec![0.0f32; b * gs * p];
@@ -84,7 +87,16 @@ pub fn batch(scenes: &[SceneFeatures], embedding_dim: usize, device: &Device) ->
         place(&mut gt_valid, &valid, i * a * t);
         let pred: Vec<f32> = (0..n).map(|k| if s.predicted[k] && s.agent_present[k] { 1.0 } else { 0.0 }).collect();
         place(&mut predicted, &pred, i * a);
-        place(&mut anchors, &s.anchors, i * a * t * 3);
+        let channels: Vec<f32> = s
+            .anchors
+            .chunks_exact(3)
+            .zip(s.anchor_extrapolation.chunks_exact(3))
+            .zip(s.anchor_gap.iter().zip(&s.anchor_heading))
+            .flat_map(|((anchor, extrapolated), (gap, heading))| {
+                anchor.iter().chain(extrapolated).chain([gap, heading]).copied()
+            })
+            .collect();
+        place(&mut anchors, &channels, i * a * t * ANCHOR_CHANNELS);
         place(&mut hidden, &float(&s.hidden), i * a * t);
         place(&mut statics, &s.static_points, i * gs * p * fs);
         place(&mut point_mask, &float(&s.static_point_mask), i * gs * p);
@@ -102,7 +114,7 @@ pub fn batch(scenes: &[SceneFeatures], embedding_dim: usize, device: &Device) ->
             dynamic_mask: t2(dynamic_mask, [b, gd]),
             static_road_graph: t4(statics, [b, gs, p, fs]),
             static_point_mask: t3(point_mask, [b, gs, p]),
-            anchors: Some(t4(anchors, [b, a, t, 3])),
+            anchors: Some(t4(anchors, [b, a, t, ANCHOR_CHANNELS])),
         },
         ground_truth: t4(gt, [b, a, t, 4]),
         ground_truth_valid: t3(gt_valid, [b, a, t]),

@@ -75,6 +75,20 @@ pub struct ModelConfig {
     /// are unchanged.
     #[config(default = false)]
     pub anchored_outputs: bool,
+    /// With [`Self::anchored_outputs`]: future `k`'s anchor extrapolates past the last visible
+    /// step at a speed factor evenly spaced from this to [`Self::anchor_speed_max`] (the
+    /// interpolation towards a later visible step, a goal, is not scaled). Default: 1, one
+    /// anchor for all futures.
+    ///
+    /// Measured: with one anchor for all futures, the winner-takes-all loss trained one future
+    /// and left the others where they started (the classification loss fell to 0.1, every
+    /// future stayed on constant velocity: minADE 5.79 m against its 5.82 m after 900 steps).
+    /// Spread anchors give every future scenes it wins from the first step.
+    #[config(default = 1.0)]
+    pub anchor_speed_min: f64,
+    /// See [`Self::anchor_speed_min`]. Default: 1.
+    #[config(default = 1.0)]
+    pub anchor_speed_max: f64,
 }
 
 impl ModelConfig {
@@ -94,7 +108,12 @@ impl ModelConfig {
     /// on this machine's 2 cores; this one trains at about 8 scenes/s. Its browser latency is
     /// measured by the app's benchmark (README).
     pub fn small() -> Self {
-        ModelConfig::new(32, 4, 32).with_time_stride(5).with_max_agents(Some(16)).with_anchored_outputs(true)
+        ModelConfig::new(32, 4, 32)
+            .with_time_stride(5)
+            .with_max_agents(Some(16))
+            .with_anchored_outputs(true)
+            .with_anchor_speed_min(0.2)
+            .with_anchor_speed_max(1.5)
     }
 
     /// The scene as this model sees it: subsampled in time by [`Self::time_stride`].
@@ -138,6 +157,8 @@ impl ModelConfig {
         DecoderConfig::new(self.layer(), self.num_futures)
             .with_flat_attention(self.flat_attention)
             .with_anchored(self.anchored_outputs)
+            .with_anchor_speed_min(self.anchor_speed_min)
+            .with_anchor_speed_max(self.anchor_speed_max)
     }
 
     /// Builds the model.

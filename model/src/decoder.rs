@@ -7,10 +7,10 @@ use crate::batch_norm::{MaskedBatchNorm, MaskedBatchNormConfig};
 use crate::factorized_attention::{FactorizedAttention, FactorizedAttentionConfig};
 use crate::transformer_layer::TransformerLayerConfig;
 use burn::config::Config;
-use burn::module::Module;
+use burn::module::{Module, Param};
 use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::tensor::activation::relu;
-use burn::tensor::{Device, Tensor};
+use burn::tensor::{Device, Tensor, TensorData};
 
 /// Number of values Z2 predicts per agent-step.
 pub const TRAJECTORY_OUTPUTS: usize = 7;
@@ -28,6 +28,13 @@ pub struct DecoderConfig {
     /// Add each agent's anchor to its predicted positions. Default: false (the paper).
     #[config(default = false)]
     pub anchored: bool,
+    /// Speed factor of the first future's anchor extrapolation; the futures' factors are evenly
+    /// spaced from this to [`Self::anchor_speed_max`]. Default: 1.
+    #[config(default = 1.0)]
+    pub anchor_speed_min: f64,
+    /// Speed factor of the last future's anchor extrapolation. Default: 1.
+    #[config(default = 1.0)]
+    pub anchor_speed_max: f64,
 }
 
 /// What the decoder produces.
@@ -70,6 +77,10 @@ pub struct Decoder {
     pub num_futures: usize,
     /// See [`DecoderConfig::anchored`].
     pub anchored: bool,
+    /// See [`DecoderConfig::anchor_speed_min`].
+    pub anchor_speed_min: f64,
+    /// See [`DecoderConfig::anchor_speed_max`].
+    pub anchor_speed_max: f64,
 }
 
 impl DecoderConfig {
@@ -88,14 +99,74 @@ impl DecoderConfig {
                 norm: MaskedBatchNormConfig::new(d).init(device),
                 output: LinearConfig::new(d, 1).init(device),
             },
-            trajectory_head: LinearConfig::new(d, TRAJECTORY_OUTPUTS).init(device),
+            trajectory_head: self.trajectory_head(device),
             num_futures: f,
             anchored: self.anchored,
+            anchor_speed_min: self.anchor_speed_min,
+            anchor_speed_max: self.anchor_speed_max,
         }
     }
 }
 
+impl DecoderConfig {
+    /// Z2, Glorot-initialised; anchored, its position outputs (weights and bias) start at zero,
+    /// so that every future starts on its anchor instead of metres of noise scaled by the gap
+    /// (measured: the first 100 steps' regression loss 104 against 651 with Glorot).
+    fn trajectory_head(&self, device: &Device) -> Linear {
+        let mut head = LinearConfig::new(self.layer.d_model, TRAJECTORY_OUTPUTS).init(device);
+        if self.anchored {
+            let keep: Vec<f32> = (0..TRAJECTORY_OUTPUTS).map(|k| if k < 3 { 0.0 } else { 1.0 }).collect();
+            let keep = Tensor::<1>::from_data(TensorData::new(keep, [TRAJECTORY_OUTPUTS]), device);
+            let weight = head.weight.val().mul(keep.clone().reshape([1, TRAJECTORY_OUTPUTS]));
+            head.weight = Param::from_tensor(weight.detach());
+            head.bias = head.bias.map(|b| Param::from_tensor(b.val().mul(keep).detach()));
+        }
+        head
+    }
+}
+
 impl Decoder {
+    /// The speed factor of each future's anchor extrapolation, evenly spaced from
+    /// [`DecoderConfig::anchor_speed_min`] to [`DecoderConfig::anchor_speed_max`].
+    pub fn anchor_speeds(&self) -> Vec<f64> {
+        let f = self.num_futures;
+        let (lo, hi) = (self.anchor_speed_min, self.anchor_speed_max);
+        (0..f).map(|k| if f == 1 { (lo + hi) / 2.0 } else { lo + (hi - lo) * k as f64 / (f - 1) as f64 }).collect()
+    }
+
+    /// An anchored decoder's trajectories: Z2's position outputs read as longitudinal, lateral
+    /// and vertical offsets in the anchor heading's frame and scaled by the gap (seconds to the
+    /// agent's nearest visible step: a visible step's output is its input, a goal's the goal),
+    /// plus future `k`'s anchor (the anchor with its extrapolated part scaled by the `k`-th
+    /// speed factor); Z2's heading output plus the anchor heading; the scales as Z2 gives them.
+    ///
+    /// # Shapes
+    /// - `trajectories`: `[batch, futures, agents, time, 7]`
+    /// - `anchors`: `[batch, agents, time, 8]` ([`crate::encoder::ANCHOR_CHANNELS`])
+    /// - output: `[batch, futures, agents, time, 7]`
+    pub fn anchor_trajectories(&self, trajectories: Tensor<5>, anchors: Tensor<4>) -> Tensor<5> {
+        let [b, a, t, _] = anchors.dims();
+        let f = self.num_futures;
+        let device = anchors.device();
+        let channel = |range: std::ops::Range<usize>| {
+            let n = range.len();
+            anchors.clone().slice([0..b, 0..a, 0..t, range]).reshape([b, 1, a, t, n])
+        };
+        let (base, extrapolated, gap, heading) = (channel(0..3), channel(3..6), channel(6..7), channel(7..8));
+        let extra: Vec<f32> = self.anchor_speeds().iter().map(|s| (s - 1.0) as f32).collect();
+        let extra = Tensor::<5>::from_data(TensorData::new(extra, [1, f, 1, 1, 1]), &device);
+        let anchor = base.expand([b, f, a, t, 3]).add(extrapolated.mul(extra));
+        let raw = |k: usize| trajectories.clone().slice([0..b, 0..f, 0..a, 0..t, k..k + 1]).mul(gap.clone());
+        let (lon, lat, up) = (raw(0), raw(1), raw(2));
+        let (sin, cos) = (heading.clone().sin(), heading.clone().cos());
+        let dx = lon.clone().mul(cos.clone()).sub(lat.clone().mul(sin.clone()));
+        let dy = lon.mul(sin).add(lat.mul(cos));
+        let offsets = Tensor::cat(vec![dx, dy, up], 4);
+        let scales = trajectories.clone().slice([0..b, 0..f, 0..a, 0..t, 3..6]);
+        let yaw = trajectories.slice([0..b, 0..f, 0..a, 0..t, 6..7]).add(heading);
+        Tensor::cat(vec![offsets.add(anchor), scales, yaw], 4)
+    }
+
     /// Decodes `F` futures.
     ///
     /// # Shapes
@@ -130,8 +201,38 @@ impl Decoder {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use burn::module::Param;
     use burn::tensor::Distribution;
+
+    #[test]
+    fn future_anchors_scale_only_the_extrapolated_part() {
+        let d = Device::flex();
+        let decoder = DecoderConfig::new(TransformerLayerConfig::new(8, 2), 3)
+            .with_anchored(true)
+            .with_anchor_speed_min(0.5)
+            .with_anchor_speed_max(1.5)
+            .init(&d);
+        assert_eq!(decoder.anchor_speeds(), vec![0.5, 1.0, 1.5]);
+        // One agent, one step: anchor (10, 4, 1) of which (6, 2, 0) is extrapolation, 1.5 s from
+        // the nearest visible step, heading π/2 (north); Z2 gives a longitudinal 1 (→ +1.5 m of
+        // y), scales 0.3 … 0.5 and heading 0.1.
+        let half_pi = std::f32::consts::FRAC_PI_2;
+        let anchors = Tensor::<4>::from_data(
+            TensorData::new(vec![10.0f32, 4.0, 1.0, 6.0, 2.0, 0.0, 1.5, half_pi], [1, 1, 1, 8]),
+            &d,
+        );
+        let raw: Vec<f32> = (0..3).flat_map(|_| [1.0f32, 0.0, 0.0, 0.3, 0.4, 0.5, 0.1]).collect();
+        let raw = Tensor::<5>::from_data(TensorData::new(raw, [1, 3, 1, 1, 7]), &d);
+        let out = decoder.anchor_trajectories(raw, anchors).into_data().to_vec::<f32>().expect("f32");
+        let expected = [[7.0, 4.5, 1.0], [10.0, 5.5, 1.0], [13.0, 6.5, 1.0]];
+        for (k, want) in expected.iter().enumerate() {
+            let row = &out[k * TRAJECTORY_OUTPUTS..(k + 1) * TRAJECTORY_OUTPUTS];
+            for (got, want) in row[..3].iter().zip(want) {
+                assert!((got - want).abs() < 1e-5, "future {k}: {row:?}");
+            }
+            assert_eq!(&row[3..6], &[0.3, 0.4, 0.5], "future {k}");
+            assert!((row[6] - (half_pi + 0.1)).abs() < 1e-6, "future {k}: {row:?}");
+        }
+    }
 
     #[test]
     fn output_shapes() {

@@ -48,11 +48,19 @@ pub struct EncoderInput {
     pub static_road_graph: Tensor<4>,
     /// Real points `[batch, polylines, points]`.
     pub static_point_mask: Tensor<3>,
-    /// Each agent's anchor trajectory `[batch, agents, time, 3]` (see
-    /// [`crate::features::SceneFeatures::anchors`]); read only by an anchored decoder
-    /// ([`crate::ModelConfig::anchored_outputs`]), never by the encoder.
+    /// Each agent's anchor trajectory, its extrapolated part, the gap to the nearest visible step
+    /// and the anchor heading, `[batch, agents, time, 8]` ([`ANCHOR_CHANNELS`]: x, y, z of
+    /// [`crate::features::SceneFeatures::anchors`], then of
+    /// [`crate::features::SceneFeatures::anchor_extrapolation`], then
+    /// [`crate::features::SceneFeatures::anchor_gap`] and
+    /// [`crate::features::SceneFeatures::anchor_heading`]); read only by an anchored
+    /// decoder ([`crate::ModelConfig::anchored_outputs`]), never by the encoder.
     pub anchors: Option<Tensor<4>>,
 }
+
+/// Channels of [`EncoderInput::anchors`]: the anchor's x, y, z, its extrapolated part's, the gap,
+/// the heading.
+pub const ANCHOR_CHANNELS: usize = 8;
 
 /// What the encoder produces.
 #[derive(Debug, Clone)]

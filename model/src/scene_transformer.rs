@@ -76,12 +76,7 @@ impl SceneTransformer {
         let encoded = self.encoder.forward(input);
         let DecoderOutput { trajectories, score_logits } = self.decoder.forward(encoded.features, encoded.agent_mask);
         let trajectories = match anchors.filter(|_| self.decoder.anchored) {
-            Some(anchors) => {
-                // [batch, agents, time, 3] → [batch, 1, agents, time, 7], zeros for scales and heading.
-                let [b, a, t, _] = anchors.dims();
-                let offset = Tensor::cat(vec![anchors.clone(), Tensor::zeros([b, a, t, 4], &anchors.device())], 3);
-                trajectories.add(offset.reshape([b, 1, a, t, 7]))
-            }
+            Some(anchors) => self.decoder.anchor_trajectories(trajectories, anchors),
             None => trajectories,
         };
         let [b, f, a1] = score_logits.dims();

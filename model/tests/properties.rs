@@ -4,7 +4,7 @@
 mod common;
 
 use burn::tensor::{Device, Int, Tensor, TensorData};
-use common::{all_finite, max_diff, mp_batch, scene, tiny};
+use common::{all_finite, max_diff, mp_batch, property_models, scene, tiny};
 use model::features::FeatureError;
 use model::scene::Scene;
 use model::{SceneTransformer, SceneTransformerOutput};
@@ -17,8 +17,10 @@ fn forward(model: &SceneTransformer, scenes: &[Scene], device: &Device) -> Scene
 #[test]
 fn permuting_agents_permutes_outputs() {
     let d = Device::flex();
-    permutation_check(&tiny().init(&d), &d);
     permutation_check(&tiny().with_flat_attention(true).init(&d), &d);
+    for (_, model) in property_models(&d) {
+        permutation_check(&model, &d);
+    }
 }
 
 fn permutation_check(model: &SceneTransformer, d: &Device) {
@@ -45,16 +47,22 @@ fn permutation_check(model: &SceneTransformer, d: &Device) {
 #[test]
 fn padded_agents_and_road_graph_change_no_real_output() {
     let d = Device::flex();
-    let model = tiny().init(&d);
+    for (_, model) in property_models(&d) {
+        padding_check(&model, &d);
+    }
+}
+
+fn padding_check(model: &SceneTransformer, d: &Device) {
+    let (model, d) = (model, d.clone());
     let base = scene(3, 2, 1, (0.0, 0.0));
-    let alone = forward(&model, std::slice::from_ref(&base), &d);
+    let alone = forward(model, std::slice::from_ref(&base), &d);
 
     // An extra agent with no valid step is padded.
     let mut with_ghost = base.clone();
     let mut ghost = base.agents[1].clone();
     ghost.track = model::scene::Track::invalid(base.timing.num_steps);
     with_ghost.agents.push(ghost);
-    let ghosted = forward(&model, &[with_ghost], &d);
+    let ghosted = forward(model, &[with_ghost], &d);
     let [_, f, _, t, c] = ghosted.trajectories.dims();
     let real = ghosted.trajectories.slice([0..1, 0..f, 0..3, 0..t, 0..c]);
     assert!(max_diff(alone.trajectories.clone(), real) < 1e-5);
@@ -62,7 +70,7 @@ fn padded_agents_and_road_graph_change_no_real_output() {
 
     // Batched with a bigger scene, this scene is padded with agents, polylines and signals.
     let bigger = scene(6, 5, 3, (30.0, 7.0));
-    let both = forward(&model, &[base, bigger], &d);
+    let both = forward(model, &[base, bigger], &d);
     let first = both.trajectories.slice([0..1, 0..f, 0..3, 0..t, 0..c]);
     let diff = max_diff(alone.trajectories, first);
     assert!(diff < 1e-5, "batch padding changed the output by {diff}");
@@ -75,7 +83,13 @@ fn padded_agents_and_road_graph_change_no_real_output() {
 #[test]
 fn hidden_future_inputs_do_not_leak_under_mp() {
     let d = Device::flex();
-    let model = tiny().init(&d);
+    for (name, model) in property_models(&d) {
+        leakage_check(name, &model, &d);
+    }
+}
+
+fn leakage_check(name: &str, model: &SceneTransformer, d: &Device) {
+    let (model, d) = (model, d.clone());
     let base = scene(3, 2, 2, (5.0, 5.0));
     let mut changed = base.clone();
     let c = base.timing.current_step;
@@ -95,20 +109,21 @@ fn hidden_future_inputs_do_not_leak_under_mp() {
             *state = None;
         }
     }
-    let a = forward(&model, &[base], &d);
-    let b = forward(&model, &[changed], &d);
-    assert_eq!(max_diff(a.trajectories, b.trajectories), 0.0);
-    assert_eq!(max_diff(a.joint_logits, b.joint_logits), 0.0);
-    assert_eq!(max_diff(a.marginal_logits, b.marginal_logits), 0.0);
+    let a = forward(model, &[base], &d);
+    let b = forward(model, &[changed], &d);
+    assert_eq!(max_diff(a.trajectories, b.trajectories), 0.0, "{name}");
+    assert_eq!(max_diff(a.joint_logits, b.joint_logits), 0.0, "{name}");
+    assert_eq!(max_diff(a.marginal_logits, b.marginal_logits), 0.0, "{name}");
 }
 
 fn assert_finite(scenes: &[Scene], what: &str) {
     let d = Device::flex();
-    let model = tiny().init(&d);
-    let out = forward(&model, scenes, &d);
-    assert!(all_finite(out.trajectories), "{what}: trajectories");
-    assert!(all_finite(out.joint_logits), "{what}: joint logits");
-    assert!(all_finite(out.marginal_logits), "{what}: marginal logits");
+    for (name, model) in property_models(&d) {
+        let out = forward(&model, scenes, &d);
+        assert!(all_finite(out.trajectories), "{what}, {name}: trajectories");
+        assert!(all_finite(out.joint_logits), "{what}, {name}: joint logits");
+        assert!(all_finite(out.marginal_logits), "{what}, {name}: marginal logits");
+    }
 }
 
 #[test]

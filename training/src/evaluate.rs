@@ -19,6 +19,7 @@ use model::masks::TaskMask;
 use model::metrics::{Horizon, MetricsAccumulator, MetricsReport, MissCriterion};
 use model::{ModelConfig, Scene, SceneTransformer};
 use serde::Serialize;
+use std::collections::BTreeMap;
 
 /// The task a scene is evaluated under and the agents that are scored.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -174,6 +175,31 @@ pub struct EvalReport {
     pub model: MetricsReport,
     #[serde(rename = "constantVelocity")]
     pub constant_velocity: MetricsReport,
+    /// minADE at the longest horizon by the number of agents in the model's view of the scene.
+    #[serde(rename = "byAgentCount")]
+    pub by_agent_count: Vec<AgentCountRow>,
+}
+
+/// Width of the agent-count bins of [`EvalReport::by_agent_count`].
+pub const AGENT_COUNT_BIN: usize = 4;
+
+/// One bin of [`EvalReport::by_agent_count`]: scenes whose view holds `min_agents ..=
+/// max_agents` agents.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AgentCountRow {
+    #[serde(rename = "minAgents")]
+    pub min_agents: usize,
+    #[serde(rename = "maxAgents")]
+    pub max_agents: usize,
+    pub scenes: usize,
+    /// The longest horizon's label.
+    pub horizon: String,
+    /// Scored agents.
+    pub agents: usize,
+    #[serde(rename = "minADE")]
+    pub min_ade: Option<f64>,
+    #[serde(rename = "cvMinADE")]
+    pub cv_min_ade: Option<f64>,
 }
 
 fn horizons_for(options: &EvalOptions, scene: &Scene) -> Vec<Horizon> {
@@ -198,7 +224,11 @@ pub fn evaluate(
     let first = config.prepare(&set.get(0)?);
     let horizons = horizons_for(options, &first);
     let mut acc = MetricsAccumulator::new(horizons.clone(), options.criterion);
-    let mut baseline = MetricsAccumulator::new(horizons, options.criterion);
+    let mut baseline = MetricsAccumulator::new(horizons.clone(), options.criterion);
+    // Per agent-count bin: scenes, the model's and the baseline's marginal sums at the longest horizon.
+    let last_horizon: Vec<Horizon> = horizons.iter().max_by_key(|h| h.steps).into_iter().copied().collect();
+    let longest = last_horizon.first().map(Horizon::label);
+    let mut bins: BTreeMap<usize, (usize, MetricsAccumulator, MetricsAccumulator)> = BTreeMap::new();
     let chunk = options.batch_size.max(1) * 4;
     let mut scenes_seen = 0;
     for start in (0..set.len()).step_by(chunk) {
@@ -218,7 +248,8 @@ pub fn evaluate(
                     (p.marginal.clone(), p.marginal.marginal_as_joint(config.num_futures), p.marginal.clone())
                 }
             };
-            acc.add_marginal(&agg(marginal_view), &p.truths);
+            let marginal_view = agg(marginal_view);
+            acc.add_marginal(&marginal_view, &p.truths);
             acc.add_joint(&agg(joint_view), &p.truths);
             acc.add_overlap(&own, &p.truths);
             let scored: Vec<usize> = p.truths.iter().map(|t| t.agent).collect();
@@ -226,12 +257,40 @@ pub fn evaluate(
             baseline.add_marginal(&cv, &p.truths);
             baseline.add_joint(&cv, &p.truths);
             baseline.add_overlap(&cv, &p.truths);
+            let bin = p.features.agent_indices.len().saturating_sub(1) / AGENT_COUNT_BIN;
+            let entry = bins.entry(bin).or_insert_with(|| {
+                let new = || MetricsAccumulator::new(last_horizon.clone(), options.criterion);
+                (0, new(), new())
+            });
+            entry.0 += 1;
+            entry.1.add_marginal(&marginal_view, &p.truths);
+            entry.2.add_marginal(&cv, &p.truths);
         }
     }
+    let by_agent_count = match &longest {
+        Some(label) => bins
+            .into_iter()
+            .map(|(bin, (scenes, model, cv))| {
+                let (model, cv) = (model.report(), cv.report());
+                let row = model.marginal_row(label, "all");
+                AgentCountRow {
+                    min_agents: bin * AGENT_COUNT_BIN + 1,
+                    max_agents: (bin + 1) * AGENT_COUNT_BIN,
+                    scenes,
+                    horizon: label.clone(),
+                    agents: row.map_or(0, |r| r.agents),
+                    min_ade: row.and_then(|r| r.min_ade),
+                    cv_min_ade: cv.marginal_row(label, "all").and_then(|r| r.min_ade),
+                }
+            })
+            .collect(),
+        None => Vec::new(),
+    };
     Ok(EvalReport {
         task: options.task,
         scenes: scenes_seen,
         model: acc.report(),
         constant_velocity: baseline.report(),
+        by_agent_count,
     })
 }

@@ -19,6 +19,25 @@ pub fn tiny() -> ModelConfig {
     ModelConfig::new(16, 2, 8).with_num_futures(3).with_ff_multiplier(2)
 }
 
+/// [`tiny`] with the small preset's anchored outputs (spread anchors, agent-frame offsets).
+pub fn tiny_anchored() -> ModelConfig {
+    tiny().with_anchored_outputs(true).with_anchor_speed_min(0.2).with_anchor_speed_max(1.5)
+}
+
+/// The models the properties are checked on: [`tiny`] and [`tiny_anchored`], the latter with a
+/// random trajectory head (an anchored one starts with zero position outputs, which would hide
+/// what reaches them).
+#[allow(dead_code)]
+pub fn property_models(device: &burn::tensor::Device) -> Vec<(&'static str, model::SceneTransformer)> {
+    use burn::module::Param;
+    use burn::tensor::{Distribution, Tensor};
+    let mut anchored = tiny_anchored().init(device);
+    let dims = anchored.decoder.trajectory_head.weight.val().dims();
+    anchored.decoder.trajectory_head.weight =
+        Param::from_tensor(Tensor::random(dims, Distribution::Normal(0.0, 0.5), device));
+    vec![("scene-frame outputs", tiny().init(device)), ("anchored outputs", anchored)]
+}
+
 /// `num_agents` agents on arcs around `(x0, y0)`, polylines of 25 points (so they are split),
 /// and signals that change state.
 pub fn scene(num_agents: usize, num_polylines: usize, num_signals: usize, (x0, y0): (f64, f64)) -> Scene {

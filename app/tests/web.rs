@@ -337,3 +337,55 @@ async fn inference_on_the_cpu_gives_the_native_futures() {
 async fn inference_on_webgpu_gives_the_native_futures_and_the_cpu_ones() {
     check_against_native(&[Backend::Cpu, Backend::WebGpu]).await;
 }
+
+use app::plots::{error_svg, scores_svg, speed_svg};
+use model::forecast::{AgentForecast, AgentTruth};
+
+/// An agent whose future 0 drives 10 m/s east and future 1 stands still; the recording drives
+/// 10 m/s east for 3 steps of 0.5 s.
+fn plotted_agent() -> (AgentForecast, AgentTruth) {
+    let east: Vec<[f32; 3]> = (1..=3).map(|i| [5.0 * i as f32, 0.0, 0.0]).collect();
+    let still = vec![[0.0f32; 3]; 3];
+    let forecast = AgentForecast {
+        agent: 0,
+        positions: vec![east.clone(), still],
+        headings: vec![vec![0.0; 3]; 2],
+        scales: vec![vec![[1.0, 1.0]; 3]; 2],
+        probabilities: vec![0.7, 0.3],
+    };
+    let truth = AgentTruth {
+        agent: 0,
+        kind: model::scene::AgentKind::Vehicle,
+        size: [4.5, 2.0, 1.5],
+        positions: east,
+        headings: vec![0.0; 3],
+        speeds: vec![10.0; 3],
+        valid: vec![true; 3],
+        current_speed: 10.0,
+        first: Some(([0.0; 3], 0.0, 10.0)),
+    };
+    (forecast, truth)
+}
+
+#[wasm_bindgen_test]
+fn plots_of_the_selected_agent_draw_their_data() {
+    let (forecast, truth) = plotted_agent();
+    let scores = scores_svg(&forecast.probabilities, Some(0)).expect("scores");
+    assert!(scores.starts_with("<svg") && scores.contains("scores of the futures"));
+    // One bar per future in the futures' colours (plotters writes upper-case hex).
+    assert!(scores.contains("#00D5FF") && scores.contains("#FF7AD9"), "both futures' bars");
+    let error = error_svg(&forecast, &truth, 0.5, 0).expect("error");
+    for colour in ["#00D5FF", "#FF7AD9"] {
+        let curve = format!("<polyline fill=\"none\" opacity=\"1\" stroke=\"{colour}\"");
+        assert!(error.contains(&curve), "an error curve in {colour}: {error}");
+    }
+    let speed = speed_svg(&forecast, &truth, 0.5, 0).expect("speed");
+    assert!(speed.contains("speed of future 0"));
+    // The still future has a speed profile too (all zero); an unknown future is an error.
+    assert!(speed_svg(&forecast, &truth, 0.5, 1).is_ok());
+    assert!(speed_svg(&forecast, &truth, 0.5, 5).is_err());
+    assert!(scores_svg(&[], None).is_err());
+    let mut unrecorded = truth.clone();
+    unrecorded.valid = vec![false; 3];
+    assert!(error_svg(&forecast, &unrecorded, 0.5, 0).is_err(), "nothing recorded to compare with");
+}

@@ -62,17 +62,25 @@ pub struct ModelConfig {
     /// the nearest. Default: all.
     #[config(default = "None")]
     pub max_agents: Option<usize>,
-    /// Predict each agent's positions as offsets from its anchor trajectory: constant velocity
-    /// from its last visible step at or before the current one
-    /// ([`crate::features::SceneFeatures::anchors`]). Default: false (the paper predicts
+    /// Predict each agent's trajectory relative to its anchor, built from visible inputs only
+    /// ([`crate::features::SceneFeatures::anchors`]: a visible step's own position, a quadratic
+    /// towards a later visible step such as a goal, constant velocity past the last one): Z2's
+    /// position outputs are longitudinal/lateral offsets in the anchor heading's frame, scaled
+    /// by the seconds to the nearest visible step (so a visible step or a goal is reproduced
+    /// exactly), and its heading output is added to the anchor heading
+    /// ([`crate::decoder::Decoder::anchor_trajectories`]). Default: false (the paper predicts
     /// scene-frame positions directly).
     ///
-    /// Measured: a `D = 32` model with direct outputs, after 150–400 steps, put every agent at
-    /// about the same place (overlap rate 1.0, minADE 30 m against constant velocity's 5.8 m):
-    /// reading a position back out of its sinusoidal embedding takes far more training than this
-    /// machine gives; with a fixed-position anchor it stayed at the level of a stationary
-    /// predictor (22 m) after 200 steps. The anchor uses visible inputs only, so masks and leakage
-    /// are unchanged.
+    /// Measured (D = 32, batch 8, lr 1e-3, validation minADE@8s of the joint model against
+    /// constant velocity's 5.84 m): direct outputs put every agent at about the same place
+    /// after 150–400 steps (30 m, overlap rate 1.0): reading a position back out of its
+    /// sinusoidal embedding takes far more training than this machine gives; scene-frame offsets
+    /// from a constant-velocity anchor stayed at 5.8 m for 900 steps, and their position weights
+    /// did not grow (norm 0.005 after 100 steps) — in the scene frame, with scenes rotated, the
+    /// same correction points a different way for every agent, and the visible steps' exact
+    /// positions dominated the gradient; with agent-frame offsets scaled by the gap the model
+    /// learns beyond its anchors (4.05 m at step 100, 3.99 m at step 300). Masks and the
+    /// no-leakage property are unchanged: the anchors read visible inputs only.
     #[config(default = false)]
     pub anchored_outputs: bool,
     /// With [`Self::anchored_outputs`]: future `k`'s anchor extrapolates past the last visible
@@ -83,7 +91,8 @@ pub struct ModelConfig {
     /// Measured: with one anchor for all futures, the winner-takes-all loss trained one future
     /// and left the others where they started (the classification loss fell to 0.1, every
     /// future stayed on constant velocity: minADE 5.79 m against its 5.82 m after 900 steps).
-    /// Spread anchors give every future scenes it wins from the first step.
+    /// Spread anchors give every future scenes it wins from the first step (the small preset's
+    /// 0.2 … 1.5: 4.28 m after 100 steps, the anchors alone).
     #[config(default = 1.0)]
     pub anchor_speed_min: f64,
     /// See [`Self::anchor_speed_min`]. Default: 1.
@@ -104,9 +113,11 @@ impl ModelConfig {
 
     /// The browser and CPU-training model, sized by measurement (README, "Model"): `D = 32`, 4
     /// heads, `k = 4`, `F = 6`, every 5th step (0.5 s: 19 steps of a WOMD scene) and at most 16
-    /// agents, positions as offsets from each agent's anchor ([`Self::anchored_outputs`]). At full resolution (40 agents × 91 steps) a `D = 64` model trained at 0.2 scenes/s
-    /// on this machine's 2 cores; this one trains at about 8 scenes/s. Its browser latency is
-    /// measured by the app's benchmark (README).
+    /// agents, trajectories relative to each agent's anchor ([`Self::anchored_outputs`]) with
+    /// the futures' anchors at speed factors 0.2 … 1.5 ([`Self::anchor_speed_min`]). At full
+    /// resolution (40 agents × 91 steps) a `D = 64` model trained at 0.2 scenes/s on this
+    /// machine's 2 cores; this one trains at about 8 scenes/s. Its browser latency is measured
+    /// by the app's benchmark (README).
     pub fn small() -> Self {
         ModelConfig::new(32, 4, 32)
             .with_time_stride(5)

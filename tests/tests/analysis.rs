@@ -251,6 +251,31 @@ async fn without_webgpu_the_cpu_predicts_and_the_goal_star_conditions_the_av() {
     client.close().await.expect("close");
 }
 
+/// With the shipped joint model (embedded in the server), dragging the AV's goal star brings
+/// the AV's most likely end point to the goal. The small preset reproduces a goal exactly, so
+/// this checks the whole path from the star to the drawn futures; the figures are printed.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_shipped_joint_model_brings_the_av_to_the_dragged_goal() {
+    let server = start_server_with_models(&[]).await;
+    let (_driver, client) = start_browser(BrowserOptions { webgpu: false }).await;
+    let scene_id = "synthetic-signalised-0";
+    let entry = server.scenes.get(scene_id).expect("default scene");
+    let av_id = entry.scene.agents[entry.scene.av.expect("AV")].id.clone();
+    client.goto(&format!("{}/#v=1&scene={scene_id}&models=joint", server.url)).await.expect("open the app");
+    let first = round_after(&client, 0, "the shipped joint model's first prediction").await;
+    let end0 = point(&agent(&first, 0, &av_id)["best_end"]);
+    let aim = [end0[0] + 12.0, end0[1] - 9.0];
+    let from = star(&client).await;
+    let to = to_screen(&client, aim).await;
+    drag(&client, from, to).await;
+    let round = round_after(&client, generation(&first), "the goal-conditioned prediction").await;
+    let end1 = point(&agent(&round, 0, &av_id)["best_end"]);
+    let (before, after) = (dist(end0, aim), dist(end1, aim));
+    println!("AV's most likely end point: {before:.2} m from the goal before the drag, {after:.2} m after");
+    assert!(after < 0.25 * before, "the AV's end point moved to the goal: {before:.2} m → {after:.2} m");
+    screenshot(&client, "analysis-shipped-goal").await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn conditioning_side_by_side_and_a_share_link_in_a_new_session() {
     let models = models_dir();

@@ -3,6 +3,12 @@
 //! position toward the goal: on every default scene, the AV's most likely final position under
 //! a goal shifted 8 m to one side minus the one under the goal shifted 8 m to the other side
 //! points the way the goal moved.
+//!
+//! The small preset's anchored outputs reproduce a visible step exactly, and a goal is one, so
+//! the final position follows the goal by construction; what the model adds shows on the way
+//! there: the test also asks the position halfway to the goal to move the goal's way (the
+//! quadratic anchor alone moves it by a quarter of the shift; the printed figures say how much
+//! the trained model moves it).
 
 use burn::tensor::Device;
 use model::Scene;
@@ -61,20 +67,31 @@ fn moving_the_goal_moves_the_av_toward_it() {
             &device,
         )
         .expect("predict");
-        let final_of = |i: usize| {
+        let at = |i: usize, step: Option<usize>| {
             let f = &predictions[i].joint;
             let best = f.best_futures()[0];
-            let p = *f.agents[0].positions[best].last().expect("future steps");
+            let future = &f.agents[0].positions[best];
+            let p = match step {
+                Some(k) => future[k.min(future.len() - 1)],
+                None => *future.last().expect("future steps"),
+            };
             // Scene frame → world displacement direction: rotate back by the frame heading.
             let frame = predictions[i].features.frame;
             let (s, c) = frame.heading.sin_cos();
             [c * p[0] as f64 - s * p[1] as f64, s * p[0] as f64 + c * p[1] as f64]
         };
-        let (a, b) = (final_of(0), final_of(1));
-        let along = (a[0] - b[0]) * nx + (a[1] - b[1]) * ny;
-        println!("{}: the final position moved {along:.2} m along the 16 m goal shift", scene.id);
-        moved.push(along);
+        let along = |step: Option<usize>| {
+            let (a, b) = (at(0, step), at(1, step));
+            (a[0] - b[0]) * nx + (a[1] - b[1]) * ny
+        };
+        let half = ((last - scene.timing.current_step) / 2).saturating_sub(1);
+        let (end, midway) = (along(None), along(Some(half)));
+        println!(
+            "{}: along the 16 m goal shift the final position moved {end:.2} m, the position halfway {midway:.2} m",
+            scene.id
+        );
+        moved.push((end, midway));
     }
     assert!(!moved.is_empty());
-    assert!(moved.iter().all(|&m| m > 0.5), "moves along the goal shift: {moved:?}");
+    assert!(moved.iter().all(|&(end, midway)| end > 8.0 && midway > 0.5), "moves along the goal shift: {moved:?}");
 }

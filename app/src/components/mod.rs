@@ -5,12 +5,14 @@
 mod analysis_panel;
 mod map_view;
 mod model_panel;
+mod plots_panel;
 mod scene_picker;
 mod timeline;
 
 pub use analysis_panel::{AgentPanel, ComparePanel, FuturesPanel, InfluencePanel};
 pub use map_view::MapView;
 pub use model_panel::ModelPanel;
+pub use plots_panel::PlotsPanel;
 pub use scene_picker::ScenePicker;
 pub use timeline::Timeline;
 
@@ -445,6 +447,7 @@ pub fn App() -> impl IntoView {
                 <FuturesPanel />
                 <ComparePanel />
                 <InfluencePanel />
+                <PlotsPanel />
             </aside>
             <Help />
         </div>

@@ -274,6 +274,47 @@ async fn the_shipped_joint_model_brings_the_av_to_the_dragged_goal() {
     println!("AV's most likely end point: {before:.2} m from the goal before the drag, {after:.2} m after");
     assert!(after < 0.25 * before, "the AV's end point moved to the goal: {before:.2} m → {after:.2} m");
     screenshot(&client, "analysis-shipped-goal").await;
+
+    // Edit another predicted agent's future by dragging its last waypoint 6 m east, 4 m north:
+    // the agent is conditioned on the edited future, which the page shows and the link keeps.
+    let scene = &entry.scene;
+    let av = scene.av.expect("AV");
+    let other = *scene.to_predict.iter().find(|&&x| x != av).expect("a predicted agent besides the AV");
+    let other_id = scene.agents[other].id.clone();
+    let select = format!(
+        "document.querySelector(\"#agents li[data-agent-id='{other_id}']\").click(); document.getElementById('edit-future').click(); return true;"
+    );
+    js(&client, &select).await;
+    // The editor's waypoints: the recorded future at the model's 5-step stride, held where it ends.
+    let t = &scene.agents[other].track;
+    let c = scene.timing.current_step;
+    let mut held = [t.x[c], t.y[c]];
+    let waypoints: Vec<[f64; 2]> = (c + 5..scene.timing.num_steps)
+        .step_by(5)
+        .map(|s| {
+            if t.valid[s] {
+                held = [t.x[s], t.y[s]];
+            }
+            held
+        })
+        .collect();
+    let last = *waypoints.last().expect("waypoints");
+    let moved_to = [last[0] + 6.0, last[1] + 4.0];
+    let (from, to) = (to_screen(&client, last).await, to_screen(&client, moved_to).await);
+    drag(&client, from, to).await;
+    let edited = round_after(&client, generation(&round), "the prediction with the edited future").await;
+    let entry_other = agent(&edited, 0, &other_id);
+    assert_eq!(entry_other["mode"], "condition", "editing a future conditions the agent on it");
+    let shown: Vec<[f64; 2]> =
+        entry_other["shown_future"].as_array().expect("shown future").iter().map(point).collect();
+    let end = *shown.last().expect("a shown future");
+    assert!(
+        dist(end, moved_to) < 0.3,
+        "the edited future ends where the waypoint was dropped: {end:?} vs {moved_to:?}"
+    );
+    let hash = js(&client, "return location.hash;").await;
+    assert!(hash.as_str().is_some_and(|h| h.contains("edit=")), "the share link keeps the edit: {hash}");
+    screenshot(&client, "analysis-waypoint-edited").await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -101,6 +101,22 @@ pub struct ModelConfig {
 }
 
 impl ModelConfig {
+    /// Fills the fields a configuration written before they existed lacks (JSON, as in weights
+    /// headers and model cards) with their defaults; the required fields stay as they are (a
+    /// missing one is then named by the parse).
+    pub fn fill_defaults(config: &mut serde_json::Value) {
+        let Some(given) = config.as_object() else { return };
+        let field = |name: &str| given.get(name).and_then(|v| v.as_u64()).map(|v| v as usize);
+        let (Some(d), Some(h), Some(e)) = (field("d_model"), field("num_heads"), field("embedding_dim")) else {
+            return;
+        };
+        let Ok(serde_json::Value::Object(mut full)) = serde_json::to_value(ModelConfig::new(d, h, e)) else { return };
+        for (k, v) in given {
+            full.insert(k.clone(), v.clone());
+        }
+        *config = serde_json::Value::Object(full);
+    }
+
     /// The paper's WOMD model: `D = 256, H = 4, k = 4, F = 6`, embeddings of width `D`.
     pub fn paper_womd() -> Self {
         ModelConfig::new(256, 4, 256)

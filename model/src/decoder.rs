@@ -222,7 +222,7 @@ mod tests {
         );
         let raw: Vec<f32> = (0..3).flat_map(|_| [1.0f32, 0.0, 0.0, 0.3, 0.4, 0.5, 0.1]).collect();
         let raw = Tensor::<5>::from_data(TensorData::new(raw, [1, 3, 1, 1, 7]), &d);
-        let out = decoder.anchor_trajectories(raw, anchors).into_data().to_vec::<f32>().expect("f32");
+        let out = decoder.anchor_trajectories(raw, anchors).into_data().try_to_vec::<f32>().expect("f32");
         let expected = [[7.0, 4.5, 1.0], [10.0, 5.5, 1.0], [13.0, 6.5, 1.0]];
         for (k, want) in expected.iter().enumerate() {
             let row = &out[k * TRAJECTORY_OUTPUTS..(k + 1) * TRAJECTORY_OUTPUTS];

@@ -65,7 +65,61 @@ impl ModelCard {
     }
 
     /// Parses a card, with serde's message (field and line) on error.
+    /// Configuration fields newer than the card get their defaults
+    /// ([`ModelConfig::fill_defaults`]).
     pub fn from_json(text: &str) -> Result<ModelCard, serde_json::Error> {
-        serde_json::from_str(text)
+        let mut value: serde_json::Value = serde_json::from_str(text)?;
+        if let Some(config) = value.get_mut("config") {
+            ModelConfig::fill_defaults(config);
+        }
+        serde_json::from_value(value)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn card() -> ModelCard {
+        ModelCard {
+            id: "joint".into(),
+            loss: LossFormulation::Joint,
+            preset: "small".into(),
+            config: ModelConfig::small(),
+            precision: Precision::F32,
+            parameters: 1,
+            training: TrainingSummary {
+                data: "synthetic".into(),
+                tasks: "multitask".into(),
+                steps: 1,
+                batch_size: 1,
+                seed: 0,
+                scenes_per_second: 1.0,
+                wall_seconds: 1.0,
+                backend: "flex".into(),
+                command: "train".into(),
+            },
+            validation: BTreeMap::new(),
+            validation_data: "none".into(),
+        }
+    }
+
+    #[test]
+    fn a_card_round_trips() {
+        assert_eq!(ModelCard::from_json(&card().to_json()).expect("card"), card());
+    }
+
+    #[test]
+    fn a_card_without_newer_config_fields_reads_their_defaults() {
+        let mut value: serde_json::Value = serde_json::from_str(&card().to_json()).expect("json");
+        let config = value["config"].as_object_mut().expect("object");
+        config.remove("anchor_speed_min");
+        config.remove("anchor_speed_max");
+        let read = ModelCard::from_json(&value.to_string()).expect("older card");
+        assert_eq!((read.config.anchor_speed_min, read.config.anchor_speed_max), (1.0, 1.0));
+        assert_eq!(read.config.d_model, 32);
+        value["config"].as_object_mut().expect("object").remove("d_model");
+        let err = ModelCard::from_json(&value.to_string()).expect_err("d_model is required");
+        assert!(err.to_string().contains("d_model"), "{err}");
     }
 }

@@ -142,17 +142,8 @@ pub fn to_bytes(model: &SceneTransformer, config: &ModelConfig, precision: Preci
 fn parse_header(json: &[u8]) -> Result<WeightsHeader, WeightsError> {
     let bad = |e: String| WeightsError::Header(e);
     let mut value: serde_json::Value = serde_json::from_slice(json).map_err(|e| bad(e.to_string()))?;
-    if let Some(config) = value.get("config").and_then(|c| c.as_object()) {
-        let field = |name: &str| config.get(name).and_then(|v| v.as_u64()).map(|v| v as usize);
-        if let (Some(d), Some(h), Some(e)) = (field("d_model"), field("num_heads"), field("embedding_dim")) {
-            let mut full = serde_json::to_value(ModelConfig::new(d, h, e)).map_err(|e| bad(e.to_string()))?;
-            if let Some(full) = full.as_object_mut() {
-                for (k, v) in config {
-                    full.insert(k.clone(), v.clone());
-                }
-            }
-            value["config"] = full;
-        }
+    if let Some(config) = value.get_mut("config") {
+        ModelConfig::fill_defaults(config);
     }
     serde_json::from_value(value).map_err(|e| bad(e.to_string()))
 }

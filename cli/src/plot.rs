@@ -9,7 +9,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
-use training::evaluate::EvalReport;
+use training::evaluate::{AGENT_COUNT_BIN, EvalReport};
 
 const SIZE: (u32, u32) = (800, 500);
 const MODEL: RGBColor = RGBColor(31, 119, 180);
@@ -44,16 +44,22 @@ fn line_plot(
         let lo = if y0 > 0.0 { y0 * 0.8 } else { 1e-3 };
         let range = (lo..y1.max(lo * 10.0) * 1.25).log_scale();
         let mut chart = frame(&root, title).build_cartesian_2d(x_range, range)?;
-        chart.configure_mesh().x_desc(x_desc).y_desc(y_desc).draw()?;
+        chart.configure_mesh().light_line_style(WHITE).x_label_formatter(&tick).x_desc(x_desc).y_desc(y_desc).draw()?;
         draw_series(&mut chart, series)?;
     } else {
-        let lo = y0.min(0.0);
-        let mut chart = frame(&root, title).build_cartesian_2d(x_range, lo..(y1 * 1.1).max(lo + 1e-6))?;
-        chart.configure_mesh().x_desc(x_desc).y_desc(y_desc).draw()?;
+        let lo = if y0 < 0.0 { y0 * 1.1 } else { 0.0 };
+        let hi = if y1 > 0.0 { y1 * 1.1 } else { 0.0 };
+        let mut chart = frame(&root, title).build_cartesian_2d(x_range, lo..hi.max(lo + 1e-6))?;
+        chart.configure_mesh().light_line_style(WHITE).x_label_formatter(&tick).x_desc(x_desc).y_desc(y_desc).draw()?;
         draw_series(&mut chart, series)?;
     }
     root.present().with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
+}
+
+/// An axis tick: whole numbers without decimals.
+fn tick(x: &f64) -> String {
+    if x.fract() == 0.0 { format!("{x:.0}") } else { format!("{x:.1}") }
 }
 
 fn frame<'a, 'b>(root: &'a DrawingArea<SVGBackend<'b>, Shift>, title: &str) -> ChartBuilder<'a, 'b, SVGBackend<'b>> {
@@ -151,7 +157,7 @@ pub fn write_plots(dir: &Path, report: &EvalReport, training_log: Option<&Path>)
             Series { label: "model".into(), color: MODEL, dashed: false, points: pts(|r| r.min_ade) },
             Series { label: "constant velocity".into(), color: BASELINE, dashed: true, points: pts(|r| r.cv_min_ade) },
         ];
-        let title = format!("minADE@{horizon} against the agents in the scene (bins of 4)");
+        let title = format!("minADE@{horizon} against the agents in the scene (bins of {AGENT_COUNT_BIN})");
         line_plot(&path, &title, "agents in the scene", "minADE (m)", &series, false)?;
         written.push(path);
     }
@@ -165,7 +171,7 @@ pub fn write_plots(dir: &Path, report: &EvalReport, training_log: Option<&Path>)
         }
         let steps: Vec<&LogLine> = lines.iter().filter(|l| l.kind == "step").collect();
         let curve = |f: fn(&LogLine) -> Option<f64>| {
-            steps.iter().filter_map(|l| f(l).filter(|v| *v > 0.0).map(|v| (l.step as f64, v))).collect::<Vec<_>>()
+            steps.iter().filter_map(|l| f(l).map(|v| (l.step as f64, v))).collect::<Vec<_>>()
         };
         let path = dir.join("loss.svg");
         let series = [
@@ -178,7 +184,9 @@ pub fn write_plots(dir: &Path, report: &EvalReport, training_log: Option<&Path>)
                 points: curve(|l| l.classification),
             },
         ];
-        line_plot(&path, &format!("training loss ({})", log.display()), "step", "loss per scene", &series, true)?;
+        // Log scale while every value is positive (the Laplace NLL goes negative as scales shrink).
+        let positive = series.iter().flat_map(|s| &s.points).all(|p| p.1 > 0.0);
+        line_plot(&path, &format!("training loss ({})", log.display()), "step", "loss per scene", &series, positive)?;
         written.push(path);
         let validations: Vec<&LogLine> = lines.iter().filter(|l| l.kind == "validation").collect();
         let key = validations

@@ -175,16 +175,16 @@ pub struct EvalReport {
     pub model: MetricsReport,
     #[serde(rename = "constantVelocity")]
     pub constant_velocity: MetricsReport,
-    /// minADE at the longest horizon by the number of agents in the model's view of the scene.
+    /// minADE at the longest horizon by the number of agents in the scene.
     #[serde(rename = "byAgentCount")]
     pub by_agent_count: Vec<AgentCountRow>,
 }
 
 /// Width of the agent-count bins of [`EvalReport::by_agent_count`].
-pub const AGENT_COUNT_BIN: usize = 4;
+pub const AGENT_COUNT_BIN: usize = 8;
 
-/// One bin of [`EvalReport::by_agent_count`]: scenes whose view holds `min_agents ..=
-/// max_agents` agents.
+/// One bin of [`EvalReport::by_agent_count`]: scenes with `min_agents ..= max_agents` agents
+/// (all the scene's agents, not only those the model keeps).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AgentCountRow {
     #[serde(rename = "minAgents")]
@@ -257,7 +257,7 @@ pub fn evaluate(
             baseline.add_marginal(&cv, &p.truths);
             baseline.add_joint(&cv, &p.truths);
             baseline.add_overlap(&cv, &p.truths);
-            let bin = p.features.agent_indices.len().saturating_sub(1) / AGENT_COUNT_BIN;
+            let bin = scene.agents.len().saturating_sub(1) / AGENT_COUNT_BIN;
             let entry = bins.entry(bin).or_insert_with(|| {
                 let new = || MetricsAccumulator::new(last_horizon.clone(), options.criterion);
                 (0, new(), new())

@@ -5,10 +5,11 @@
 //! points the way the goal moved.
 //!
 //! The small preset's anchored outputs reproduce a visible step exactly, and a goal is one, so
-//! the final position follows the goal by construction; what the model adds shows on the way
-//! there: the test also asks the position halfway to the goal to move the goal's way (the
-//! quadratic anchor alone moves it by a quarter of the shift; the printed figures say how much
-//! the trained model moves it).
+//! the final position follows the goal by construction; the test also asks the position halfway
+//! to the goal to move the goal's way. Measured on the shipped model (1,600 steps): 16.00 m at
+//! the end and 4.00–4.01 m halfway on all six scenes — exactly the quadratic anchor's quarter of
+//! the shift, so its learned offsets do not respond to the goal yet: the goal reaches the
+//! prediction through the anchor.
 
 use burn::tensor::Device;
 use model::Scene;
@@ -29,11 +30,7 @@ fn default_scenes() -> Vec<Scene> {
         .collect()
 }
 
-// Measured on the shipped weights (900 steps): the final position moved −0.01 … 0.04 m along a
-// 16 m goal shift on the six default scenes; the model does not use the goal yet. Run with
-// `cargo test -p training --test gcp_responds -- --ignored` after retraining.
 #[test]
-#[ignore = "the shipped joint model does not respond to goals yet (moves ≤ 0.04 m for a 16 m shift)"]
 fn moving_the_goal_moves_the_av_toward_it() {
     let device = Device::flex();
     let (config, model) = model::weights::from_bytes(&shipped("static/models/joint.stw"), &device).expect("weights");

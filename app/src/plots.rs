@@ -4,6 +4,7 @@
 
 use crate::palette;
 use model::forecast::{AgentForecast, AgentTruth};
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 const SIZE: (u32, u32) = (300, 170);
@@ -87,6 +88,31 @@ fn palette_selected() -> RGBColor {
     colour(palette::SELECTED)
 }
 
+/// A chart over `0 … t_end` seconds and `0 … y_max`, its axes drawn.
+fn time_chart<'a, 'b>(
+    root: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+    caption: &str,
+    t_end: f64,
+    y_max: f64,
+) -> Result<ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>, String> {
+    let mut chart = ChartBuilder::on(root)
+        .caption(caption, ("sans-serif", 13).into_font().color(&AXIS))
+        .margin(6)
+        .x_label_area_size(22)
+        .y_label_area_size(36)
+        .build_cartesian_2d(0.0f64..t_end, 0.0f64..y_max)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_label_formatter(&|x| format!("{x:.0} s"))
+        .axis_style(AXIS)
+        .label_style(("sans-serif", 10).into_font().color(&AXIS))
+        .draw()
+        .map_err(err)?;
+    Ok(chart)
+}
+
 /// Distance of every future to the recorded future at each step with a recorded position;
 /// `step_seconds` is the time between the model's steps. The selected future is drawn thick.
 pub fn error_svg(
@@ -115,21 +141,7 @@ pub fn error_svg(
         return Err("no recorded future to compare with".into());
     }
     svg(|root| {
-        let mut chart = ChartBuilder::on(&root)
-            .caption("error against the recorded future (m)", ("sans-serif", 13).into_font().color(&AXIS))
-            .margin(6)
-            .x_label_area_size(22)
-            .y_label_area_size(36)
-            .build_cartesian_2d(0.0f64..t_end, 0.0f64..(e_max * 1.1).max(0.1))
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_label_formatter(&|x| format!("{x:.0} s"))
-            .axis_style(AXIS)
-            .label_style(("sans-serif", 10).into_font().color(&AXIS))
-            .draw()
-            .map_err(err)?;
+        let mut chart = time_chart(&root, "error against the recorded future (m)", t_end, (e_max * 1.1).max(0.1))?;
         for (k, curve) in curves.iter().enumerate() {
             let width = if k == selected { 3 } else { 1 };
             chart
@@ -172,21 +184,8 @@ pub fn speed_svg(
         return Err("a future of fewer than two steps has no speed profile".into());
     }
     svg(|root| {
-        let mut chart = ChartBuilder::on(&root)
-            .caption(format!("speed of future {selected} (m/s)"), ("sans-serif", 13).into_font().color(&AXIS))
-            .margin(6)
-            .x_label_area_size(22)
-            .y_label_area_size(36)
-            .build_cartesian_2d(0.0f64..t_end.max(step_seconds), 0.0f64..(v_max * 1.15).max(0.5))
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_label_formatter(&|x| format!("{x:.0} s"))
-            .axis_style(AXIS)
-            .label_style(("sans-serif", 10).into_font().color(&AXIS))
-            .draw()
-            .map_err(err)?;
+        let title = format!("speed of future {selected} (m/s)");
+        let mut chart = time_chart(&root, &title, t_end.max(step_seconds), (v_max * 1.15).max(0.5))?;
         chart
             .draw_series(LineSeries::new(predicted.iter().copied(), future_colour(selected).stroke_width(2)))
             .map_err(err)?;

@@ -7,8 +7,10 @@
 //! Each kept window is a scene: every pedestrian seen in it (valid where seen), the fully present
 //! ones as the agents to predict (beyond 8 in `metadata.extra["to_predict_overflow"]`). The
 //! split is the folder (`train`, `val`, `test`), the held-out scene its parent. There is no road
-//! graph, no heading, velocity, height or box size in the source: they are 0, and
-//! `metadata.extra["not_in_source"]` says so.
+//! graph, no heading, velocity, height or box size in the source: height and box size are 0
+//! (`metadata.extra["not_in_source"]`); velocity and heading are derived from the positions
+//! ([`derive_motion`], `metadata.extra["derived_from_positions"]`), causally, so that a step's
+//! velocity never reveals a later position.
 
 use super::{ImportError, Location, Notes, Sink, file_name, file_safe_id, set_to_predict, validated};
 use model::scene::SCENE_FORMAT_VERSION;
@@ -28,6 +30,35 @@ pub const FRAME_STEP: f64 = 10.0;
 pub const MIN_PEDESTRIANS: usize = 1;
 
 const SOURCE: &str = "eth-ucy";
+
+/// Below this speed (m/s) a pedestrian's heading is carried over instead of taken from its
+/// velocity.
+pub const HEADING_MIN_SPEED: f32 = 0.1;
+
+/// Fills velocity and heading from positions: at a valid step whose previous step is valid, the
+/// backward difference over `dt` and its direction (the heading carried over below
+/// [`HEADING_MIN_SPEED`]); at a step without a valid previous one, zero velocity and the
+/// heading carried over (0 at the start). Only earlier positions are used: a step's velocity
+/// never tells the model where the agent goes next.
+pub fn derive_motion(track: &mut Track, dt: f32) {
+    let mut heading = 0.0f32;
+    for t in 0..track.len() {
+        if !track.valid[t] {
+            continue;
+        }
+        let (vx, vy) = if t > 0 && track.valid[t - 1] {
+            (((track.x[t] - track.x[t - 1]) / dt as f64) as f32, ((track.y[t] - track.y[t - 1]) / dt as f64) as f32)
+        } else {
+            (0.0, 0.0)
+        };
+        if vx.hypot(vy) >= HEADING_MIN_SPEED {
+            heading = vy.atan2(vx);
+        }
+        track.vx[t] = vx;
+        track.vy[t] = vy;
+        track.heading[t] = heading;
+    }
+}
 
 /// One row of a file.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -133,6 +164,7 @@ pub fn import(path: &Path, notes: &mut Notes, sink: &mut Sink<'_>) -> Result<(),
                         track.set(t, rows[i].x, rows[i].y, 0.0, 0.0, 0.0, 0.0);
                     }
                 }
+                derive_motion(&mut track, DT);
                 Agent { id: ped_id(ped.0), kind: AgentKind::Pedestrian, length: 0.0, width: 0.0, height: 0.0, track }
             })
             .collect();
@@ -146,7 +178,8 @@ pub fn import(path: &Path, notes: &mut Notes, sink: &mut Sink<'_>) -> Result<(),
             metadata.extra.insert("held_out".into(), h.to_string());
         }
         metadata.extra.insert("first_frame".into(), ped_id(first_frame));
-        metadata.extra.insert("not_in_source".into(), "z,heading,vx,vy,length,width,height".into());
+        metadata.extra.insert("not_in_source".into(), "z,length,width,height".into());
+        metadata.extra.insert("derived_from_positions".into(), "vx,vy,heading".into());
         if window.windows(2).any(|w| w[1].0 - w[0].0 != FRAME_STEP) {
             let ids: Vec<_> = window.iter().map(|(f, _)| ped_id(*f)).collect();
             metadata.extra.insert("frame_ids".into(), ids.join(","));
@@ -204,6 +237,33 @@ impl Ord for FrameKey {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn motion_is_derived_from_earlier_positions_only() {
+        let mut track = Track::invalid(5);
+        // Walks 0.4 m east per 0.4 s step, then 0.8 m north; step 3 is missing.
+        track.set(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        track.set(1, 0.4, 0.0, 0.0, 0.0, 0.0, 0.0);
+        track.set(2, 0.4, 0.8, 0.0, 0.0, 0.0, 0.0);
+        track.set(4, 0.4, 0.8, 0.0, 0.0, 0.0, 0.0);
+        derive_motion(&mut track, 0.4);
+        let close = |a: f32, b: f32| (a - b).abs() < 1e-5;
+        assert!(close(track.vx[0], 0.0) && close(track.vy[0], 0.0) && close(track.heading[0], 0.0), "no earlier step");
+        assert!(close(track.vx[1], 1.0) && close(track.vy[1], 0.0) && close(track.heading[1], 0.0));
+        assert!(close(track.vx[2], 0.0) && close(track.vy[2], 2.0));
+        assert!(close(track.heading[2], std::f32::consts::FRAC_PI_2));
+        // After a gap: no velocity (the step before is missing), the heading carried over.
+        assert!(close(track.vx[4], 0.0) && close(track.vy[4], 0.0));
+        assert!(close(track.heading[4], std::f32::consts::FRAC_PI_2));
+        // Changing a later position changes nothing earlier.
+        let mut later = track.clone();
+        later.x[4] = 50.0;
+        derive_motion(&mut later, 0.4);
+        assert_eq!(
+            (later.vx[..3].to_vec(), later.heading[..3].to_vec()),
+            (track.vx[..3].to_vec(), track.heading[..3].to_vec())
+        );
+    }
 
     #[test]
     fn malformed_lines_are_reported_with_their_number() {

@@ -282,9 +282,15 @@ async fn the_shipped_joint_model_brings_the_av_to_the_dragged_goal() {
     let other = *scene.to_predict.iter().find(|&&x| x != av).expect("a predicted agent besides the AV");
     let other_id = scene.agents[other].id.clone();
     let select = format!(
-        "document.querySelector(\"#agents li[data-agent-id='{other_id}']\").click(); document.getElementById('edit-future').click(); return true;"
+        "const li = document.querySelector(\"#agents li[data-agent-id='{other_id}']\"); if (li) li.click(); return !!li;"
     );
-    js(&client, &select).await;
+    assert_eq!(js(&client, &select).await, true, "{other_id} is in the agent list");
+    // The edit button enables once the selection has rendered; one click starts editing.
+    let enabled = "const b = document.getElementById('edit-future'); return b && !b.disabled ? true : null;";
+    wait_for(Duration::from_secs(10), "the edit button", || async { js(&client, enabled).await.as_bool() }).await;
+    js(&client, "document.getElementById('edit-future').click(); return true;").await;
+    let editing = "return document.getElementById('edit-future').textContent.includes('Stop') ? true : null;";
+    wait_for(Duration::from_secs(10), "the waypoint editor", || async { js(&client, editing).await.as_bool() }).await;
     // The editor's waypoints: the recorded future at the model's 5-step stride, held where it ends.
     let t = &scene.agents[other].track;
     let c = scene.timing.current_step;
@@ -302,7 +308,15 @@ async fn the_shipped_joint_model_brings_the_av_to_the_dragged_goal() {
     let moved_to = [last[0] + 6.0, last[1] + 4.0];
     let (from, to) = (to_screen(&client, last).await, to_screen(&client, moved_to).await);
     drag(&client, from, to).await;
-    let edited = round_after(&client, generation(&round), "the prediction with the edited future").await;
+    // The goal drag may still have a round in flight (one while dragging, one on release): wait
+    // for the round that has the edit.
+    let mut edited = round_after(&client, generation(&round), "the prediction with the edited future").await;
+    for _ in 0..3 {
+        if agent(&edited, 0, &other_id)["mode"] == "condition" {
+            break;
+        }
+        edited = round_after(&client, generation(&edited), "the prediction with the edited future").await;
+    }
     let entry_other = agent(&edited, 0, &other_id);
     assert_eq!(entry_other["mode"], "condition", "editing a future conditions the agent on it");
     let shown: Vec<[f64; 2]> =

@@ -75,12 +75,13 @@ pub struct ModelConfig {
     /// constant velocity's 5.84 m): direct outputs put every agent at about the same place
     /// after 150–400 steps (30 m, overlap rate 1.0): reading a position back out of its
     /// sinusoidal embedding takes far more training than this machine gives; scene-frame offsets
-    /// from a constant-velocity anchor stayed at 5.8 m for 900 steps, and their position weights
-    /// did not grow (norm 0.005 after 100 steps) — in the scene frame, with scenes rotated, the
-    /// same correction points a different way for every agent, and the visible steps' exact
-    /// positions dominated the gradient; with agent-frame offsets scaled by the gap the model
-    /// learns beyond its anchors (4.05 m at step 100, 3.99 m at step 300). Masks and the
-    /// no-leakage property are unchanged: the anchors read visible inputs only.
+    /// from a constant-velocity anchor stayed at 5.8 m for 900 steps; with six speed-scaled
+    /// anchors (below) still scene-frame offsets stayed on the anchors (4.28 m at steps 100 and
+    /// 200; the position weights' norm 0.005 after 100 steps) — in the scene frame, with scenes
+    /// rotated, the same correction points a different way for every agent, and the visible
+    /// steps' exact positions dominated the gradient; with agent-frame offsets scaled by the gap
+    /// the model learns beyond its anchors (4.05 m at step 100, 3.99 m at step 300). Masks and
+    /// the no-leakage property are unchanged: the anchors read visible inputs only.
     #[config(default = false)]
     pub anchored_outputs: bool,
     /// With [`Self::anchored_outputs`]: future `k`'s anchor extrapolates past the last visible

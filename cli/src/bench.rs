@@ -7,7 +7,7 @@ use crate::info::Preset;
 use burn::tensor::{Device, Distribution, Tensor};
 use clap::ValueEnum;
 use model::ModelConfig;
-use model::encoder::EncoderInput;
+use model::encoder::{ANCHOR_CHANNELS, EncoderInput};
 use model::features::MAX_POLYLINE_POINTS;
 use model::flops::ForwardSize;
 use serde::Serialize;
@@ -113,7 +113,8 @@ fn input(config: &ModelConfig, size: ForwardSize, device: &Device) -> EncoderInp
         dynamic_mask: Tensor::ones([1, gd], device),
         static_road_graph: r([1, gs, MAX_POLYLINE_POINTS, config.static_input_dim()]),
         static_point_mask: Tensor::ones([1, gs, MAX_POLYLINE_POINTS], device),
-        anchors: None,
+        // Anchors of zeros: the values do not change the work an anchored decoder does.
+        anchors: Tensor::zeros([1, a, t, ANCHOR_CHANNELS], device),
     }
 }
 

@@ -114,7 +114,7 @@ pub fn batch(scenes: &[SceneFeatures], embedding_dim: usize, device: &Device) ->
             dynamic_mask: t2(dynamic_mask, [b, gd]),
             static_road_graph: t4(statics, [b, gs, p, fs]),
             static_point_mask: t3(point_mask, [b, gs, p]),
-            anchors: Some(t4(anchors, [b, a, t, ANCHOR_CHANNELS])),
+            anchors: t4(anchors, [b, a, t, ANCHOR_CHANNELS]),
         },
         ground_truth: t4(gt, [b, a, t, 4]),
         ground_truth_valid: t3(gt_valid, [b, a, t]),

@@ -55,7 +55,7 @@ pub struct EncoderInput {
     /// [`crate::features::SceneFeatures::anchor_gap`] and
     /// [`crate::features::SceneFeatures::anchor_heading`]); read only by an anchored
     /// decoder ([`crate::ModelConfig::anchored_outputs`]), never by the encoder.
-    pub anchors: Option<Tensor<4>>,
+    pub anchors: Tensor<4>,
 }
 
 /// Channels of [`EncoderInput::anchors`]: the anchor's x, y, z, its extrapolated part's, the gap,
@@ -185,7 +185,7 @@ mod tests {
             dynamic_mask: Tensor::ones([b, 2], device),
             static_road_graph: Tensor::random([b, 3, 4, config.static_input_dim], n, device),
             static_point_mask: Tensor::ones([b, 3, 4], device),
-            anchors: None,
+            anchors: Tensor::zeros([b, a, t, ANCHOR_CHANNELS], device),
         }
     }
 

@@ -4,7 +4,7 @@
 
 use crate::config::ModelConfig;
 use crate::loss::LossFormulation;
-use crate::weights::Precision;
+use crate::weights::{Precision, WeightsHeader};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -59,6 +59,40 @@ pub struct ModelCard {
 }
 
 impl ModelCard {
+    /// The card of weights that were initialised and never trained (test fixtures, benchmarks):
+    /// configuration, precision and parameter count from their header, no steps, no validation;
+    /// `data` and `command` say what they are for.
+    pub fn untrained(
+        id: &str,
+        loss: LossFormulation,
+        preset: &str,
+        header: &WeightsHeader,
+        data: &str,
+        command: &str,
+    ) -> ModelCard {
+        ModelCard {
+            id: id.into(),
+            loss,
+            preset: preset.into(),
+            config: header.config.clone(),
+            precision: header.precision,
+            parameters: header.parameters,
+            training: TrainingSummary {
+                data: data.into(),
+                tasks: "mp".into(),
+                steps: 0,
+                batch_size: 0,
+                seed: 0,
+                scenes_per_second: 0.0,
+                wall_seconds: 0.0,
+                backend: "flex".into(),
+                command: command.into(),
+            },
+            validation: BTreeMap::new(),
+            validation_data: "none".into(),
+        }
+    }
+
     /// The card as pretty JSON.
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).expect("a model card always serialises")

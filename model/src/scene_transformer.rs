@@ -75,10 +75,8 @@ impl SceneTransformer {
         let anchors = input.anchors.clone();
         let encoded = self.encoder.forward(input);
         let DecoderOutput { trajectories, score_logits } = self.decoder.forward(encoded.features, encoded.agent_mask);
-        let trajectories = match anchors.filter(|_| self.decoder.anchored) {
-            Some(anchors) => self.decoder.anchor_trajectories(trajectories, anchors),
-            None => trajectories,
-        };
+        let trajectories =
+            if self.decoder.anchored { self.decoder.anchor_trajectories(trajectories, anchors) } else { trajectories };
         let [b, f, a1] = score_logits.dims();
         let joint_logits = score_logits.clone().slice([0..b, 0..f, a1 - 1..a1]).reshape([b, f]);
         let marginal_logits = score_logits.slice([0..b, 0..f, 0..a1 - 1]);
@@ -159,7 +157,7 @@ mod tests {
             dynamic_mask: Tensor::ones([b, gd], device),
             static_road_graph: Tensor::random([b, gs, p, config.static_input_dim()], n, device),
             static_point_mask: Tensor::ones([b, gs, p], device),
-            anchors: None,
+            anchors: Tensor::zeros([b, a, t, crate::encoder::ANCHOR_CHANNELS], device),
         }
     }
 

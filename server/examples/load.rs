@@ -15,10 +15,9 @@ use burn::tensor::Device;
 use clap::Parser;
 use model::ModelConfig;
 use model::loss::LossFormulation;
-use model::model_card::{ModelCard, TrainingSummary};
+use model::model_card::ModelCard;
 use model::weights::Precision;
 use server::{AppState, Limits, ModelStore, SceneStore};
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -65,27 +64,15 @@ fn write_model(dir: &std::path::Path, preset: &str, precision: Precision) -> any
     let model = config.init(&Device::flex());
     let bytes = model::weights::to_bytes(&model, &config, precision)?;
     let header = model::weights::read_header(&bytes)?;
-    let card = ModelCard {
-        id: "bench".into(),
-        loss: LossFormulation::Joint,
-        preset: preset.into(),
-        config,
-        precision,
-        parameters: header.parameters,
-        training: TrainingSummary {
-            data: "none: freshly initialised for the load benchmark".into(),
-            tasks: "mp".into(),
-            steps: 0,
-            batch_size: 0,
-            seed: 0,
-            scenes_per_second: 0.0,
-            wall_seconds: 0.0,
-            backend: "flex".into(),
-            command: "cargo run --release -p server --example load".into(),
-        },
-        validation: BTreeMap::new(),
-        validation_data: "none".into(),
-    };
+    let data = "none: freshly initialised for the load benchmark";
+    let card = ModelCard::untrained(
+        "bench",
+        LossFormulation::Joint,
+        preset,
+        &header,
+        data,
+        "cargo run --release -p server --example load",
+    );
     std::fs::create_dir_all(dir)?;
     std::fs::write(dir.join("bench.stw"), bytes)?;
     std::fs::write(dir.join("bench.card.json"), card.to_json())?;

@@ -12,7 +12,7 @@
 mod support;
 
 use fantoccini::Client;
-use model::model_card::{ModelCard, TrainingSummary};
+use model::model_card::ModelCard;
 use model::weights;
 use serde_json::Value;
 use std::path::Path;
@@ -24,27 +24,7 @@ const TINY: &[u8] = include_bytes!("../../app/tests/fixtures/tiny.stw");
 /// Writes `<id>.stw` and its card into `dir`.
 fn write_model(dir: &Path, id: &str, bytes: &[u8], loss: model::loss::LossFormulation, note: &str) {
     let header = weights::read_header(bytes).expect("fixture weights header");
-    let card = ModelCard {
-        id: id.into(),
-        loss,
-        preset: "tiny".into(),
-        config: header.config.clone(),
-        precision: header.precision,
-        parameters: header.parameters,
-        training: TrainingSummary {
-            data: note.into(),
-            tasks: "multitask".into(),
-            steps: 0,
-            batch_size: 0,
-            seed: 0,
-            scenes_per_second: 0.0,
-            wall_seconds: 0.0,
-            backend: "flex".into(),
-            command: "test fixture".into(),
-        },
-        validation: Default::default(),
-        validation_data: "none".into(),
-    };
+    let card = ModelCard::untrained(id, loss, "tiny", &header, note, "test fixture");
     std::fs::write(dir.join(format!("{id}.stw")), bytes).expect("write weights");
     std::fs::write(dir.join(format!("{id}.card.json")), card.to_json()).expect("write card");
 }
@@ -291,12 +271,14 @@ async fn the_shipped_joint_model_brings_the_av_to_the_dragged_goal() {
     js(&client, "document.getElementById('edit-future').click(); return true;").await;
     let editing = "return document.getElementById('edit-future').textContent.includes('Stop') ? true : null;";
     wait_for(Duration::from_secs(10), "the waypoint editor", || async { js(&client, editing).await.as_bool() }).await;
-    // The editor's waypoints: the recorded future at the model's 5-step stride, held where it ends.
+    // The editor's waypoints: the recorded future at the shipped (small) model's stride, held
+    // where the record ends.
+    let stride = model::ModelConfig::small().time_stride;
     let t = &scene.agents[other].track;
     let c = scene.timing.current_step;
     let mut held = [t.x[c], t.y[c]];
-    let waypoints: Vec<[f64; 2]> = (c + 5..scene.timing.num_steps)
-        .step_by(5)
+    let waypoints: Vec<[f64; 2]> = (c + stride..scene.timing.num_steps)
+        .step_by(stride)
         .map(|s| {
             if t.valid[s] {
                 held = [t.x[s], t.y[s]];

@@ -7,10 +7,9 @@
 use burn::tensor::Device;
 use model::ModelConfig;
 use model::loss::LossFormulation;
-use model::model_card::{ModelCard, TrainingSummary};
+use model::model_card::ModelCard;
 use model::weights::Precision;
 use server::{AppState, Limits, ModelStore, SceneStore};
-use std::collections::BTreeMap;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -88,27 +87,15 @@ pub fn model_files(id: &str, config: &ModelConfig, precision: Precision) -> (Vec
     let model = config.init(&Device::flex());
     let bytes = model::weights::to_bytes(&model, config, precision).expect("weights");
     let header = model::weights::read_header(&bytes).expect("header");
-    let card = ModelCard {
-        id: id.to_string(),
-        loss: LossFormulation::Joint,
-        preset: "tiny".into(),
-        config: config.clone(),
-        precision,
-        parameters: header.parameters,
-        training: TrainingSummary {
-            data: "none: freshly initialised for a test".into(),
-            tasks: "mp".into(),
-            steps: 0,
-            batch_size: 1,
-            seed: 0,
-            scenes_per_second: 0.0,
-            wall_seconds: 0.0,
-            backend: "flex".into(),
-            command: "server tests".into(),
-        },
-        validation: BTreeMap::from([("minADE".to_string(), 1.25)]),
-        validation_data: "none".into(),
-    };
+    let mut card = ModelCard::untrained(
+        id,
+        LossFormulation::Joint,
+        "tiny",
+        &header,
+        "none: freshly initialised for a test",
+        "server tests",
+    );
+    card.validation.insert("minADE".to_string(), 1.25);
     (bytes, card)
 }
 

@@ -7,6 +7,7 @@ use crate::query::{AgentMode, Query};
 use crate::view::ViewTransform;
 use model::Scene;
 use model::scene::PolylineFamily;
+use wasm_bindgen::JsCast;
 use web_sys::CanvasRenderingContext2d;
 
 /// What one frame drew, reported to the page (and read by the end-to-end tests).
@@ -22,22 +23,60 @@ const MIN_BOX_M: f64 = 0.6;
 /// Trail length in steps (one second at 10 Hz).
 const TRAIL_STEPS: usize = 10;
 
-/// Draws `scene` at `step` onto `ctx`, whose canvas is `view.width` × `view.height` CSS pixels
-/// times `pixel_ratio` device pixels.
-pub fn draw_scene(
-    ctx: &CanvasRenderingContext2d,
-    scene: &Scene,
-    step: usize,
-    view: &ViewTransform,
+/// The road graph drawn once for one scene and view, blitted under every frame that keeps them
+/// (a goal drag or a new round redraws the agents and futures only).
+pub struct RoadLayer {
+    key: RoadKey,
+    canvas: web_sys::HtmlCanvasElement,
+    polylines: usize,
+}
+
+/// What the road layer depends on: the scene, the view and the device pixels.
+#[derive(Clone, Debug, PartialEq)]
+struct RoadKey {
+    scene: String,
+    view: [f64; 5],
     pixel_ratio: f64,
-) -> DrawStats {
-    let mut stats = DrawStats::default();
-    let _ = ctx.set_transform(pixel_ratio, 0.0, 0.0, pixel_ratio, 0.0, 0.0);
-    ctx.set_fill_style_str(palette::BACKGROUND);
-    ctx.fill_rect(0.0, 0.0, view.width, view.height);
+}
+
+impl RoadLayer {
+    fn key(scene: &Scene, view: &ViewTransform, pixel_ratio: f64) -> RoadKey {
+        RoadKey {
+            scene: scene.id.clone(),
+            view: [view.center_x, view.center_y, view.scale, view.width, view.height],
+            pixel_ratio,
+        }
+    }
+
+    /// The layer for `scene` under `view`: `cached` when it matches, else drawn anew (`None`
+    /// when the page cannot make a canvas: the caller draws the road directly).
+    pub fn get(cached: Option<RoadLayer>, scene: &Scene, view: &ViewTransform, pixel_ratio: f64) -> Option<RoadLayer> {
+        let key = Self::key(scene, view, pixel_ratio);
+        if let Some(layer) = cached.filter(|l| l.key == key) {
+            return Some(layer);
+        }
+        let canvas = web_sys::window()?
+            .document()?
+            .create_element("canvas")
+            .ok()?
+            .dyn_into::<web_sys::HtmlCanvasElement>()
+            .ok()?;
+        canvas.set_width((view.width * pixel_ratio).round() as u32);
+        canvas.set_height((view.height * pixel_ratio).round() as u32);
+        let ctx = canvas.get_context("2d").ok()??.dyn_into::<CanvasRenderingContext2d>().ok()?;
+        let _ = ctx.set_transform(pixel_ratio, 0.0, 0.0, pixel_ratio, 0.0, 0.0);
+        let polylines = draw_road(&ctx, scene, view);
+        Some(RoadLayer { key, canvas, polylines })
+    }
+}
+
+/// Draws the road graph of `scene` (polylines by kind, crosswalks and areas filled); returns
+/// how many polylines it drew.
+pub fn draw_road(ctx: &CanvasRenderingContext2d, scene: &Scene, view: &ViewTransform) -> usize {
+    let _span = crate::perf::span("st:draw:road");
     ctx.set_line_cap("round");
     ctx.set_line_join("round");
-
+    let mut polylines = 0;
     for poly in &scene.road_graph.polylines {
         if poly.points.is_empty() {
             continue;
@@ -75,9 +114,39 @@ pub fn draw_scene(
         if dashed {
             let _ = ctx.set_line_dash(&js_sys::Array::new());
         }
-        stats.polylines += 1;
+        polylines += 1;
     }
+    polylines
+}
 
+/// Draws `scene` at `step` onto `ctx`, whose canvas is `view.width` × `view.height` CSS pixels
+/// times `pixel_ratio` device pixels: the road graph (from `road` when given, a layer made by
+/// [`RoadLayer::get`] for this scene and view), signals and agents.
+pub fn draw_scene(
+    ctx: &CanvasRenderingContext2d,
+    scene: &Scene,
+    step: usize,
+    view: &ViewTransform,
+    pixel_ratio: f64,
+    road: Option<&RoadLayer>,
+) -> DrawStats {
+    let mut stats = DrawStats::default();
+    let _ = ctx.set_transform(pixel_ratio, 0.0, 0.0, pixel_ratio, 0.0, 0.0);
+    ctx.set_fill_style_str(palette::BACKGROUND);
+    ctx.fill_rect(0.0, 0.0, view.width, view.height);
+    match road {
+        Some(layer) => {
+            let _ = ctx.set_transform(1.0, 0.0, 0.0, 1.0, 0.0, 0.0);
+            let _ = ctx.draw_image_with_html_canvas_element(&layer.canvas, 0.0, 0.0);
+            let _ = ctx.set_transform(pixel_ratio, 0.0, 0.0, pixel_ratio, 0.0, 0.0);
+            stats.polylines = layer.polylines;
+        }
+        None => stats.polylines = draw_road(ctx, scene, view),
+    }
+    ctx.set_line_cap("round");
+    ctx.set_line_join("round");
+
+    let _agents_span = crate::perf::span("st:draw:agents");
     for signal in &scene.signals {
         let state = signal.states.get(step).copied().flatten();
         let (sx, sy) = view.to_screen(signal.stop_point[0], signal.stop_point[1]);
@@ -223,6 +292,7 @@ pub fn draw_overlay(
     view: &ViewTransform,
     overlay: &Overlay,
 ) {
+    let _span = crate::perf::span("st:draw:overlay");
     let c = scene.timing.current_step;
     ctx.set_line_cap("round");
     ctx.set_line_join("round");
@@ -243,6 +313,7 @@ pub fn draw_overlay(
 
     // Ground truth of the shown agents.
     if overlay.show_truth {
+        let _span = crate::perf::span("st:draw:truth");
         let shown: Vec<usize> =
             overlay.predictions.iter().flat_map(|(p, _)| p.forecast.agents.iter().map(|a| a.agent)).collect();
         for &a in &shown {
@@ -260,6 +331,7 @@ pub fn draw_overlay(
         }
     }
 
+    let futures_span = crate::perf::span("st:draw:futures");
     for (prediction, dashed) in &overlay.predictions {
         let frame = prediction.frame;
         let stride = prediction.time_stride;
@@ -299,13 +371,16 @@ pub fn draw_overlay(
                 ctx.stroke();
                 let _ = ctx.set_line_dash(&js_sys::Array::new());
                 // A dot per predicted step (0.5 s apart for the small preset).
+                // One path for all of them: one fill instead of one per dot.
                 ctx.set_fill_style_str(palette::future(f));
+                let r = if hl { 2.8 } else { 1.8 };
+                ctx.begin_path();
                 for p in &world {
                     let (sx, sy) = view.to_screen(p[0], p[1]);
-                    ctx.begin_path();
-                    let _ = ctx.arc(sx, sy, if hl { 2.8 } else { 1.8 }, 0.0, std::f64::consts::TAU);
-                    ctx.fill();
+                    ctx.move_to(sx + r, sy);
+                    let _ = ctx.arc(sx, sy, r, 0.0, std::f64::consts::TAU);
                 }
+                ctx.fill();
                 ctx.set_global_alpha(1.0);
             }
             let shown_future = match overlay.selected_future {
@@ -314,26 +389,23 @@ pub fn draw_overlay(
             };
             // Laplace scales along the predicted heading, one ellipse per step.
             if overlay.show_uncertainty {
+                let _span = crate::perf::span("st:draw:uncertainty");
                 ctx.set_stroke_style_str(palette::future(shown_future));
                 ctx.set_line_width(1.0);
                 ctx.set_global_alpha(0.6);
+                // One path of closed ellipses: one stroke for the agent.
+                ctx.begin_path();
                 for (k, p) in agent.positions[shown_future].iter().enumerate() {
                     let w = to_world(&frame, *p);
                     let (sx, sy) = view.to_screen(w[0], w[1]);
                     let [bx, by] = agent.scales[shown_future][k];
                     let h = heading_to_world(&frame, agent.headings[shown_future][k]);
-                    ctx.begin_path();
-                    let _ = ctx.ellipse(
-                        sx,
-                        sy,
-                        (bx as f64 * view.scale).max(1.0),
-                        (by as f64 * view.scale).max(1.0),
-                        -h,
-                        0.0,
-                        std::f64::consts::TAU,
-                    );
-                    ctx.stroke();
+                    let (rx, ry) = ((bx as f64 * view.scale).max(1.0), (by as f64 * view.scale).max(1.0));
+                    // Start each ellipse at its own first point (no line from the previous one).
+                    ctx.move_to(sx + rx * h.cos(), sy - rx * h.sin());
+                    let _ = ctx.ellipse(sx, sy, rx, ry, -h, 0.0, std::f64::consts::TAU);
                 }
+                ctx.stroke();
                 ctx.set_global_alpha(1.0);
             }
             // The predicted box at the shown step, when it is in the future.
@@ -368,6 +440,8 @@ pub fn draw_overlay(
         }
     }
 
+    drop(futures_span);
+    let _marks_span = crate::perf::span("st:draw:marks");
     // Mask states and highlights on the boxes at the shown step.
     for a in 0..scene.agents.len() {
         match overlay.query.mode(a) {

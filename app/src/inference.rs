@@ -8,6 +8,7 @@
 //! process and the read-back is awaited; on the CPU the forward pass blocks the page for its
 //! duration (the figures in README.md).
 
+use crate::perf::span;
 use crate::query::{Query, build};
 use burn::tensor::{Device, TensorData};
 use model::SceneTransformer;
@@ -201,8 +202,7 @@ impl InferenceService {
         match backend {
             Backend::WebGpu => inner.gpu.clone().ok_or_else(|| "WebGPU is not available".to_string()),
             Backend::Cpu => {
-                #[allow(deprecated)] // ndarray is the CPU backend that builds for wasm32 here
-                let d = inner.cpu.get_or_insert_with(Device::ndarray).clone();
+                let d = inner.cpu.get_or_insert_with(Device::flex).clone();
                 Ok(d)
             }
         }
@@ -254,15 +254,20 @@ impl InferenceService {
         let start = now_ms();
         let loaded = self.loaded(model, backend)?;
         let device = self.device(backend)?;
+        let features_span = span("st:predict:features");
         let (prepared, mask) = build(scene, &loaded.config, query);
         let features = scene_features(&prepared, &mask, &loaded.config.features()).map_err(|e| e.to_string())?;
         let input =
             batch(std::slice::from_ref(&features), loaded.config.embedding_dim, &device).map_err(|e| e.to_string())?;
+        drop(features_span);
+        let forward_span = span("st:predict:forward");
         let output = loaded.model.forward(input.input);
         let dims = output.trajectories.dims();
         let trajectories = read(output.trajectories.into_data_async().await.map_err(|e| format!("{e:?}"))?)?;
         let joint_logits = read(output.joint_logits.into_data_async().await.map_err(|e| format!("{e:?}"))?)?;
         let marginal_logits = read(output.marginal_logits.into_data_async().await.map_err(|e| format!("{e:?}"))?)?;
+        drop(forward_span);
+        let _assemble_span = span("st:predict:assemble");
         let host = HostOutput {
             trajectories: &trajectories,
             dims,

@@ -10,6 +10,7 @@ pub mod components;
 pub mod draw;
 pub mod inference;
 pub mod palette;
+pub mod perf;
 pub mod plots;
 pub mod query;
 pub mod share;

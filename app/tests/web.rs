@@ -36,8 +36,7 @@ const EXPECTED: [f32; 4] = [58.0, 64.0, 139.0, 154.0];
 
 #[wasm_bindgen_test]
 async fn burn_matmul_on_the_cpu_backend() {
-    #[allow(deprecated)] // ndarray is the CPU fallback the app ships; flex replaces it later
-    let device = Device::ndarray();
+    let device = Device::flex();
     let (a, b) = matmul_inputs(&device);
     let out = (a.matmul(b) + 0.0).into_data_async().await.expect("CPU readback");
     assert_eq!(out.try_to_vec::<f32>().expect("f32 data"), EXPECTED);

@@ -55,9 +55,19 @@ async fn generation(client: &Client) -> u64 {
 }
 
 /// Drags the AV's star by (dx, dy) pixels; resolves with the ms from pointerup to the frame
-/// after the page reports the new round (the futures are redrawn in that flush).
+/// after the page reports the new round (the futures are redrawn in that flush), and the app's
+/// performance spans (`app/src/perf.rs`) in that time: name → [total ms, count].
 const DRAG_AND_TIME: &str = "
 const [dx, dy, done] = [arguments[0], arguments[1], arguments[arguments.length - 1]];
+performance.clearMeasures();
+const spans = () => {
+  const out = {};
+  for (const e of performance.getEntriesByType('measure')) {
+    if (!e.name.startsWith('st:')) continue;
+    const s = out[e.name] || [0, 0]; s[0] += e.duration; s[1] += 1; out[e.name] = s;
+  }
+  return out;
+};
 const map = document.getElementById('map'); const c = map.querySelector('canvas');
 const r = c.getBoundingClientRect(); const [sx, sy] = map.dataset.goalStar.split(',').map(Number);
 const p = document.getElementById('predictions'); const g0 = Number(p.dataset.generation);
@@ -67,7 +77,7 @@ ev('pointerdown', sx, sy); ev('pointermove', sx + dx / 2, sy + dy / 2); ev('poin
 const t0 = performance.now();
 const check = () => {
   if (Number(p.dataset.generation) > g0 && document.getElementById('backend').dataset.busy === 'false') {
-    requestAnimationFrame(() => done(performance.now() - t0));
+    requestAnimationFrame(() => done([performance.now() - t0, spans()]));
   } else { setTimeout(check, 1); }
 };
 check();";
@@ -129,10 +139,19 @@ async fn main() {
             let backend = js(&client, "return document.getElementById('backend').dataset.backend;").await;
             let mut release = Vec::new();
             let mut inference = Vec::new();
+            // Span name → (total ms per drag, most spans in one drag).
+            let mut breakdown: std::collections::BTreeMap<String, (Vec<f64>, u64)> = Default::default();
             for i in 0..args.drags {
                 let (dx, dy) = if i % 2 == 0 { (40.0, -25.0) } else { (-40.0, 25.0) };
-                let ms = client.execute_async(DRAG_AND_TIME, vec![dx.into(), dy.into()]).await.expect("drag");
-                release.push(ms.as_f64().expect("ms"));
+                let answer = client.execute_async(DRAG_AND_TIME, vec![dx.into(), dy.into()]).await.expect("drag");
+                release.push(answer[0].as_f64().expect("ms"));
+                if let Some(spans) = answer[1].as_object() {
+                    for (name, v) in spans {
+                        let entry = breakdown.entry(name.clone()).or_default();
+                        entry.0.push(v[0].as_f64().unwrap_or(0.0));
+                        entry.1 = entry.1.max(v[1].as_u64().unwrap_or(0));
+                    }
+                }
                 let s = js(
                     &client,
                     "return JSON.parse(document.getElementById('predictions').dataset.summary).models[0].ms;",
@@ -151,6 +170,11 @@ async fn main() {
                 fps[1].as_f64().unwrap_or(0.0),
                 fps[2].as_u64().unwrap_or(0),
             );
+            let parts: Vec<String> = breakdown
+                .iter_mut()
+                .map(|(name, (ms, n))| format!("{} {:.0} ms ×{n}", name.trim_start_matches("st:"), median(ms)))
+                .collect();
+            println!("|  | where the release time went (median per drag, spans in app/src/perf.rs): {} |||||", parts.join(", "));
             let _ = client.close().await;
         }
     }

@@ -69,6 +69,7 @@ pub fn influence_between(prev: &Round, round: &Round) -> Vec<(usize, f64)> {
 pub fn AgentPanel() -> impl IntoView {
     let a = expect_context::<Analysis>();
     let rows = move || {
+        let _span = crate::perf::span("st:render:agents");
         let scene = a.scene()?;
         let query = a.query.get();
         let selected = a.selected_agent.get();
@@ -137,6 +138,7 @@ pub fn AgentPanel() -> impl IntoView {
 pub fn FuturesPanel() -> impl IntoView {
     let a = expect_context::<Analysis>();
     let list = move || {
+        let _span = crate::perf::span("st:render:futures");
         let round = a.round.get();
         let p = round.predictions.first()?.clone();
         let scene = a.scene()?;
@@ -241,6 +243,7 @@ fn summary(a: &Analysis, round: &Round) -> String {
 pub fn ComparePanel() -> impl IntoView {
     let a = expect_context::<Analysis>();
     let table = move || {
+        let _span = crate::perf::span("st:render:compare");
         let round = a.round.get();
         let scene = a.scene()?;
         Some(view! {
@@ -272,6 +275,7 @@ pub fn ComparePanel() -> impl IntoView {
         })
     };
     let summary_attr = move || {
+        let _span = crate::perf::span("st:render:summary");
         let round = a.round.get();
         summary(&a, &round)
     };
@@ -289,6 +293,7 @@ pub fn ComparePanel() -> impl IntoView {
 pub fn InfluencePanel() -> impl IntoView {
     let a = expect_context::<Analysis>();
     let list = move || {
+        let _span = crate::perf::span("st:render:influence");
         let scene = a.scene()?;
         let inf = influence(&a);
         if inf.is_empty() {

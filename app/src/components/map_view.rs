@@ -4,7 +4,7 @@
 //! reports what was drawn in `data-*` attributes (read by the end-to-end tests).
 
 use super::Analysis;
-use crate::draw::{DrawStats, HANDLE_RADIUS, Overlay, STAR_RADIUS, draw_overlay, draw_scene};
+use crate::draw::{DrawStats, HANDLE_RADIUS, Overlay, RoadLayer, STAR_RADIUS, draw_overlay, draw_scene};
 use crate::inference::{ModelPrediction, to_world};
 use crate::query::AgentMode;
 use crate::view::{ViewTransform, scene_bounds};
@@ -113,6 +113,8 @@ pub fn MapView(
     let (drawn, set_drawn) = signal(DrawStats::default());
     let (resized, set_resized) = signal(0u32);
     let drag = StoredValue::new(None::<Drag>);
+    // The road graph under the current scene and view, drawn once (the page's thread only).
+    let road_layer = StoredValue::new_local(None::<RoadLayer>);
     let (star_screen, set_star_screen) = signal(String::new());
 
     let handle = window_event_listener(leptos::ev::resize, move |_| set_resized.update(|n| *n += 1));
@@ -152,6 +154,7 @@ pub fn MapView(
 
     // Redraw on any change.
     Effect::new(move |_| {
+        let _span = crate::perf::span("st:render:map");
         resized.track();
         let (Some(c), Some(s), Some(tf)) = (canvas.get(), a.scene(), a.view.get()) else {
             return;
@@ -170,7 +173,9 @@ pub fn MapView(
             return;
         };
         let step = a.step.get();
-        let stats = draw_scene(&ctx, &s, step, &tf, ratio);
+        let layer = RoadLayer::get(road_layer.try_update_value(Option::take).flatten(), &s, &tf, ratio);
+        let stats = draw_scene(&ctx, &s, step, &tf, ratio, layer.as_ref());
+        road_layer.set_value(layer);
         let predictions = shown();
         let query = a.query.get();
         let selected_agent = a.selected_agent.get();

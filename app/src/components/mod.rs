@@ -561,6 +561,7 @@ async fn inference_loop(a: Analysis, generation: StoredValue<u64>, running: Stor
 }
 
 async fn run_round(a: Analysis) {
+    let _span = crate::perf::span("st:round");
     let Some(scene) = a.scene_untracked() else { return };
     let Some(backend) = a.backend.get_untracked() else { return };
     let models = a.selected_models.get_untracked();

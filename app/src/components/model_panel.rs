@@ -124,7 +124,7 @@ pub fn ModelPanel() -> impl IntoView {
                             a.backend.set(Some(if v == "webgpu" && a.gpu.get_untracked() == GpuStatus::Ready { Backend::WebGpu } else { Backend::Cpu }));
                         }>
                         <option value="webgpu" disabled=move || a.gpu.get() != GpuStatus::Ready>"WebGPU"</option>
-                        <option value="cpu">"CPU (ndarray)"</option>
+                        <option value="cpu">"CPU (flex)"</option>
                     </select>
                 </label>
             </div>

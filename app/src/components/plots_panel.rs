@@ -18,6 +18,7 @@ fn figure(id: &'static str, plot: Result<String, String>) -> impl IntoView {
 pub fn PlotsPanel() -> impl IntoView {
     let a = expect_context::<Analysis>();
     let plots = move || {
+        let _span = crate::perf::span("st:render:plots");
         let round = a.round.get();
         let p = round.predictions.first()?.clone();
         let scene = a.scene()?;

@@ -316,19 +316,30 @@ pub fn draw_overlay(
         let _span = crate::perf::span("st:draw:truth");
         let shown: Vec<usize> =
             overlay.predictions.iter().flat_map(|(p, _)| p.forecast.agents.iter().map(|a| a.agent)).collect();
+        // One dashed path for all of them: one stroke.
+        ctx.begin_path();
         for &a in &shown {
             let tr = &scene.agents[a].track;
             let pts: Vec<[f64; 2]> = (c..tr.len()).filter(|&s| tr.valid[s]).map(|s| [tr.x[s], tr.y[s]]).collect();
             if pts.len() < 2 {
                 continue;
             }
-            path(ctx, view, pts.into_iter());
-            ctx.set_stroke_style_str(palette::TRUTH);
-            ctx.set_line_width(1.5);
-            let _ = ctx.set_line_dash(&js_sys::Array::of2(&2.0.into(), &4.0.into()));
-            ctx.stroke();
-            let _ = ctx.set_line_dash(&js_sys::Array::new());
+            for (i, p) in pts.iter().enumerate() {
+                let (sx, sy) = view.to_screen(p[0], p[1]);
+                if i == 0 {
+                    ctx.move_to(sx, sy);
+                } else {
+                    ctx.line_to(sx, sy);
+                }
+            }
         }
+        ctx.set_stroke_style_str(palette::TRUTH);
+        ctx.set_line_width(1.5);
+        ctx.set_line_cap("butt");
+        let _ = ctx.set_line_dash(&js_sys::Array::of2(&2.0.into(), &4.0.into()));
+        ctx.stroke();
+        let _ = ctx.set_line_dash(&js_sys::Array::new());
+        ctx.set_line_cap("round");
     }
 
     let futures_span = crate::perf::span("st:draw:futures");
@@ -369,7 +380,9 @@ pub fn draw_overlay(
                 }
                 path(ctx, view, std::iter::once(start).chain(world.iter().copied()));
                 ctx.stroke();
-                let _ = ctx.set_line_dash(&js_sys::Array::new());
+                if *dashed {
+                    let _ = ctx.set_line_dash(&js_sys::Array::new());
+                }
                 // A dot per predicted step (0.5 s apart for the small preset).
                 // One path for all of them: one fill instead of one per dot.
                 ctx.set_fill_style_str(palette::future(f));

@@ -2,14 +2,16 @@
 //! browser gives an adapter, else ndarray on the CPU) and answers a [`Query`] on a scene with the
 //! model's futures, their scores, the overlap and the metrics against the ground truth.
 //!
-//! Inference runs on the page's thread (Trunk 0.21.14 and a burn worker were not wired up): the
-//! service yields to the event loop before each run, and [`crate::components`] throttles runs so
-//! at most one is in flight and only the latest query waits. On WebGPU the kernels run on the GPU
-//! process and the read-back is awaited; on the CPU the forward pass blocks the page for its
-//! duration (the figures in README.md).
+//! On the CPU the forward pass runs in the inference worker ([`crate::worker`]) when the service
+//! was made [`InferenceService::with_worker`] and the worker started; otherwise (the browser tests,
+//! a worker that failed) on the page's thread, where it blocks the page for its duration. On
+//! WebGPU the kernels run in the GPU process and the read-back is awaited. Features and the
+//! forecast are computed on the page either way. [`crate::components`] throttles runs so at most
+//! one is in flight and only the latest query waits.
 
 use crate::perf::span;
 use crate::query::{Query, build};
+use crate::worker::{RawOutput, WorkerClient, WorkerState};
 use burn::tensor::{Device, TensorData};
 use model::SceneTransformer;
 use model::batch::batch;
@@ -31,7 +33,7 @@ use wasm_bindgen_futures::JsFuture;
 pub enum Backend {
     /// burn-wgpu on WebGPU.
     WebGpu,
-    /// burn's ndarray backend on the CPU.
+    /// burn's flex backend on the CPU (in the inference worker when it runs).
     Cpu,
 }
 
@@ -65,6 +67,9 @@ struct Inner {
     cpu: Option<Device>,
     weights: HashMap<String, Rc<Vec<u8>>>,
     loaded: HashMap<(String, Backend), Rc<Loaded>>,
+    worker: Option<WorkerClient>,
+    /// Why the worker is not used, once it failed to start.
+    worker_failed: Option<String>,
 }
 
 /// The service; clones share the same devices and models.
@@ -81,6 +86,10 @@ pub struct ModelPrediction {
     pub backend: Backend,
     /// Query → futures on the host: features, forward, read-back, forecast (ms).
     pub ms: f64,
+    /// Where the forward pass ran: in the inference worker, or on the page's thread.
+    pub in_worker: bool,
+    /// The forward pass and read-back alone, where they ran (ms).
+    pub forward_ms: f64,
     pub time_stride: usize,
     /// Current step of the prepared scene.
     pub current_step: usize,
@@ -173,8 +182,34 @@ fn read(data: TensorData) -> Result<Vec<f32>, InferenceError> {
 }
 
 impl InferenceService {
+    /// A service that runs everything on the page's thread.
     pub fn new() -> InferenceService {
         InferenceService::default()
+    }
+
+    /// A service whose CPU forward passes run in the inference worker at `url` (Trunk's loader
+    /// shim of `src/bin/inference_worker.rs`); where it cannot start, on the page's thread.
+    pub fn with_worker(url: &str) -> InferenceService {
+        let service = InferenceService::default();
+        match WorkerClient::start(url) {
+            Ok(w) => service.inner.borrow_mut().worker = Some(w),
+            Err(e) => service.inner.borrow_mut().worker_failed = Some(e),
+        }
+        service
+    }
+
+    /// Where CPU forward passes run: `Ok(true)` in the worker, `Ok(false)` on the page by design,
+    /// `Err(why)` on the page because the worker failed.
+    pub fn cpu_in_worker(&self) -> Result<bool, String> {
+        let inner = self.inner.borrow();
+        if let Some(why) = &inner.worker_failed {
+            return Err(why.clone());
+        }
+        match inner.worker.as_ref().map(WorkerClient::state) {
+            None => Ok(false),
+            Some(WorkerState::Failed(why)) => Err(why),
+            Some(_) => Ok(true),
+        }
     }
 
     /// Starts WebGPU once (later calls return the first answer).
@@ -213,6 +248,9 @@ impl InferenceService {
         let mut inner = self.inner.borrow_mut();
         inner.weights.insert(model.to_string(), Rc::new(bytes));
         inner.loaded.retain(|(m, _), _| m != model);
+        if let Some(w) = &inner.worker {
+            w.forget(model);
+        }
     }
 
     pub fn has_weights(&self, model: &str) -> bool {
@@ -250,24 +288,34 @@ impl InferenceService {
         query: &Query,
         agents: &[usize],
     ) -> Result<ModelPrediction, InferenceError> {
-        yield_now().await;
+        // A forward pass on the page blocks it: let it handle input and paint first. One in the
+        // worker does not: it starts at once, while the page redraws.
+        if !(backend == Backend::Cpu && self.cpu_in_worker() == Ok(true)) {
+            yield_now().await;
+        }
         let start = now_ms();
         let loaded = self.loaded(model, backend)?;
         let device = self.device(backend)?;
         let features_span = span("st:predict:features");
         let (prepared, mask) = build(scene, &loaded.config, query);
         let features = scene_features(&prepared, &mask, &loaded.config.features()).map_err(|e| e.to_string())?;
-        let input =
-            batch(std::slice::from_ref(&features), loaded.config.embedding_dim, &device).map_err(|e| e.to_string())?;
         drop(features_span);
         let forward_span = span("st:predict:forward");
-        let output = loaded.model.forward(input.input);
-        let dims = output.trajectories.dims();
-        let trajectories = read(output.trajectories.into_data_async().await.map_err(|e| format!("{e:?}"))?)?;
-        let joint_logits = read(output.joint_logits.into_data_async().await.map_err(|e| format!("{e:?}"))?)?;
-        let marginal_logits = read(output.marginal_logits.into_data_async().await.map_err(|e| format!("{e:?}"))?)?;
+        let worker = match backend {
+            Backend::Cpu => self.usable_worker().await,
+            Backend::WebGpu => None,
+        };
+        let in_worker = worker.is_some();
+        let raw = match worker {
+            Some(w) => {
+                let bytes = self.inner.borrow().weights.get(model).cloned().ok_or("weights not loaded")?;
+                w.forward(model, &bytes, &features).await?
+            }
+            None => forward_here(&loaded, &features, &device).await?,
+        };
         drop(forward_span);
         let _assemble_span = span("st:predict:assemble");
+        let RawOutput { dims, trajectories, joint_logits, marginal_logits, ms: forward_ms } = raw;
         let host = HostOutput {
             trajectories: &trajectories,
             dims,
@@ -277,8 +325,35 @@ impl InferenceService {
         let removed = query.removed();
         let shown: Vec<usize> = agents.iter().copied().filter(|a| !removed.contains(a)).collect();
         let prediction = assemble(model, loss, backend, &loaded.config, &prepared, scene, &features, host, &shown);
-        Ok(ModelPrediction { ms: now_ms() - start, ..prediction })
+        Ok(ModelPrediction { ms: now_ms() - start, in_worker, forward_ms, ..prediction })
     }
+
+    /// The worker, once it has started; `None` (and the reason kept) when it failed.
+    async fn usable_worker(&self) -> Option<WorkerClient> {
+        let worker = self.inner.borrow().worker.clone()?;
+        match worker.ready().await {
+            WorkerState::Failed(why) => {
+                let mut inner = self.inner.borrow_mut();
+                inner.worker = None;
+                inner.worker_failed = Some(why);
+                None
+            }
+            _ => Some(worker),
+        }
+    }
+}
+
+/// The forward pass and read-back on the page's thread.
+async fn forward_here(loaded: &Loaded, features: &SceneFeatures, device: &Device) -> Result<RawOutput, InferenceError> {
+    let start = now_ms();
+    let input =
+        batch(std::slice::from_ref(features), loaded.config.embedding_dim, device).map_err(|e| e.to_string())?;
+    let output = loaded.model.forward(input.input);
+    let dims = output.trajectories.dims();
+    let trajectories = read(output.trajectories.into_data_async().await.map_err(|e| format!("{e:?}"))?)?;
+    let joint_logits = read(output.joint_logits.into_data_async().await.map_err(|e| format!("{e:?}"))?)?;
+    let marginal_logits = read(output.marginal_logits.into_data_async().await.map_err(|e| format!("{e:?}"))?)?;
+    Ok(RawOutput { dims, trajectories, joint_logits, marginal_logits, ms: now_ms() - start })
 }
 
 /// The forecast, overlap and metrics of one model output. Ground truth comes from the original
@@ -310,6 +385,8 @@ fn assemble(
         loss,
         backend,
         ms: 0.0,
+        in_worker: false,
+        forward_ms: 0.0,
         time_stride: config.time_stride.max(1),
         current_step: c,
         frame: features.frame,

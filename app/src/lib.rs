@@ -15,5 +15,6 @@ pub mod plots;
 pub mod query;
 pub mod share;
 pub mod view;
+pub mod worker;
 
 pub use components::App;

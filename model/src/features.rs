@@ -83,7 +83,7 @@ impl FeatureConfig {
 }
 
 /// The scene frame: the origin and heading of the agent of interest at the current step.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SceneFrame {
     /// World position of the origin.
     pub origin: [f64; 3],
@@ -113,8 +113,9 @@ impl SceneFrame {
     }
 }
 
-/// The features of one scene, host side; all rows are flattened row-major.
-#[derive(Debug, Clone, PartialEq)]
+/// The features of one scene, host side; all rows are flattened row-major (serde: the app
+/// sends them to its inference worker).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SceneFeatures {
     /// Scene agent index of every agent slot.
     pub agent_indices: Vec<usize>,

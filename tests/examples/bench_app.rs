@@ -60,8 +60,27 @@ async fn generation(client: &Client) -> u64 {
 const DRAG_AND_TIME: &str = "
 const [dx, dy, done] = [arguments[0], arguments[1], arguments[arguments.length - 1]];
 performance.clearMeasures();
+// Long animation frames (> 50 ms) in the same time: where the page's thread was busy.
+const loaf = [];
+const observer = new PerformanceObserver((l) => loaf.push(...l.getEntries()));
+try { observer.observe({ type: 'long-animation-frame' }); } catch (e) {}
+const timeline = () => {
+  const rows = loaf.map((f) => ['long frame (scripts ' + f.scripts.reduce((s, x) => s + x.duration, 0).toFixed(0) + ' ms)', f.startTime - t0, f.duration]);
+  for (const e of performance.getEntriesByType('measure')) if (e.name.startsWith('st:')) rows.push([e.name, e.startTime - t0, e.duration]);
+  rows.sort((a, b) => a[1] - b[1]);
+  return rows.map((r) => r[0] + ' @' + r[1].toFixed(0) + ' +' + r[2].toFixed(0)).join('; ');
+};
 const spans = () => {
+  observer.disconnect();
   const out = {};
+  for (const f of loaf) {
+    const script = f.scripts.reduce((s, x) => s + x.duration, 0);
+    const render = f.renderStart > 0 ? f.startTime + f.duration - f.renderStart : 0;
+    const layout = f.styleAndLayoutStart > 0 ? f.startTime + f.duration - f.styleAndLayoutStart : 0;
+    for (const [k, v] of [['frame:long', f.duration], ['frame:scripts', script], ['frame:render', render], ['frame:style+layout+paint', layout]]) {
+      const s = out[k] || [0, 0]; s[0] += v; s[1] += 1; out[k] = s;
+    }
+  }
   for (const e of performance.getEntriesByType('measure')) {
     if (!e.name.startsWith('st:')) continue;
     const s = out[e.name] || [0, 0]; s[0] += e.duration; s[1] += 1; out[e.name] = s;
@@ -77,7 +96,7 @@ ev('pointerdown', sx, sy); ev('pointermove', sx + dx / 2, sy + dy / 2); ev('poin
 const t0 = performance.now();
 const check = () => {
   if (Number(p.dataset.generation) > g0 && document.getElementById('backend').dataset.busy === 'false') {
-    requestAnimationFrame(() => done([performance.now() - t0, spans()]));
+    requestAnimationFrame(() => done([performance.now() - t0, spans(), timeline()]));
   } else { setTimeout(check, 1); }
 };
 check();";
@@ -145,6 +164,13 @@ async fn main() {
                 let (dx, dy) = if i % 2 == 0 { (40.0, -25.0) } else { (-40.0, 25.0) };
                 let answer = client.execute_async(DRAG_AND_TIME, vec![dx.into(), dy.into()]).await.expect("drag");
                 release.push(answer[0].as_f64().expect("ms"));
+                if std::env::var_os("BENCH_TIMELINE").is_some() {
+                    println!(
+                        "timeline of drag {i} ({:.0} ms), ms from pointerup: {}",
+                        answer[0].as_f64().unwrap_or(0.0),
+                        answer[2].as_str().unwrap_or("")
+                    );
+                }
                 if let Some(spans) = answer[1].as_object() {
                     for (name, v) in spans {
                         let entry = breakdown.entry(name.clone()).or_default();
@@ -174,7 +200,10 @@ async fn main() {
                 .iter_mut()
                 .map(|(name, (ms, n))| format!("{} {:.0} ms ×{n}", name.trim_start_matches("st:"), median(ms)))
                 .collect();
-            println!("|  | where the release time went (median per drag, spans in app/src/perf.rs): {} |||||", parts.join(", "));
+            println!(
+                "|  | where the release time went (median per drag, spans in app/src/perf.rs): {} |||||",
+                parts.join(", ")
+            );
             let _ = client.close().await;
         }
     }

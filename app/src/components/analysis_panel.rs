@@ -225,6 +225,8 @@ fn summary(a: &Analysis, round: &Round) -> String {
                 "loss": format!("{:?}", p.loss),
                 "backend": p.backend.label(),
                 "ms": p.ms,
+                "forward_ms": p.forward_ms,
+                "thread": if p.in_worker { "worker" } else { "page" },
                 "time_stride": p.time_stride,
                 "overlap_rate": p.metrics.overlap_rate,
                 "overlapping": overlapping,

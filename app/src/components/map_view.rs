@@ -14,6 +14,25 @@ use model::Scene;
 use std::sync::Arc;
 use wasm_bindgen::JsCast;
 
+/// Everything one drawing of the map needs, gathered when its inputs change and drawn in the
+/// next animation frame.
+struct MapFrame {
+    scene: Arc<Scene>,
+    step: usize,
+    view: ViewTransform,
+    ratio: f64,
+    predictions: Vec<(ModelPrediction, bool)>,
+    query: crate::query::Query,
+    selected_agent: Option<usize>,
+    selected_future: Option<usize>,
+    show_truth: bool,
+    show_uncertainty: bool,
+    overlapping: Vec<usize>,
+    influence: Vec<(usize, f64)>,
+    stars: Vec<(usize, [f64; 2], bool)>,
+    handles: Vec<[f64; 2]>,
+}
+
 /// What a pointer drag does.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Drag {
@@ -152,30 +171,54 @@ pub fn MapView(
         })
     };
 
-    // Redraw on any change.
-    Effect::new(move |_| {
+    // On any change, the inputs of the next frame; the canvas is drawn in the next animation
+    // frame, once however many changes came before it (a drag moves the star several times a
+    // frame; a round's query goes to the inference worker before the redraw starts).
+    let next_frame = StoredValue::new_local(None::<MapFrame>);
+    let frame_requested = StoredValue::new(false);
+    let draw_frame = move || {
+        frame_requested.set_value(false);
+        let Some(f) = next_frame.try_update_value(Option::take).flatten() else { return };
         let _span = crate::perf::span("st:render:map");
-        resized.track();
-        let (Some(c), Some(s), Some(tf)) = (canvas.get(), a.scene(), a.view.get()) else {
-            return;
-        };
-        let Some((w, h)) = canvas_size() else { return };
-        let ratio = web_sys::window().map_or(1.0, |w| w.device_pixel_ratio());
-        let (pw, ph) = ((w * ratio).round() as u32, (h * ratio).round() as u32);
+        let Some(c) = canvas.get_untracked() else { return };
+        let (pw, ph) = ((f.view.width * f.ratio).round() as u32, (f.view.height * f.ratio).round() as u32);
         if c.width() != pw || c.height() != ph {
             c.set_width(pw);
             c.set_height(ph);
         }
-        let tf = tf.resized(w, h);
         let Some(ctx) =
             c.get_context("2d").ok().flatten().and_then(|ctx| ctx.dyn_into::<web_sys::CanvasRenderingContext2d>().ok())
         else {
             return;
         };
-        let step = a.step.get();
-        let layer = RoadLayer::get(road_layer.try_update_value(Option::take).flatten(), &s, &tf, ratio);
-        let stats = draw_scene(&ctx, &s, step, &tf, ratio, layer.as_ref());
+        let layer = RoadLayer::get(road_layer.try_update_value(Option::take).flatten(), &f.scene, &f.view, f.ratio);
+        let stats = draw_scene(&ctx, &f.scene, f.step, &f.view, f.ratio, layer.as_ref());
         road_layer.set_value(layer);
+        let overlay = Overlay {
+            predictions: f.predictions.iter().map(|(p, d)| (p, *d)).collect(),
+            query: &f.query,
+            selected_agent: f.selected_agent,
+            selected_future: f.selected_future,
+            show_truth: f.show_truth,
+            show_uncertainty: f.show_uncertainty,
+            overlapping: f.overlapping,
+            influence: f.influence,
+            stars: f.stars,
+            handles: f.handles,
+        };
+        draw_overlay(&ctx, &f.scene, f.step, &f.view, &overlay);
+        set_drawn.set(stats);
+    };
+    Effect::new(move |_| {
+        let _span = crate::perf::span("st:effect:map");
+        resized.track();
+        let (Some(_), Some(s), Some(tf)) = (canvas.get(), a.scene(), a.view.get()) else {
+            return;
+        };
+        let Some((w, h)) = canvas_size() else { return };
+        let ratio = web_sys::window().map_or(1.0, |w| w.device_pixel_ratio());
+        let tf = tf.resized(w, h);
+        let step = a.step.get();
         let predictions = shown();
         let query = a.query.get();
         let selected_agent = a.selected_agent.get();
@@ -198,9 +241,13 @@ pub fn MapView(
             .flat_map(|(p, _)| p.forecast.agents.iter().zip(&p.overlaps).filter(|(_, o)| **o).map(|(x, _)| x.agent))
             .collect();
         let influence = super::analysis_panel::influence(&a);
-        let overlay = Overlay {
-            predictions: predictions.iter().map(|(p, d)| (p, *d)).collect(),
-            query: &query,
+        next_frame.set_value(Some(MapFrame {
+            scene: s,
+            step,
+            view: tf,
+            ratio,
+            predictions,
+            query,
             selected_agent,
             selected_future: a.selected_future.get(),
             show_truth: a.show_truth.get(),
@@ -209,9 +256,16 @@ pub fn MapView(
             influence,
             stars,
             handles,
-        };
-        draw_overlay(&ctx, &s, step, &tf, &overlay);
-        set_drawn.set(stats);
+        }));
+        if !frame_requested.get_value() {
+            frame_requested.set_value(true);
+            let callback = wasm_bindgen::closure::Closure::once_into_js(draw_frame);
+            if let Some(w) = web_sys::window()
+                && w.request_animation_frame(callback.unchecked_ref()).is_err()
+            {
+                draw_frame();
+            }
+        }
     });
 
     let hit = move |sx: f64, sy: f64| -> Option<Drag> {
@@ -320,6 +374,7 @@ pub fn MapView(
         }
     };
     let on_pointer_up = move |ev: web_sys::PointerEvent| {
+        let _span = crate::perf::span("st:input:pointerup");
         match drag.get_value() {
             Some(Drag::Agent { agent, .. }) => {
                 if a.selected_agent.get_untracked() != Some(agent) {
@@ -331,7 +386,7 @@ pub fn MapView(
             _ => {}
         }
         drag.set_value(None);
-        a.dragging.set(false);
+        a.end_drag();
         if let Some(c) = canvas.get_untracked() {
             let _ = c.class_list().remove_1("dragging");
         }
@@ -360,7 +415,7 @@ pub fn MapView(
                 on:pointerup=on_pointer_up
                 on:pointercancel=move |_| {
                     drag.set_value(None);
-                    a.dragging.set(false);
+                    a.end_drag();
                 }
                 on:dblclick=move |_| fit()
             ></canvas>

@@ -91,9 +91,20 @@ pub struct Analysis {
     /// `performance.now()` of the last change of the query.
     pub last_change_ms: StoredValue<f64>,
     pub service: StoredValue<InferenceService, LocalStorage>,
+    /// Resolves the inference loop's wait for a drag to rest (set while it waits).
+    pub wake_inference: StoredValue<Option<js_sys::Function>, LocalStorage>,
 }
 
 impl Analysis {
+    /// A goal or waypoint drag ended: the inference loop stops waiting for the pointer to rest
+    /// and runs the released query at once.
+    pub fn end_drag(&self) {
+        self.dragging.set(false);
+        if let Some(wake) = self.wake_inference.try_update_value(Option::take).flatten() {
+            let _ = wake.call0(&wasm_bindgen::JsValue::NULL);
+        }
+    }
+
     pub fn scene(&self) -> Option<Arc<Scene>> {
         match self.loaded.get() {
             Loaded::Ready(s) => Some(s),
@@ -196,7 +207,8 @@ pub fn App() -> impl IntoView {
         show_help: RwSignal::new(false),
         dragging: RwSignal::new(false),
         last_change_ms: StoredValue::new(0.0),
-        service: StoredValue::new_local(InferenceService::new()),
+        service: StoredValue::new_local(InferenceService::with_worker(crate::worker::WORKER_URL)),
+        wake_inference: StoredValue::new_local(None),
     };
     provide_context(a);
     let pending_link = StoredValue::new(Some(initial.clone()));
@@ -334,6 +346,7 @@ pub fn App() -> impl IntoView {
     let generation = StoredValue::new(0u64);
     let running = StoredValue::new(false);
     Effect::new(move |_| {
+        let _span = crate::perf::span("st:effect:schedule");
         let inputs = (
             a.scene().map(|s| s.id.clone()),
             a.query.get(),
@@ -353,6 +366,7 @@ pub fn App() -> impl IntoView {
 
     // The URL always encodes the state.
     Effect::new(move |_| {
+        let _span = crate::perf::span("st:effect:url");
         a.loaded.track();
         a.query.track();
         a.selected_models.track();
@@ -527,29 +541,40 @@ async fn next_frame() {
 }
 
 /// While a drag moves, the model reruns once the pointer has rested this long (and on release):
-/// the drag itself stays smooth, and a CPU inference does not block every move.
+/// the drag itself stays smooth, and neither a CPU inference on the page's thread nor the redraw
+/// of a round's futures lands on every move.
 pub const DRAG_PAUSE_MS: f64 = 120.0;
 
 fn now_ms() -> f64 {
     web_sys::window().and_then(|w| w.performance()).map_or(0.0, |p| p.now())
 }
 
-async fn sleep_ms(ms: i32) {
+/// Waits `ms`, or less when the drag ends first ([`Analysis::end_drag`]).
+async fn rest_or_release(a: Analysis, ms: i32) {
     let promise = js_sys::Promise::new(&mut |resolve, _| {
         if let Some(w) = web_sys::window() {
             let _ = w.set_timeout_with_callback_and_timeout_and_arguments_0(&resolve, ms);
         }
+        a.wake_inference.set_value(Some(resolve));
     });
     let _ = wasm_bindgen_futures::JsFuture::from(promise).await;
+    a.wake_inference.set_value(None);
 }
 
 /// Runs rounds until the inputs stop changing: at most one in flight, the latest query next.
 /// Between rounds the page gets a frame; during a drag, a round waits for the pointer to rest.
 async fn inference_loop(a: Analysis, generation: StoredValue<u64>, running: StoredValue<bool>) {
     loop {
-        next_frame().await;
+        // On the page's thread a round blocks it: let it paint the latest state first. In the
+        // worker it does not: send the query at once, the worker runs while the page redraws.
+        let blocks_page = !(a.backend.get_untracked() == Some(Backend::Cpu)
+            && a.service.with_value(|s| s.cpu_in_worker()) == Ok(true));
+        if blocks_page {
+            next_frame().await;
+        }
         while a.dragging.get_untracked() && now_ms() - a.last_change_ms.get_value() < DRAG_PAUSE_MS {
-            sleep_ms(30).await;
+            let rest = DRAG_PAUSE_MS - (now_ms() - a.last_change_ms.get_value());
+            rest_or_release(a, rest.ceil().max(1.0) as i32).await;
         }
         let started_at = generation.get_value();
         run_round(a).await;
@@ -623,6 +648,7 @@ fn ShareBar() -> impl IntoView {
     let a = expect_context::<Analysis>();
     let (copied, set_copied) = signal(None::<String>);
     let link = move || {
+        let _span = crate::perf::span("st:render:share");
         a.loaded.track();
         a.query.track();
         a.selected_models.track();

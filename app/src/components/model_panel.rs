@@ -100,6 +100,16 @@ pub fn ModelPanel() -> impl IntoView {
             None => "starting WebGPU…".to_string(),
             Some(b) => {
                 let mut s = b.label().to_string();
+                if b == Backend::Cpu {
+                    match round.predictions.first().map(|p| p.in_worker) {
+                        Some(true) => s.push_str(" (flex, in a Web Worker)"),
+                        Some(false) => match a.service.get_value().cpu_in_worker() {
+                            Err(why) => s.push_str(&format!(" (flex, on the page's thread: the worker failed: {why})")),
+                            _ => s.push_str(" (flex, on the page's thread)"),
+                        },
+                        None => {}
+                    }
+                }
                 if !ms.is_empty() {
                     s.push_str(&format!(" · last inference {}", ms.join(", ")));
                 }
@@ -131,6 +141,7 @@ pub fn ModelPanel() -> impl IntoView {
             <div id="backend" class="backend"
                 data-backend=move || a.backend.get().map(|b| b.label()).unwrap_or("")
                 data-busy=move || a.busy.get().to_string()
+                data-thread=move || a.round.with(|r| r.predictions.first().map(|p| if p.in_worker { "worker" } else { "page" }).unwrap_or(""))
             >{backend_text}</div>
             {move || gpu_note().map(|n| view! { <div class="muted" id="gpu-note">{n}</div> })}
             {move || a.inference_error.get().map(|e| view! { <div class="error" id="inference-error">{e}</div> })}

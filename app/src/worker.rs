@@ -1,0 +1,287 @@
+//! The inference worker: the CPU forward pass off the page's thread, so that a drag or a
+//! redraw never waits for it.
+//!
+//! Trunk builds `src/bin/inference_worker.rs` as a second wasm binary (`data-type="worker"` in
+//! `index.html`, with its loader shim); it calls [`serve`]. The page talks to it through a
+//! [`WorkerClient`]. Both directions carry postcard bytes in a transferred `Uint8Array`:
+//!
+//! * page → worker: [`Request::Load`] (a model's weights file, once per model) and
+//!   [`Request::Forward`] (the host-side [`SceneFeatures`] of one query);
+//! * worker → page: [`Reply::Ready`] once started, [`Reply::Output`] per forward pass: the raw
+//!   trajectories and logits, or the error in words.
+//!
+//! Features and the forecast stay on the page (they are cheap and the page needs them for the
+//! view); the worker only turns features into outputs. WebGPU stays on the page too: its kernels
+//! already run in the GPU process and its read-back is awaited, never blocking.
+
+use crate::inference::InferenceError;
+use burn::tensor::{Device, TensorData};
+use model::SceneTransformer;
+use model::batch::batch;
+use model::config::ModelConfig;
+use model::features::SceneFeatures;
+use serde::{Deserialize, Serialize};
+use std::cell::{Cell, RefCell};
+use std::collections::{HashMap, HashSet};
+use std::rc::Rc;
+use wasm_bindgen::JsCast;
+use wasm_bindgen::prelude::*;
+
+/// Where Trunk puts the worker's loader shim, relative to the page.
+pub const WORKER_URL: &str = "./inference_worker_loader.js";
+
+/// A message to the worker.
+#[derive(Serialize, Deserialize)]
+pub enum Request {
+    /// A weights file (`model::weights`) under its model id.
+    Load { model: String, weights: Vec<u8> },
+    /// One forward pass of `model` on `features` (batch of one).
+    Forward { id: u64, model: String, features: Box<SceneFeatures> },
+}
+
+/// A message from the worker.
+#[derive(Serialize, Deserialize)]
+pub enum Reply {
+    /// The worker runs and reads messages.
+    Ready,
+    /// The answer to [`Request::Forward`] `id`.
+    Output { id: u64, result: Result<RawOutput, String> },
+}
+
+/// A forward pass's outputs on the host, as [`model::forecast::HostOutput`] reads them.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RawOutput {
+    /// `[batch, futures, agents, time, 7]`.
+    pub dims: [usize; 5],
+    pub trajectories: Vec<f32>,
+    pub joint_logits: Vec<f32>,
+    pub marginal_logits: Vec<f32>,
+    /// Time of the forward pass and read-back inside the worker (ms).
+    pub ms: f64,
+}
+
+fn now_ms() -> f64 {
+    js_sys::Reflect::get(&js_sys::global(), &"performance".into())
+        .ok()
+        .and_then(|p| p.dyn_into::<web_sys::Performance>().ok())
+        .map_or(0.0, |p| p.now())
+}
+
+fn read(data: TensorData) -> Result<Vec<f32>, String> {
+    data.convert::<f32>().try_into_vec::<f32>().map_err(|e| format!("read-back: {e:?}"))
+}
+
+/// Runs one forward pass on the CPU (burn-flex) and reads the outputs back.
+pub fn forward(
+    config: &ModelConfig,
+    model: &SceneTransformer,
+    features: &SceneFeatures,
+    device: &Device,
+) -> Result<RawOutput, String> {
+    let start = now_ms();
+    let input = batch(std::slice::from_ref(features), config.embedding_dim, device).map_err(|e| e.to_string())?;
+    let output = model.forward(input.input);
+    let dims = output.trajectories.dims();
+    Ok(RawOutput {
+        dims,
+        trajectories: read(output.trajectories.try_into_data().map_err(|e| format!("read-back: {e:?}"))?)?,
+        joint_logits: read(output.joint_logits.try_into_data().map_err(|e| format!("read-back: {e:?}"))?)?,
+        marginal_logits: read(output.marginal_logits.try_into_data().map_err(|e| format!("read-back: {e:?}"))?)?,
+        ms: now_ms() - start,
+    })
+}
+
+fn to_bytes<T: Serialize>(value: &T) -> js_sys::Uint8Array {
+    let bytes = postcard::to_allocvec(value).expect("postcard encodes plain data");
+    js_sys::Uint8Array::from(bytes.as_slice())
+}
+
+fn from_bytes<T: for<'de> Deserialize<'de>>(data: &JsValue) -> Result<T, String> {
+    let array = data.dyn_ref::<js_sys::Uint8Array>().ok_or("the message is not a Uint8Array")?;
+    postcard::from_bytes(&array.to_vec()).map_err(|e| format!("undecodable message: {e}"))
+}
+
+/// Posts `bytes`, transferring its buffer.
+fn post(target: &JsValue, bytes: &js_sys::Uint8Array) -> Result<(), JsValue> {
+    let transfer = js_sys::Array::of1(&bytes.buffer());
+    let post = js_sys::Reflect::get(target, &"postMessage".into())?.dyn_into::<js_sys::Function>()?;
+    post.call2(target, bytes, &transfer).map(|_| ())
+}
+
+/// The worker's side: loads models and answers forward passes until the page closes it.
+pub fn serve() {
+    console_error_panic_hook::set_once();
+    let scope: JsValue = js_sys::global().into();
+    let device = Device::flex();
+    let models: RefCell<HashMap<String, (ModelConfig, SceneTransformer)>> = RefCell::default();
+    let reply_to = scope.clone();
+    let on_message = Closure::<dyn FnMut(web_sys::MessageEvent)>::new(move |ev: web_sys::MessageEvent| {
+        let reply = match from_bytes::<Request>(&ev.data()) {
+            Ok(Request::Load { model, weights }) => {
+                // A bad file is reported by the first forward pass that needs it.
+                match model::weights::from_bytes(&weights, &device) {
+                    Ok(loaded) => {
+                        models.borrow_mut().insert(model, loaded);
+                    }
+                    Err(e) => web_sys::console::error_1(&format!("weights of {model}: {e}").into()),
+                }
+                None
+            }
+            Ok(Request::Forward { id, model, features }) => {
+                let result = match models.borrow().get(&model) {
+                    Some((config, net)) => forward(config, net, &features, &device),
+                    None => Err(format!("the worker has no weights for {model} (or they did not load)")),
+                };
+                Some(Reply::Output { id, result })
+            }
+            Err(e) => {
+                web_sys::console::error_1(&format!("inference worker: {e}").into());
+                None
+            }
+        };
+        if let Some(reply) = reply {
+            let _ = post(&reply_to, &to_bytes(&reply));
+        }
+    });
+    let _ = js_sys::Reflect::set(&scope, &"onmessage".into(), on_message.as_ref());
+    on_message.forget();
+    let _ = post(&scope, &to_bytes(&Reply::Ready));
+}
+
+/// Where the worker stands, seen from the page.
+#[derive(Clone, Debug, PartialEq)]
+pub enum WorkerState {
+    Starting,
+    Ready,
+    /// It could not start or it crashed: the page runs the CPU itself.
+    Failed(String),
+}
+
+#[derive(Default)]
+struct Shared {
+    state: Option<WorkerState>,
+    /// `resolve` of the promise each pending forward pass awaits, by request id.
+    pending: HashMap<u64, js_sys::Function>,
+    /// `resolve` of the promises waiting for the worker to start.
+    waiting_ready: Vec<js_sys::Function>,
+}
+
+/// The page's handle on the worker; clones share it.
+#[derive(Clone)]
+pub struct WorkerClient {
+    worker: web_sys::Worker,
+    shared: Rc<RefCell<Shared>>,
+    next_id: Rc<Cell<u64>>,
+    loaded: Rc<RefCell<HashSet<String>>>,
+    _handlers: Rc<(Closure<dyn FnMut(web_sys::MessageEvent)>, Closure<dyn FnMut(web_sys::Event)>)>,
+}
+
+impl WorkerClient {
+    /// Starts the worker script at `url` (Trunk's loader shim of the worker binary).
+    pub fn start(url: &str) -> Result<WorkerClient, String> {
+        let worker = web_sys::Worker::new(url).map_err(|e| format!("new Worker({url}) failed: {e:?}"))?;
+        let shared = Rc::new(RefCell::new(Shared { state: Some(WorkerState::Starting), ..Shared::default() }));
+        let on_message = {
+            let shared = shared.clone();
+            Closure::<dyn FnMut(web_sys::MessageEvent)>::new(move |ev: web_sys::MessageEvent| {
+                let data = ev.data();
+                let mut s = shared.borrow_mut();
+                match from_bytes::<Reply>(&data) {
+                    Ok(Reply::Ready) => {
+                        s.state = Some(WorkerState::Ready);
+                        for resolve in s.waiting_ready.drain(..) {
+                            let _ = resolve.call0(&JsValue::NULL);
+                        }
+                    }
+                    Ok(Reply::Output { id, .. }) => {
+                        if let Some(resolve) = s.pending.remove(&id) {
+                            let _ = resolve.call1(&JsValue::NULL, &data);
+                        }
+                    }
+                    Err(e) => web_sys::console::error_1(&format!("inference worker reply: {e}").into()),
+                }
+            })
+        };
+        let on_error = {
+            let shared = shared.clone();
+            Closure::<dyn FnMut(web_sys::Event)>::new(move |ev: web_sys::Event| {
+                let why = ev
+                    .dyn_ref::<web_sys::ErrorEvent>()
+                    .map(|e| e.message())
+                    .filter(|m| !m.is_empty())
+                    .unwrap_or_else(|| "the worker script did not load".into());
+                let s = &mut *shared.borrow_mut();
+                s.state = Some(WorkerState::Failed(why));
+                // Everyone waiting learns it now (a forward pass in flight is lost with the worker).
+                let waiting: Vec<js_sys::Function> =
+                    s.waiting_ready.drain(..).chain(std::mem::take(&mut s.pending).into_values()).collect();
+                for resolve in waiting {
+                    let _ = resolve.call0(&JsValue::NULL);
+                }
+            })
+        };
+        worker.set_onmessage(Some(on_message.as_ref().unchecked_ref()));
+        worker.set_onerror(Some(on_error.as_ref().unchecked_ref()));
+        Ok(WorkerClient {
+            worker,
+            shared,
+            next_id: Rc::new(Cell::new(0)),
+            loaded: Rc::default(),
+            _handlers: Rc::new((on_message, on_error)),
+        })
+    }
+
+    pub fn state(&self) -> WorkerState {
+        self.shared.borrow().state.clone().unwrap_or(WorkerState::Starting)
+    }
+
+    /// Waits until the worker has started or failed.
+    pub async fn ready(&self) -> WorkerState {
+        if self.state() == WorkerState::Starting {
+            let shared = self.shared.clone();
+            let promise = js_sys::Promise::new(&mut |resolve, _| shared.borrow_mut().waiting_ready.push(resolve));
+            let _ = wasm_bindgen_futures::JsFuture::from(promise).await;
+        }
+        self.state()
+    }
+
+    fn send(&self, request: &Request) -> Result<(), InferenceError> {
+        post(self.worker.as_ref(), &to_bytes(request)).map_err(|e| format!("postMessage to the worker: {e:?}"))
+    }
+
+    /// Runs `model` (whose weights file is `weights`) on `features` in the worker.
+    pub async fn forward(
+        &self,
+        model: &str,
+        weights: &[u8],
+        features: &SceneFeatures,
+    ) -> Result<RawOutput, InferenceError> {
+        if let WorkerState::Failed(why) = self.ready().await {
+            return Err(format!("the inference worker failed: {why}"));
+        }
+        if !self.loaded.borrow().contains(model) {
+            self.send(&Request::Load { model: model.to_string(), weights: weights.to_vec() })?;
+            self.loaded.borrow_mut().insert(model.to_string());
+        }
+        let id = self.next_id.get();
+        self.next_id.set(id + 1);
+        let shared = self.shared.clone();
+        let promise = js_sys::Promise::new(&mut |resolve, _| {
+            shared.borrow_mut().pending.insert(id, resolve);
+        });
+        self.send(&Request::Forward { id, model: model.to_string(), features: Box::new(features.clone()) })?;
+        let data = wasm_bindgen_futures::JsFuture::from(promise).await.map_err(|e| format!("{e:?}"))?;
+        if data.is_null() || data.is_undefined() {
+            return Err(format!("the inference worker failed: {:?}", self.state()));
+        }
+        match from_bytes::<Reply>(&data)? {
+            Reply::Output { result, .. } => result,
+            Reply::Ready => Err("the worker answered a forward pass with Ready".into()),
+        }
+    }
+
+    /// Forgets the models sent so far (new weights under the same id are sent again).
+    pub fn forget(&self, model: &str) {
+        self.loaded.borrow_mut().remove(model);
+    }
+}

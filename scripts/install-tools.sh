@@ -12,6 +12,7 @@ WASM_BINDGEN_VERSION=$(awk '/^name = "wasm-bindgen"$/ { getline; gsub(/[^0-9.]/,
 [ -n "$WASM_BINDGEN_VERSION" ] || { echo "cannot read the wasm-bindgen version from Cargo.lock" >&2; exit 1; }
 TRUNK_VERSION=0.21.14
 WASM_PACK_VERSION=0.15.1
+GECKODRIVER_VERSION=0.37.1
 
 export PATH="${CARGO_HOME:-$HOME/.cargo}/bin:$PATH"
 
@@ -33,6 +34,12 @@ if ! command -v chromium >/dev/null || ! command -v chromedriver >/dev/null; the
   $SUDO apt-get update -qq
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium chromium-driver >/dev/null
 fi
+# Firefox for the end-to-end test that the app works there (geckodriver comes from cargo below).
+if ! command -v firefox-esr >/dev/null; then
+  log "installing firefox-esr (apt)"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq firefox-esr >/dev/null
+fi
 
 installed_version() { # prints the version cargo-install recorded for a crate, or nothing
   cargo install --list 2>/dev/null | awk -v c="$1" '$1 == c { gsub(/[v:]/, "", $2); print $2 }'
@@ -50,5 +57,9 @@ fi
 if [ "$(installed_version wasm-pack)" != "$WASM_PACK_VERSION" ]; then
   log "installing wasm-pack $WASM_PACK_VERSION (about 4 min cold)"
   cargo install --locked wasm-pack --version "$WASM_PACK_VERSION" --force
+fi
+if [ "$(installed_version geckodriver)" != "$GECKODRIVER_VERSION" ]; then
+  log "installing geckodriver $GECKODRIVER_VERSION (about 2 min cold)"
+  cargo install --locked geckodriver --version "$GECKODRIVER_VERSION" --force
 fi
 log "tools ready"

@@ -18,3 +18,24 @@ pub mod view;
 pub mod worker;
 
 pub use components::App;
+
+#[cfg(target_family = "wasm")]
+unsafe extern "C" {
+    /// Synthesised by the wasm linker: runs every static constructor (burn's cubecl registers
+    /// its kernels' parts through `inventory`).
+    fn __wasm_call_ctors();
+}
+
+/// Runs the static constructors, once, from `main`. Without an explicit call the linker treats
+/// the binary as a "command" and wraps *every* export in a call to all the constructors: every
+/// event handler, animation frame and future the page polls paid for them again (measured with
+/// `bench_app --profile`: `__wasm_call_ctors` and `inventory` were the top self time of a drag).
+/// With the call in the binary, the linker leaves the exports alone.
+pub fn run_constructors_once() {
+    #[cfg(target_family = "wasm")]
+    // SAFETY: called first thing in `main`, before any other code of this module runs; the
+    // constructors only register plain data (inventory's are idempotent).
+    unsafe {
+        __wasm_call_ctors();
+    }
+}

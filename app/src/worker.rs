@@ -30,6 +30,13 @@ use wasm_bindgen::prelude::*;
 /// Where Trunk puts the worker's loader shim, relative to the page.
 pub const WORKER_URL: &str = "./inference_worker_loader.js";
 
+/// Whether the page should use the worker: yes, unless its address has `?worker=off` (the CPU
+/// forward pass then runs on the page's thread, for comparison; `bench_app --page-thread`).
+pub fn wanted() -> bool {
+    let search = web_sys::window().and_then(|w| w.location().search().ok()).unwrap_or_default();
+    !search.trim_start_matches('?').split('&').any(|kv| kv == "worker=off")
+}
+
 /// A message to the worker.
 #[derive(Serialize, Deserialize)]
 pub enum Request {

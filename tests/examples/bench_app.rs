@@ -3,8 +3,11 @@
 //! frame rate of a drag while inference runs, and the weights size.
 //!
 //! ```sh
-//! trunk build && cargo run -p e2e --example bench_app -- [--models DIR]... [--scene ID] [--drags N] [--backend cpu|webgpu|both]
+//! trunk build && cargo run -p e2e --example bench_app -- [--models DIR]... [--scene ID] [--drags N] [--backend cpu|webgpu|both] [--page-thread]
 //! ```
+//! `--page-thread` opens the app with `?worker=off`: the CPU forward pass on the page's thread
+//! instead of the inference worker. `BENCH_TIMELINE=1` prints each drag's timeline (the app's
+//! spans and the long animation frames, in ms from the pointer's release).
 //! Without `--models` it measures the models the server embeds (`static/models`). The CPU runs
 //! start Chromium without `--enable-unsafe-webgpu` (the app falls back by itself); the WebGPU runs
 //! with it (SwiftShader here).
@@ -23,15 +26,68 @@ struct Args {
     drags: usize,
     /// Which backends: `false` = CPU (no WebGPU flag), `true` = WebGPU.
     backends: Vec<bool>,
+    /// Open the page with `?worker=off`: the CPU forward pass on the page's thread.
+    page_thread: bool,
+    /// Record the page thread's CPU profile (Chrome DevTools protocol) over one more drag and
+    /// print the functions with the most self time.
+    profile: bool,
+}
+
+/// A Chrome DevTools protocol command through ChromeDriver's `goog/cdp/execute` endpoint.
+#[derive(Debug)]
+struct Cdp(&'static str, serde_json::Value);
+
+impl fantoccini::wd::WebDriverCompatibleCommand for Cdp {
+    fn endpoint(&self, base: &url::Url, session: Option<&str>) -> Result<url::Url, url::ParseError> {
+        base.join(&format!("session/{}/goog/cdp/execute", session.unwrap_or_default()))
+    }
+
+    fn method_and_body(&self, _: &url::Url) -> (http::Method, Option<String>) {
+        (http::Method::POST, Some(serde_json::json!({ "cmd": self.0, "params": self.1 }).to_string()))
+    }
+}
+
+/// Self time per function name (ms) of a `Profiler.stop` profile, largest first.
+fn self_times(profile: &serde_json::Value) -> Vec<(String, f64)> {
+    let nodes = profile["nodes"].as_array().cloned().unwrap_or_default();
+    let names: std::collections::HashMap<u64, String> = nodes
+        .iter()
+        .map(|n| {
+            let f = &n["callFrame"];
+            let name = f["functionName"].as_str().filter(|s| !s.is_empty()).unwrap_or("(anonymous)");
+            (n["id"].as_u64().unwrap_or(0), name.to_string())
+        })
+        .collect();
+    let samples = profile["samples"].as_array().cloned().unwrap_or_default();
+    let deltas = profile["timeDeltas"].as_array().cloned().unwrap_or_default();
+    let mut totals: std::collections::HashMap<String, f64> = Default::default();
+    // Each sample's time is the delta to the next one.
+    for (i, s) in samples.iter().enumerate() {
+        let dt = deltas.get(i + 1).and_then(|d| d.as_f64()).unwrap_or(0.0) / 1000.0;
+        let name = names.get(&s.as_u64().unwrap_or(0)).cloned().unwrap_or_default();
+        *totals.entry(name).or_default() += dt;
+    }
+    let mut v: Vec<(String, f64)> = totals.into_iter().collect();
+    v.sort_by(|a, b| b.1.total_cmp(&a.1));
+    v
 }
 
 fn args() -> Args {
-    let mut a = Args { models: Vec::new(), scene: None, drags: 5, backends: vec![false, true] };
+    let mut a = Args {
+        models: Vec::new(),
+        scene: None,
+        drags: 5,
+        backends: vec![false, true],
+        page_thread: false,
+        profile: false,
+    };
     let mut it = std::env::args().skip(1);
     while let Some(x) = it.next() {
         match x.as_str() {
             "--models" => a.models.push(it.next().expect("--models DIR").into()),
             "--scene" => a.scene = Some(it.next().expect("--scene ID")),
+            "--page-thread" => a.page_thread = true,
+            "--profile" => a.profile = true,
             "--drags" => a.drags = it.next().expect("--drags N").parse().expect("a number"),
             "--backend" => {
                 a.backends = match it.next().as_deref() {
@@ -66,6 +122,7 @@ const observer = new PerformanceObserver((l) => loaf.push(...l.getEntries()));
 try { observer.observe({ type: 'long-animation-frame' }); } catch (e) {}
 const timeline = () => {
   const rows = loaf.map((f) => ['long frame (scripts ' + f.scripts.reduce((s, x) => s + x.duration, 0).toFixed(0) + ' ms)', f.startTime - t0, f.duration]);
+  for (const f of loaf) for (const x of f.scripts) rows.push(['script ' + x.invoker + ' ' + (x.sourceFunctionName || ''), x.startTime - t0, x.duration]);
   for (const e of performance.getEntriesByType('measure')) if (e.name.startsWith('st:')) rows.push([e.name, e.startTime - t0, e.duration]);
   rows.sort((a, b) => a[1] - b[1]);
   return rows.map((r) => r[0] + ' @' + r[1].toFixed(0) + ' +' + r[2].toFixed(0)).join('; ');
@@ -149,7 +206,8 @@ async fn main() {
         for &webgpu in &args.backends {
             let (_driver, client) = start_browser(BrowserOptions { webgpu }).await;
             let start = Instant::now();
-            client.goto(&format!("{}/#v=1&scene={scene}&models={id}", server.url)).await.expect("open");
+            let search = if args.page_thread { "?worker=off" } else { "" };
+            client.goto(&format!("{}/{search}#v=1&scene={scene}&models={id}", server.url)).await.expect("open");
             wait_for(Duration::from_secs(600), "the first prediction", || async {
                 (generation(&client).await > 0).then_some(())
             })
@@ -158,6 +216,9 @@ async fn main() {
             let backend = js(&client, "return document.getElementById('backend').dataset.backend;").await;
             let mut release = Vec::new();
             let mut inference = Vec::new();
+            // The forward pass alone, where it ran (the worker or the page).
+            let mut forward = Vec::new();
+            let mut thread = String::new();
             // Span name → (total ms per drag, most spans in one drag).
             let mut breakdown: std::collections::BTreeMap<String, (Vec<f64>, u64)> = Default::default();
             for i in 0..args.drags {
@@ -180,10 +241,29 @@ async fn main() {
                 }
                 let s = js(
                     &client,
-                    "return JSON.parse(document.getElementById('predictions').dataset.summary).models[0].ms;",
+                    "const m = JSON.parse(document.getElementById('predictions').dataset.summary).models[0]; return [m.ms, m.forward_ms, m.thread];",
                 )
                 .await;
-                inference.push(s.as_f64().expect("ms"));
+                inference.push(s[0].as_f64().expect("ms"));
+                forward.push(s[1].as_f64().unwrap_or(0.0));
+                thread = s[2].as_str().unwrap_or("?").to_string();
+            }
+            if args.profile {
+                client.issue_cmd(Cdp("Profiler.enable", serde_json::json!({}))).await.expect("Profiler.enable");
+                client
+                    .issue_cmd(Cdp("Profiler.setSamplingInterval", serde_json::json!({ "interval": 200 })))
+                    .await
+                    .expect("Profiler.setSamplingInterval");
+                client.issue_cmd(Cdp("Profiler.start", serde_json::json!({}))).await.expect("Profiler.start");
+                client.execute_async(DRAG_AND_TIME, vec![40.0.into(), (-25.0).into()]).await.expect("drag");
+                let stopped = client.issue_cmd(Cdp("Profiler.stop", serde_json::json!({}))).await.expect("stop");
+                let top: Vec<String> = self_times(&stopped["profile"])
+                    .into_iter()
+                    .filter(|(name, _)| name != "(idle)" && name != "(program)")
+                    .take(25)
+                    .map(|(name, ms)| format!("{name} {ms:.1}"))
+                    .collect();
+                println!("page thread, one drag, self time in ms: {}", top.join("; "));
             }
             let fps = client.execute_async(DRAG_FPS, vec![3000.into()]).await.expect("fps");
             println!(
@@ -200,6 +280,10 @@ async fn main() {
                 .iter_mut()
                 .map(|(name, (ms, n))| format!("{} {:.0} ms ×{n}", name.trim_start_matches("st:"), median(ms)))
                 .collect();
+            println!(
+                "|  | forward pass and read-back alone, in the {thread}: {:.0} ms (median) |||||",
+                median(&mut forward)
+            );
             println!(
                 "|  | where the release time went (median per drag, spans in app/src/perf.rs): {} |||||",
                 parts.join(", ")

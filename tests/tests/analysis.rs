@@ -1,5 +1,5 @@
 //! The analysis app end to end: the real server with small models and the built app in headless
-//! Chromium. Without `--enable-unsafe-webgpu` the app falls back to the CPU by itself; the goal
+//! Chromium (and once in headless Firefox). Without `--enable-unsafe-webgpu` the app falls back to the CPU by itself; the goal
 //! star is dragged with pointer events and the AV's futures become the goal-conditioned ones; an agent is conditioned
 //! and its recorded future is what is drawn; the joint and the marginal model run side by side
 //! with both overlap figures; a share link restores the same state and predictions in a new
@@ -17,7 +17,10 @@ use model::weights;
 use serde_json::Value;
 use std::path::Path;
 use std::time::Duration;
-use support::{BrowserOptions, TempDir, js, screenshot, start_browser, start_server_with_models, wait_for};
+use support::{
+    BrowserOptions, TempDir, TestServer, js, screenshot, start_browser, start_firefox, start_server_with_models,
+    wait_for,
+};
 
 const TINY: &[u8] = include_bytes!("../../app/tests/fixtures/tiny.stw");
 
@@ -176,17 +179,45 @@ async fn without_webgpu_the_cpu_predicts_and_the_goal_star_conditions_the_av() {
     let models = models_dir();
     let server = start_server_with_models(std::slice::from_ref(&models.0)).await;
     let (_driver, client) = start_browser(BrowserOptions { webgpu: false }).await;
+    cpu_goal_star_round_trip(client, &server, "").await;
+}
+
+/// The same in headless Firefox (ESR, from apt; geckodriver from cargo): the app runs there,
+/// its CPU forward pass runs in the inference worker, the star conditions the AV exactly as
+/// natively, and a reload takes the weights from the cache.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn in_firefox_the_cpu_predicts_and_the_goal_star_conditions_the_av() {
+    let models = models_dir();
+    let server = start_server_with_models(std::slice::from_ref(&models.0)).await;
+    let (_driver, client) = start_firefox().await;
+    cpu_goal_star_round_trip(client, &server, "firefox-").await;
+}
+
+/// Opens the default scene with the tiny joint model on the CPU, checks the motion prediction
+/// and the goal-conditioned one after a star drag against the native model, then reloads.
+/// Screenshots are named with `prefix`.
+async fn cpu_goal_star_round_trip(client: Client, server: &TestServer, prefix: &str) {
     let scene_id = "synthetic-merge-0";
     let entry = server.scenes.get(scene_id).expect("default scene");
     let av_id = entry.scene.agents[entry.scene.av.expect("AV")].id.clone();
     client.goto(&format!("{}/#v=1&scene={scene_id}&models=tiny-joint", server.url)).await.expect("open the app");
 
-    let first = round_after(&client, 0, "the first prediction on the CPU").await;
+    let mut first = round_after(&client, 0, "the first prediction").await;
     let backend = js(&client, "return [document.getElementById('backend').dataset.backend, (document.getElementById('gpu-note') || {}).textContent || ''];").await;
-    assert_eq!(backend[0], "CPU", "without --enable-unsafe-webgpu the app runs on the CPU");
-    assert!(backend[1].as_str().is_some_and(|n| n.contains("WebGPU unavailable")), "and says why: {backend}");
+    if backend[0] == "WebGPU" {
+        // A browser with WebGPU starts on it: switch to the CPU, the path under test here.
+        println!("{prefix}: the browser has WebGPU; switching to the CPU");
+        js(&client, "const s = document.getElementById('backend-select'); s.value = 'cpu'; s.dispatchEvent(new Event('change')); return true;").await;
+        first = round_after(&client, generation(&first), "the first prediction on the CPU").await;
+    } else {
+        assert_eq!(backend[0], "CPU", "without WebGPU the app runs on the CPU");
+        assert!(backend[1].as_str().is_some_and(|n| n.contains("WebGPU unavailable")), "and says why: {backend}");
+    }
     assert_eq!(first["models"][0]["backend"], "CPU");
-    screenshot(&client, "analysis-cpu-first-prediction").await;
+    assert_eq!(first["models"][0]["thread"], "worker", "the CPU forward pass runs in the inference worker");
+    let text = js(&client, "return document.getElementById('backend').textContent;").await;
+    assert!(text.as_str().is_some_and(|t| t.contains("in a Web Worker")), "the page says where it runs: {text}");
+    screenshot(&client, &format!("analysis-{prefix}cpu-first-prediction")).await;
 
     // Drag the AV's star 15 m from its predicted end point (pointer events). The page reruns as
     // goal-conditioned prediction: the AV's futures are then exactly what the model gives natively
@@ -219,7 +250,7 @@ async fn without_webgpu_the_cpu_predicts_and_the_goal_star_conditions_the_av() {
     assert!(moved > 1e-3, "the goal changes the AV's futures (by {moved} m)");
     let star_now = star(&client).await;
     assert!((star_now.0 - to.0).hypot(star_now.1 - to.1) < 2.0, "the star stays where it was dropped");
-    screenshot(&client, "analysis-goal-dragged").await;
+    screenshot(&client, &format!("analysis-{prefix}goal-dragged")).await;
 
     // A reload takes the weights from the Cache API, not the network, and restores the goal.
     let weights_state = "const l = document.querySelector(\"#model-list li[data-model-id='tiny-joint']\"); return l ? l.dataset.weights : null;";

@@ -2,5 +2,6 @@
 //! `data-type="worker"`); everything it does is [`app::worker::serve`].
 
 fn main() {
+    app::run_constructors_once();
     app::worker::serve();
 }

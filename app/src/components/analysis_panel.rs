@@ -65,58 +65,75 @@ pub fn influence_between(prev: &Round, round: &Round) -> Vec<(usize, f64)> {
     out
 }
 
+/// One row of the agent list: everything it shows, so that a row is rebuilt only when it changes.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+struct AgentRow {
+    index: usize,
+    id: String,
+    kind: &'static str,
+    is_av: bool,
+    mode: AgentMode,
+    /// The goal as shown (`★ x, y`).
+    goal: Option<String>,
+    edited: bool,
+    dropped: bool,
+}
+
 #[component]
 pub fn AgentPanel() -> impl IntoView {
     let a = expect_context::<Analysis>();
-    let rows = move || {
+    let rows = Memo::new(move |_| {
         let _span = crate::perf::span("st:render:agents");
-        let scene = a.scene()?;
+        let Some(scene) = a.scene() else { return Vec::new() };
         let query = a.query.get();
         let selected = a.selected_agent.get();
         let agents = Analysis::shown_agents(&scene, &query, selected);
         let slots: Vec<usize> = a.round.with(|r| r.predictions.first().map(|p| p.slots.clone()).unwrap_or_default());
-        Some(
-            agents
-                .into_iter()
-                .map(|i| {
-                    let ag = &scene.agents[i];
-                    let mode = query.mode(i);
-                    let is_av = scene.av == Some(i);
-                    let goal = query.goals.get(&i).copied();
-                    let edited = query.edited.contains_key(&i);
-                    let dropped = !slots.is_empty() && !slots.contains(&i);
-                    let cycle = move |ev: leptos::ev::MouseEvent| {
-                        ev.stop_propagation();
-                        a.query.update(|q| {
-                            let next = q.mode(i).next();
-                            q.set_mode(i, next);
-                        });
-                    };
-                    let clear_goal = move |ev: leptos::ev::MouseEvent| {
-                        ev.stop_propagation();
-                        a.query.update(|q| {
-                            q.goals.remove(&i);
-                        });
-                    };
-                    view! {
-                        <li data-agent-id=ag.id.clone() data-agent-index=i.to_string() data-mode=mode.label()
-                            class:selected=move || a.selected_agent.get() == Some(i)
-                            on:click=move |_| a.selected_agent.set(Some(i))>
-                            <span class="agent-name">{format!("{}{}", ag.id, if is_av { " (AV)" } else { "" })}</span>
-                            <span class="meta">{ag.kind.as_str()}</span>
-                            <button class=format!("mode {}", mode.label()) title="cycle predict → condition → remove" on:click=cycle>
-                                {mode.label()}{if edited { " (edited)" } else { "" }}
-                            </button>
-                            {goal.map(|g| view! {
-                                <span class="goal">{format!("★ {:.1}, {:.1}", g[0], g[1])}</span>
-                                <button class="clear-goal" on:click=clear_goal>"✕"</button>
-                            })}
-                            {dropped.then(|| view! { <span class="meta">" not among the model's agents"</span> })}
-                        </li>
-                    }
-                })
-                .collect_view(),
-        )
+        agents
+            .into_iter()
+            .map(|i| AgentRow {
+                index: i,
+                id: scene.agents[i].id.clone(),
+                kind: scene.agents[i].kind.as_str(),
+                is_av: scene.av == Some(i),
+                mode: query.mode(i),
+                goal: query.goals.get(&i).map(|g| format!("★ {:.1}, {:.1}", g[0], g[1])),
+                edited: query.edited.contains_key(&i),
+                dropped: !slots.is_empty() && !slots.contains(&i),
+            })
+            .collect::<Vec<_>>()
+    });
+    let row = move |r: AgentRow| {
+        let i = r.index;
+        let cycle = move |ev: leptos::ev::MouseEvent| {
+            ev.stop_propagation();
+            a.query.update(|q| {
+                let next = q.mode(i).next();
+                q.set_mode(i, next);
+            });
+        };
+        let clear_goal = move |ev: leptos::ev::MouseEvent| {
+            ev.stop_propagation();
+            a.query.update(|q| {
+                q.goals.remove(&i);
+            });
+        };
+        view! {
+            <li data-agent-id=r.id.clone() data-agent-index=i.to_string() data-mode=r.mode.label()
+                class:selected=move || a.selected_agent.get() == Some(i)
+                on:click=move |_| a.selected_agent.set(Some(i))>
+                <span class="agent-name">{format!("{}{}", r.id, if r.is_av { " (AV)" } else { "" })}</span>
+                <span class="meta">{r.kind}</span>
+                <button class=format!("mode {}", r.mode.label()) title="cycle predict → condition → remove" on:click=cycle>
+                    {r.mode.label()}{if r.edited { " (edited)" } else { "" }}
+                </button>
+                {r.goal.map(|g| view! {
+                    <span class="goal">{g}</span>
+                    <button class="clear-goal" on:click=clear_goal>"✕"</button>
+                })}
+                {r.dropped.then(|| view! { <span class="meta">" not among the model's agents"</span> })}
+            </li>
+        }
     };
     let edit_label =
         move || if a.editing.get() { "Stop editing the future" } else { "Edit the selected agent's future" };
@@ -124,7 +141,10 @@ pub fn AgentPanel() -> impl IntoView {
         <section>
             <h2>"Agents"</h2>
             <div class="muted">"Click an agent on the map to add it. The mode button cycles predict / condition / remove."</div>
-            <ul class="agent-list" id="agents">{rows}</ul>
+            <ul class="agent-list" id="agents">
+                // Keyed by the whole row: a goal drag rebuilds the AV's row only.
+                <For each=move || rows.get() key=|r| r.clone() children=row />
+            </ul>
             <div class="row">
                 <button id="edit-future" disabled=move || a.selected_agent.get().is_none()
                     on:click=move |_| a.editing.update(|e| *e = !*e)>{edit_label}</button>

@@ -207,7 +207,11 @@ pub fn App() -> impl IntoView {
         show_help: RwSignal::new(false),
         dragging: RwSignal::new(false),
         last_change_ms: StoredValue::new(0.0),
-        service: StoredValue::new_local(InferenceService::with_worker(crate::worker::WORKER_URL)),
+        service: StoredValue::new_local(if crate::worker::wanted() {
+            InferenceService::with_worker(crate::worker::WORKER_URL)
+        } else {
+            InferenceService::new()
+        }),
         wake_inference: StoredValue::new_local(None),
     };
     provide_context(a);

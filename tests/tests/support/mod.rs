@@ -1,5 +1,6 @@
-//! Shared harness of the browser tests: the real server on a free loopback port, ChromeDriver,
-//! and a headless Chromium session driven through WebDriver (fantoccini).
+//! Shared harness of the browser tests: the real server on a free loopback port, ChromeDriver
+//! or geckodriver, and a headless Chromium or Firefox session driven through WebDriver
+//! (fantoccini).
 //! Each test crate uses part of it.
 #![allow(dead_code)]
 
@@ -62,15 +63,15 @@ async fn start_server_with(models: ModelStore) -> TestServer {
     TestServer { url, scenes }
 }
 
-/// A ChromeDriver process, killed on drop.
-pub struct ChromeDriver {
+/// A WebDriver process (ChromeDriver or geckodriver), killed on drop.
+pub struct WebDriver {
     child: Child,
     pub url: String,
-    /// Fresh Chromium profile of the session.
+    /// Fresh browser profile of the session.
     profile: TempDir,
 }
 
-impl Drop for ChromeDriver {
+impl Drop for WebDriver {
     fn drop(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
@@ -110,7 +111,7 @@ pub struct BrowserOptions {
 }
 
 /// Starts ChromeDriver and opens a headless Chromium session with a fresh profile.
-pub async fn start_browser(options: BrowserOptions) -> (ChromeDriver, Client) {
+pub async fn start_browser(options: BrowserOptions) -> (WebDriver, Client) {
     let chromedriver = std::env::var("CHROMEDRIVER").unwrap_or_else(|_| "/usr/bin/chromedriver".into());
     let port = free_port();
     let child = Command::new(&chromedriver)
@@ -120,7 +121,7 @@ pub async fn start_browser(options: BrowserOptions) -> (ChromeDriver, Client) {
         .spawn()
         .unwrap_or_else(|e| panic!("cannot start {chromedriver} ({e}); scripts/install-tools.sh installs it"));
     let driver =
-        ChromeDriver { child, url: format!("http://127.0.0.1:{port}"), profile: TempDir::new("chromium-profile") };
+        WebDriver { child, url: format!("http://127.0.0.1:{port}"), profile: TempDir::new("chromium-profile") };
 
     let mut args = vec![
         "--headless=new".to_string(),
@@ -141,7 +142,16 @@ pub async fn start_browser(options: BrowserOptions) -> (ChromeDriver, Client) {
     caps.insert("browserName".into(), "chrome".into());
     caps.insert("goog:chromeOptions".into(), serde_json::json!({ "args": args }));
 
-    let deadline = Instant::now() + Duration::from_secs(30);
+    connect(driver, caps, &chromedriver).await
+}
+
+/// Opens a session on `driver`, retrying while it starts to listen.
+async fn connect(
+    driver: WebDriver,
+    caps: serde_json::Map<String, serde_json::Value>,
+    what: &str,
+) -> (WebDriver, Client) {
+    let deadline = Instant::now() + Duration::from_secs(60);
     loop {
         match ClientBuilder::new(hyper_util::client::legacy::connect::HttpConnector::new())
             .capabilities(caps.clone())
@@ -149,11 +159,53 @@ pub async fn start_browser(options: BrowserOptions) -> (ChromeDriver, Client) {
             .await
         {
             Ok(client) => return (driver, client),
-            // ChromeDriver takes a moment to listen.
+            // The driver takes a moment to listen.
             Err(_) if Instant::now() < deadline => tokio::time::sleep(Duration::from_millis(200)).await,
-            Err(e) => panic!("cannot open a Chromium session through {chromedriver}: {e}"),
+            Err(e) => panic!("cannot open a browser session through {what}: {e}"),
         }
     }
+}
+
+/// geckodriver (`GECKODRIVER`, else `geckodriver` from cargo's bin directory) and the Firefox it
+/// drives (`FIREFOX`, else `/usr/bin/firefox-esr`), both installed by `scripts/install-tools.sh`.
+pub fn firefox_paths() -> (PathBuf, PathBuf) {
+    let cargo_bin = std::env::var_os("CARGO_HOME")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cargo")))
+        .unwrap_or_default()
+        .join("bin");
+    let gecko = std::env::var_os("GECKODRIVER").map(PathBuf::from).unwrap_or_else(|| cargo_bin.join("geckodriver"));
+    let firefox = std::env::var_os("FIREFOX").map(PathBuf::from).unwrap_or_else(|| "/usr/bin/firefox-esr".into());
+    (gecko, firefox)
+}
+
+/// Starts geckodriver and opens a headless Firefox session with a fresh profile.
+pub async fn start_firefox() -> (WebDriver, Client) {
+    let (gecko, firefox) = firefox_paths();
+    for (path, what) in [(&gecko, "geckodriver"), (&firefox, "Firefox")] {
+        assert!(path.is_file(), "{what} not found at {}: scripts/install-tools.sh installs it", path.display());
+    }
+    let port = free_port();
+    let profile = TempDir::new("firefox-profile");
+    let child = Command::new(&gecko)
+        .arg(format!("--port={port}"))
+        .arg("--marionette-port=0")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap_or_else(|e| panic!("cannot start {} ({e})", gecko.display()));
+    let driver = WebDriver { child, url: format!("http://127.0.0.1:{port}"), profile };
+    let mut caps = serde_json::Map::new();
+    caps.insert("browserName".into(), "firefox".into());
+    caps.insert(
+        "moz:firefoxOptions".into(),
+        serde_json::json!({
+            "binary": firefox,
+            "args": ["-headless", "-profile", driver.profile.0, "--width=1280", "--height=800"],
+        }),
+    );
+    let what = gecko.display().to_string();
+    connect(driver, caps, &what).await
 }
 
 /// Polls `check` until it gives `Some`, or fails after `timeout` with `what`.

@@ -173,6 +173,9 @@ struct Shared {
     waiting_ready: Vec<js_sys::Function>,
 }
 
+/// The worker's `onmessage` and `onerror` callbacks, kept alive as long as the client.
+type Handlers = (Closure<dyn FnMut(web_sys::MessageEvent)>, Closure<dyn FnMut(web_sys::Event)>);
+
 /// The page's handle on the worker; clones share it.
 #[derive(Clone)]
 pub struct WorkerClient {
@@ -180,7 +183,7 @@ pub struct WorkerClient {
     shared: Rc<RefCell<Shared>>,
     next_id: Rc<Cell<u64>>,
     loaded: Rc<RefCell<HashSet<String>>>,
-    _handlers: Rc<(Closure<dyn FnMut(web_sys::MessageEvent)>, Closure<dyn FnMut(web_sys::Event)>)>,
+    _handlers: Rc<Handlers>,
 }
 
 impl WorkerClient {

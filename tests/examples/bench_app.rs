@@ -213,6 +213,27 @@ async fn main() {
             })
             .await;
             let first = start.elapsed().as_secs_f64();
+            // With WebGPU the CPU answers first; WebGPU warms up in the background (its first run
+            // compiles every kernel) and takes over only where it is faster. Wait for the warm-up,
+            // pick WebGPU in the menu and measure from then on.
+            let mut first = format!("{first:.1} s");
+            if webgpu {
+                wait_for(Duration::from_secs(600), "the WebGPU warm-up", || async {
+                    let s = js(&client, "return document.getElementById('backend').dataset.gpuWarmup;").await;
+                    matches!(s.as_str(), Some("done") | Some("failed")).then_some(())
+                })
+                .await;
+                let warm = start.elapsed().as_secs_f64();
+                js(&client, "const s = document.getElementById('backend-select'); s.value = 'webgpu'; s.dispatchEvent(new Event('change')); return true;").await;
+                wait_for(Duration::from_secs(600), "a round on WebGPU", || async {
+                    let s = js(&client, "const p = document.getElementById('predictions'); return p && p.dataset.summary ? JSON.parse(p.dataset.summary).models[0].backend : null;").await;
+                    (s.as_str() == Some("WebGPU")).then_some(())
+                })
+                .await;
+                first.push_str(&format!(" (CPU), WebGPU warm at {warm:.1} s"));
+                let note = js(&client, "return (document.getElementById('gpu-note') || {}).textContent || '';").await;
+                println!("WebGPU note: {}", note.as_str().unwrap_or(""));
+            }
             let backend = js(&client, "return document.getElementById('backend').dataset.backend;").await;
             let mut release = Vec::new();
             let mut inference = Vec::new();
@@ -267,7 +288,7 @@ async fn main() {
             }
             let fps = client.execute_async(DRAG_FPS, vec![3000.into()]).await.expect("fps");
             println!(
-                "| {id} | {:.2} MB | {} | {first:.1} s | {:.0} ms | {:.0} ms | {:.1} frames/s, {:.0} ms, {} |",
+                "| {id} | {:.2} MB | {} | {first} | {:.0} ms | {:.0} ms | {:.1} frames/s, {:.0} ms, {} |",
                 *size as f64 / 1e6,
                 backend.as_str().unwrap_or("?"),
                 median(&mut release),

@@ -76,8 +76,12 @@ pub struct Analysis {
     pub selected_models: RwSignal<Vec<String>>,
     pub weights: RwSignal<BTreeMap<String, WeightsState>>,
     pub gpu: RwSignal<GpuStatus>,
+    /// WebGPU's first run (it compiles every kernel, once), done in the background.
+    pub gpu_warmup: RwSignal<Warmup>,
     /// The backend in use; `None` until WebGPU has answered.
     pub backend: RwSignal<Option<Backend>>,
+    /// The user picked the backend: the warm-up does not switch it.
+    pub backend_chosen: StoredValue<bool>,
     pub round: RwSignal<Round>,
     /// The round before the last change (for the influence view).
     pub previous: RwSignal<Option<Round>>,
@@ -93,6 +97,23 @@ pub struct Analysis {
     pub service: StoredValue<InferenceService, LocalStorage>,
     /// Resolves the inference loop's wait for a drag to rest (set while it waits).
     pub wake_inference: StoredValue<Option<js_sys::Function>, LocalStorage>,
+}
+
+/// Where WebGPU's first run stands.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Warmup {
+    NotStarted,
+    /// Running: the CPU answers meanwhile.
+    Running,
+    /// Done: the first run took `warmup_ms`; a second, timed run `webgpu_ms` against the CPU's
+    /// last forward pass `cpu_ms` decided whether WebGPU took over (`switched`).
+    Done {
+        warmup_ms: f64,
+        webgpu_ms: f64,
+        cpu_ms: Option<f64>,
+        switched: bool,
+    },
+    Failed(String),
 }
 
 impl Analysis {
@@ -198,6 +219,8 @@ pub fn App() -> impl IntoView {
         selected_models: RwSignal::new(Vec::new()),
         weights: RwSignal::new(BTreeMap::new()),
         gpu: RwSignal::new(GpuStatus::NotTried),
+        gpu_warmup: RwSignal::new(Warmup::NotStarted),
+        backend_chosen: StoredValue::new(false),
         backend: RwSignal::new(None),
         round: RwSignal::new(Round::default()),
         previous: RwSignal::new(None),
@@ -225,9 +248,56 @@ pub fn App() -> impl IntoView {
         let service = a.service.get_value();
         let status = service.init_webgpu().await;
         a.gpu.set(status.clone());
+        // The CPU answers first; WebGPU takes over once its first run (the warm-up below) is done.
         if a.backend.get_untracked().is_none() {
-            a.backend.set(Some(if status == GpuStatus::Ready { Backend::WebGpu } else { Backend::Cpu }));
+            a.backend.set(Some(Backend::Cpu));
         }
+    });
+
+    // WebGPU's warm-up: its first run compiles every kernel (seconds on a software adapter), so
+    // it runs once in the background on the first scene and model while the CPU answers; a
+    // second run is timed, and WebGPU takes over where it is the faster (and the user has not
+    // picked a backend meanwhile).
+    Effect::new(move |_| {
+        let ready = a.gpu.get() == GpuStatus::Ready;
+        let scene = a.scene();
+        let model = a.selected_models.with(|m| m.first().cloned()).and_then(|m| {
+            let loaded = matches!(a.weights.with(|w| w.get(&m).cloned()), Some(WeightsState::Ready(_)));
+            loaded.then(|| a.model_item(&m)).flatten()
+        });
+        let (true, Some(scene), Some(item)) = (ready, scene, model) else { return };
+        if a.gpu_warmup.get_untracked() != Warmup::NotStarted {
+            return;
+        }
+        a.gpu_warmup.set(Warmup::Running);
+        spawn_local(async move {
+            let service = a.service.get_value();
+            let query = Query::default();
+            let agents = Analysis::shown_agents(&scene, &query, None);
+            let start = now_ms();
+            let first = service.predict(&item.id, item.loss, Backend::WebGpu, &scene, &query, &agents).await;
+            let warmup_ms = now_ms() - start;
+            let second = match first {
+                Ok(_) => service.predict(&item.id, item.loss, Backend::WebGpu, &scene, &query, &agents).await,
+                Err(e) => Err(e),
+            };
+            match second {
+                Ok(p) => {
+                    // WebGPU takes over where it is faster than the CPU (a software adapter, such
+                    // as SwiftShader, is not), unless the user picked a backend.
+                    let cpu_ms = a.round.with_untracked(|r| {
+                        r.predictions.iter().find(|p| p.backend == Backend::Cpu).map(|p| p.forward_ms)
+                    });
+                    let faster = cpu_ms.is_none_or(|cpu| p.forward_ms < cpu);
+                    let switched = faster && !a.backend_chosen.get_value();
+                    a.gpu_warmup.set(Warmup::Done { warmup_ms, webgpu_ms: p.forward_ms, cpu_ms, switched });
+                    if switched {
+                        a.backend.set(Some(Backend::WebGpu));
+                    }
+                }
+                Err(e) => a.gpu_warmup.set(Warmup::Failed(e)),
+            }
+        });
     });
 
     // The model list, then the weights of the selected models.

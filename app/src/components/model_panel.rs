@@ -1,7 +1,7 @@
 //! Models (with weights download progress and their source), the backend in use with the last
 //! inference time and a switch, the comparison layout and the drawing toggles.
 
-use super::{Analysis, WeightsState};
+use super::{Analysis, Warmup, WeightsState};
 use crate::api::WeightsSource;
 use crate::inference::{Backend, GpuStatus};
 use crate::share::Layout;
@@ -117,8 +117,24 @@ pub fn ModelPanel() -> impl IntoView {
             }
         }
     };
-    let gpu_note = move || match a.gpu.get() {
-        GpuStatus::Unavailable(reason) => Some(format!("WebGPU unavailable ({reason}): running on the CPU.")),
+    let gpu_note = move || match (a.gpu.get(), a.gpu_warmup.get()) {
+        (GpuStatus::Unavailable(reason), _) => Some(format!("WebGPU unavailable ({reason}): running on the CPU.")),
+        (GpuStatus::Ready, Warmup::Running) => {
+            Some("WebGPU is warming up (its first run compiles every kernel, once); the CPU answers meanwhile.".into())
+        }
+        (GpuStatus::Ready, Warmup::Done { warmup_ms, webgpu_ms, cpu_ms, switched }) => Some(match (switched, cpu_ms) {
+            (true, _) => {
+                format!("WebGPU warmed up in {:.1} s; a run takes {webgpu_ms:.0} ms there.", warmup_ms / 1000.0)
+            }
+            (false, Some(cpu)) if webgpu_ms >= cpu => format!(
+                "WebGPU warmed up in {:.1} s but is slower here ({webgpu_ms:.0} ms a run against {cpu:.0} ms on the CPU; a software adapter?): staying on the CPU. The menu switches.",
+                warmup_ms / 1000.0
+            ),
+            _ => format!("WebGPU warmed up in {:.1} s ({webgpu_ms:.0} ms a run).", warmup_ms / 1000.0),
+        }),
+        (GpuStatus::Ready, Warmup::Failed(e)) => {
+            Some(format!("WebGPU failed on its first run ({e}): staying on the CPU."))
+        }
         _ => None,
     };
     view! {
@@ -131,6 +147,7 @@ pub fn ModelPanel() -> impl IntoView {
                         prop:value=move || match a.backend.get() { Some(Backend::WebGpu) => "webgpu", _ => "cpu" }
                         on:change=move |ev| {
                             let v = event_target_value(&ev);
+                            a.backend_chosen.set_value(true);
                             a.backend.set(Some(if v == "webgpu" && a.gpu.get_untracked() == GpuStatus::Ready { Backend::WebGpu } else { Backend::Cpu }));
                         }>
                         <option value="webgpu" disabled=move || a.gpu.get() != GpuStatus::Ready>"WebGPU"</option>
@@ -141,6 +158,12 @@ pub fn ModelPanel() -> impl IntoView {
             <div id="backend" class="backend"
                 data-backend=move || a.backend.get().map(|b| b.label()).unwrap_or("")
                 data-busy=move || a.busy.get().to_string()
+                data-gpu-warmup=move || match a.gpu_warmup.get() {
+                    Warmup::NotStarted => "",
+                    Warmup::Running => "running",
+                    Warmup::Done { .. } => "done",
+                    Warmup::Failed(_) => "failed",
+                }
                 data-thread=move || a.round.with(|r| r.predictions.first().map(|p| if p.in_worker { "worker" } else { "page" }).unwrap_or(""))
             >{backend_text}</div>
             {move || gpu_note().map(|n| view! { <div class="muted" id="gpu-note">{n}</div> })}

@@ -149,16 +149,45 @@ pub async fn static_get(State(files): State<Arc<StaticFiles>>, request: Request)
         Ok(response) => response.map(Body::new),
         Err(never) => match never {},
     };
-    if is_index {
-        // The app's entry point changes with every build; its assets have hashed names.
+    let name = file.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+    if is_index || !has_content_hash(name) {
+        // The entry point changes with every build, and so may any file whose name carries no
+        // content hash (the inference worker's loader, script and wasm: Trunk does not hash a
+        // worker's names): the browser revalidates them (304 when unchanged). Hashed assets
+        // keep the browser's own caching.
         response.headers_mut().insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
     }
     Ok(response.into_response())
 }
 
+/// Whether a file name carries Trunk's content hash: a `-` and 16 hex digits before the first
+/// `.` of its extension (`app-1a2b3c4d5e6f7a8b_bg.wasm`, `style-1a2b3c4d5e6f7a8b.css`).
+fn has_content_hash(name: &str) -> bool {
+    let stem = name.split('.').next().unwrap_or_default();
+    let stem = stem.strip_suffix("_bg").unwrap_or(stem);
+    stem.rsplit_once('-').is_some_and(|(_, hash)| hash.len() == 16 && hash.bytes().all(|b| b.is_ascii_hexdigit()))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn only_trunk_hashed_names_count_as_content_addressed() {
+        for hashed in ["app-bf11ff2b9ad27084_bg.wasm", "app-bf11ff2b9ad27084.js", "style-4929eff55c2d2761.css"] {
+            assert!(has_content_hash(hashed), "{hashed}");
+        }
+        for plain in [
+            "index.html",
+            "inference_worker.js",
+            "inference_worker_bg.wasm",
+            "inference_worker_loader.js",
+            "app-123.js",
+            "app-bf11ff2b9ad2708g.js",
+        ] {
+            assert!(!has_content_hash(plain), "{plain}");
+        }
+    }
 
     #[test]
     fn plain_paths_normalise_to_their_segments() {

@@ -200,6 +200,7 @@ async fn serves_the_app_with_spa_fallback_and_never_a_file_outside_it() {
     std::fs::write(app.join("index.html"), "<html>app</html>").unwrap();
     std::fs::write(app.join("app.js"), "// js").unwrap();
     std::fs::write(app.join("assets").join("style.css"), "body {}").unwrap();
+    std::fs::write(app.join("app-bf11ff2b9ad27084_bg.wasm"), "wasm").unwrap();
     std::fs::write(root.join("secret.txt"), "do not serve").unwrap();
     let s = start(&app).await;
 
@@ -209,9 +210,14 @@ async fn serves_the_app_with_spa_fallback_and_never_a_file_outside_it() {
     assert_eq!(index.text().await.unwrap(), "<html>app</html>");
     let js = reqwest::get(format!("{}/app.js", s.url)).await.unwrap();
     assert_eq!(js.headers()["content-type"], "text/javascript");
+    assert_eq!(js.headers()["cache-control"], "no-cache", "a name without a content hash is revalidated");
     assert_eq!(js.text().await.unwrap(), "// js");
     let css = reqwest::get(format!("{}/assets/style.css", s.url)).await.unwrap();
     assert_eq!(css.text().await.unwrap(), "body {}");
+    // Names without Trunk's content hash (the worker's files) are revalidated; hashed ones not.
+    let hashed = reqwest::get(format!("{}/app-bf11ff2b9ad27084_bg.wasm", s.url)).await.unwrap();
+    assert_eq!(hashed.status(), 200);
+    assert!(hashed.headers().get("cache-control").is_none(), "a hashed asset keeps the browser's caching");
     // App routes (share links, with their queries) load the app.
     for route in ["/scene/abc?step=3", "/scenes/synthetic-merge-0?t=4.5&model=joint&mask=gcp", "/a/b/c/", "/assets/"] {
         let r = reqwest::get(format!("{}{route}", s.url)).await.unwrap();

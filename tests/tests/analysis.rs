@@ -342,6 +342,7 @@ async fn the_shipped_joint_model_brings_the_av_to_the_dragged_goal() {
     let hash = js(&client, "return location.hash;").await;
     assert!(hash.as_str().is_some_and(|h| h.contains("edit=")), "the share link keeps the edit: {hash}");
     screenshot(&client, "analysis-waypoint-edited").await;
+    client.close().await.expect("close");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

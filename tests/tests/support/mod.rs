@@ -7,6 +7,7 @@
 use fantoccini::{Client, ClientBuilder};
 use server::{AppState, ModelStore, SceneStore};
 use std::net::TcpListener as StdListener;
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
@@ -73,6 +74,18 @@ pub struct WebDriver {
 
 impl Drop for WebDriver {
     fn drop(&mut self) {
+        // The driver runs in its own process group with the browser it started: kill them all,
+        // so that a test that fails (or forgets to close its session) leaves no browser behind.
+        // (A direct kill(2) of the group: procps-ng 4.0.2's `kill -KILL -PGID` kills every process.)
+        if let Ok(group) = i32::try_from(self.child.id())
+            && group > 1
+        {
+            // SAFETY: kill(2) with a negative pid signals that process group only; `group` is the
+            // driver's own pid, which `process_group(0)` made its group id.
+            unsafe {
+                libc::kill(-group, libc::SIGKILL);
+            }
+        }
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
@@ -118,6 +131,7 @@ pub async fn start_browser(options: BrowserOptions) -> (WebDriver, Client) {
         .arg(format!("--port={port}"))
         .stdout(Stdio::null())
         .stderr(Stdio::null())
+        .process_group(0)
         .spawn()
         .unwrap_or_else(|e| panic!("cannot start {chromedriver} ({e}); scripts/install-tools.sh installs it"));
     let driver =
@@ -192,6 +206,7 @@ pub async fn start_firefox() -> (WebDriver, Client) {
         .arg("--marionette-port=0")
         .stdout(Stdio::null())
         .stderr(Stdio::null())
+        .process_group(0)
         .spawn()
         .unwrap_or_else(|e| panic!("cannot start {} ({e})", gecko.display()));
     let driver = WebDriver { child, url: format!("http://127.0.0.1:{port}"), profile };

@@ -27,6 +27,9 @@ use std::rc::Rc;
 use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::*;
 
+/// How long the page waits for the worker to report that it runs (its wasm is about 30 MB).
+pub const START_TIMEOUT_MS: u32 = 30_000;
+
 /// Where Trunk puts the worker's loader shim, relative to the page.
 pub const WORKER_URL: &str = "./inference_worker_loader.js";
 
@@ -245,12 +248,23 @@ impl WorkerClient {
         self.shared.borrow().state.clone().unwrap_or(WorkerState::Starting)
     }
 
-    /// Waits until the worker has started or failed.
+    /// Waits until the worker has started or failed, at most [`START_TIMEOUT_MS`] from the first
+    /// wait: a worker whose wasm fails to instantiate rejects a promise inside the worker, which
+    /// fires no `error` event on the page, so silence counts as a failure.
     pub async fn ready(&self) -> WorkerState {
         if self.state() == WorkerState::Starting {
             let shared = self.shared.clone();
-            let promise = js_sys::Promise::new(&mut |resolve, _| shared.borrow_mut().waiting_ready.push(resolve));
+            let promise = js_sys::Promise::new(&mut |resolve, _| {
+                if let Some(w) = web_sys::window() {
+                    let _ = w.set_timeout_with_callback_and_timeout_and_arguments_0(&resolve, START_TIMEOUT_MS as i32);
+                }
+                shared.borrow_mut().waiting_ready.push(resolve);
+            });
             let _ = wasm_bindgen_futures::JsFuture::from(promise).await;
+            let mut s = self.shared.borrow_mut();
+            if s.state == Some(WorkerState::Starting) {
+                s.state = Some(WorkerState::Failed(format!("it did not start within {} s", START_TIMEOUT_MS / 1000)));
+            }
         }
         self.state()
     }

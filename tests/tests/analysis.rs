@@ -18,8 +18,8 @@ use serde_json::Value;
 use std::path::Path;
 use std::time::Duration;
 use support::{
-    BrowserOptions, TempDir, TestServer, js, screenshot, start_browser, start_firefox, start_server_with_models,
-    wait_for,
+    BrowserOptions, TempDir, TestServer, dist_dir, js, screenshot, start_browser, start_firefox, start_server_with_app,
+    start_server_with_models, wait_for,
 };
 
 const TINY: &[u8] = include_bytes!("../../app/tests/fixtures/tiny.stw");
@@ -191,6 +191,36 @@ async fn in_firefox_the_cpu_predicts_and_the_goal_star_conditions_the_av() {
     let server = start_server_with_models(std::slice::from_ref(&models.0)).await;
     let (_driver, client) = start_firefox().await;
     cpu_goal_star_round_trip(client, &server, "firefox-").await;
+}
+
+/// Without the inference worker's files (a deployment that lost them) the page falls back to
+/// the CPU on its own thread by itself, says why, and still predicts what the model gives natively.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn without_the_worker_the_cpu_runs_on_the_page_and_says_why() {
+    let models = models_dir();
+    let app = TempDir::new("app-without-worker");
+    for entry in std::fs::read_dir(dist_dir()).expect("dist/") {
+        let path = entry.expect("dist entry").path();
+        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default().to_string();
+        if path.is_file() && !name.starts_with("inference_worker") {
+            std::fs::copy(&path, app.0.join(&name)).expect("copy the app");
+        }
+    }
+    let server = start_server_with_app(std::slice::from_ref(&models.0), &app.0).await;
+    let (_driver, client) = start_browser(BrowserOptions { webgpu: false }).await;
+    let scene_id = "synthetic-merge-0";
+    let entry = server.scenes.get(scene_id).expect("default scene");
+    let av_id = entry.scene.agents[entry.scene.av.expect("AV")].id.clone();
+    client.goto(&format!("{}/#v=1&scene={scene_id}&models=tiny-joint", server.url)).await.expect("open the app");
+    let first = round_after(&client, 0, "the first prediction without the worker").await;
+    assert_eq!(first["models"][0]["backend"], "CPU");
+    assert_eq!(first["models"][0]["thread"], "page", "the forward pass ran on the page's thread");
+    let text = js(&client, "return document.getElementById('backend').textContent;").await;
+    let text = text.as_str().unwrap_or_default().to_string();
+    println!("backend line without the worker: {text}");
+    assert!(text.contains("on the page's thread") && text.contains("the worker failed"), "says why: {text}");
+    assert_close(&ends(&first, &av_id), &native_av_ends(&entry.scene, None), "page-thread CPU vs native");
+    client.close().await.expect("close");
 }
 
 /// Opens the default scene with the tiny joint model on the CPU, checks the motion prediction

@@ -55,9 +55,20 @@ pub async fn start_server_with_models(dirs: &[PathBuf]) -> TestServer {
 }
 
 async fn start_server_with(models: ModelStore) -> TestServer {
+    start_server_serving(models, &dist_dir()).await
+}
+
+/// The server with the models of `dirs`, serving the app from `app` instead of `dist/`.
+pub async fn start_server_with_app(dirs: &[PathBuf], app: &Path) -> TestServer {
+    let models = ModelStore::load(dirs);
+    assert!(models.rejected().is_empty(), "test models rejected: {:?}", models.rejected());
+    start_server_serving(models, app).await
+}
+
+async fn start_server_serving(models: ModelStore, app_dir: &Path) -> TestServer {
     let scenes = Arc::new(SceneStore::load(&[]));
     assert!(scenes.rejected().is_empty(), "embedded scenes rejected: {:?}", scenes.rejected());
-    let app = server::router(AppState { scenes: scenes.clone(), models: Arc::new(models) }, &dist_dir());
+    let app = server::router(AppState { scenes: scenes.clone(), models: Arc::new(models) }, app_dir);
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind a loopback port");
     let url = format!("http://{}", listener.local_addr().expect("bound address"));
     tokio::spawn(async move { axum::serve(listener, app).await.expect("server runs") });

@@ -76,6 +76,13 @@ pub struct TrainArgs {
     /// Peak learning rate (the paper: 1e-4).
     #[arg(long, default_value_t = 1e-4)]
     lr: f64,
+    /// Decay the learning rate after this step along a half cosine (0: constant; a resumed run
+    /// may add it).
+    #[arg(long, default_value_t = 0)]
+    decay_from_step: usize,
+    /// The decay's final rate, as a fraction of the peak.
+    #[arg(long, default_value_t = 0.1)]
+    decay_final_fraction: f64,
     /// Override the preset's agent limit (the AV and predicted agents always kept, then the nearest).
     #[arg(long)]
     max_agents: Option<usize>,
@@ -178,6 +185,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .with_preset(preset.clone())
         .with_batch_size(args.batch_size)
         .with_learning_rate(args.lr)
+        .with_decay_from_step(args.decay_from_step)
+        .with_decay_final_fraction(args.decay_final_fraction)
         .with_label_smoothing(args.label_smoothing)
         .with_seed(args.seed)
         .with_validate_every(args.validate_every)

@@ -92,18 +92,43 @@ pub struct TrainingConfig {
     /// Write a checkpoint every this many steps (0: only at the end). Default: 100.
     #[config(default = 100)]
     pub checkpoint_every: usize,
+    /// Learning-rate decay: after this step the rate falls along a half cosine from the peak to
+    /// [`Self::decay_final_fraction`] of it at the last step. 0: no decay (constant after the
+    /// warm-up, the paper's schedule). A resumed run may change it, like `steps`: a run trained
+    /// at a constant rate can be continued and annealed. Default: 0.
+    #[config(default = 0)]
+    pub decay_from_step: usize,
+    /// Where the decay ends, as a fraction of the peak rate. Default: 0.1.
+    #[config(default = 0.1)]
+    pub decay_final_fraction: f64,
 }
 
 impl TrainingConfig {
+    /// Fills the fields a configuration written before they existed lacks (the learning-rate
+    /// decay: none) in JSON, so that an older `training.json` still reads.
+    pub fn fill_defaults(config: &mut serde_json::Value) {
+        let Some(given) = config.as_object_mut() else { return };
+        given.entry("decay_from_step").or_insert(serde_json::Value::from(0));
+        given.entry("decay_final_fraction").or_insert(serde_json::Value::from(0.1));
+    }
+
     /// Warm-up steps for a training set of `train_scenes` scenes: 0.1 epoch by default, at least 1.
     pub fn warmup_steps(&self, train_scenes: usize) -> usize {
         let per_epoch = train_scenes as f64 / self.batch_size.max(1) as f64;
         (self.warmup_epochs * per_epoch).ceil().max(1.0) as usize
     }
 
-    /// The learning rate of step `step` (1-based): linear warm-up to the peak, then constant.
+    /// The learning rate of step `step` (1-based): linear warm-up to the peak, then constant, or
+    /// with [`Self::decay_from_step`] a half cosine down to [`Self::decay_final_fraction`] of the
+    /// peak at step [`Self::steps`].
     pub fn learning_rate_at(&self, step: usize, warmup_steps: usize) -> f64 {
-        self.learning_rate * (step as f64 / warmup_steps.max(1) as f64).min(1.0)
+        let warm = self.learning_rate * (step as f64 / warmup_steps.max(1) as f64).min(1.0);
+        if self.decay_from_step == 0 || step <= self.decay_from_step || self.steps <= self.decay_from_step {
+            return warm;
+        }
+        let progress = ((step - self.decay_from_step) as f64 / (self.steps - self.decay_from_step) as f64).min(1.0);
+        let f = self.decay_final_fraction;
+        warm * (f + (1.0 - f) * 0.5 * (1.0 + (std::f64::consts::PI * progress).cos()))
     }
 
     /// Checks the values a run cannot start with.
@@ -119,6 +144,15 @@ impl TrainingConfig {
         }
         if !(0.0..=1.0).contains(&self.agent_dropout) {
             return Err(format!("agent dropout {} is not a probability", self.agent_dropout));
+        }
+        if !(0.0..=1.0).contains(&self.decay_final_fraction) {
+            return Err(format!("decay final fraction {} is not in [0, 1]", self.decay_final_fraction));
+        }
+        if self.decay_from_step > 0 && self.decay_from_step >= self.steps {
+            return Err(format!(
+                "the decay starts at step {} but the run ends at {}",
+                self.decay_from_step, self.steps
+            ));
         }
         if self.grad_clip_norm <= 0.0 {
             return Err(format!("gradient clipping norm {} is not positive", self.grad_clip_norm));
@@ -145,5 +179,27 @@ mod tests {
         let back: TrainingConfig = serde_json::from_str(&json).expect("parse");
         assert_eq!(back.max_rotation, std::f64::consts::FRAC_PI_2);
         assert_eq!(back.tasks, Tasks::Multitask);
+        // A config written before the decay fields reads with no decay.
+        let mut old: serde_json::Value = serde_json::from_str(&json).expect("value");
+        old.as_object_mut().expect("object").remove("decay_from_step");
+        old.as_object_mut().expect("object").remove("decay_final_fraction");
+        TrainingConfig::fill_defaults(&mut old);
+        let back: TrainingConfig = serde_json::from_value(old).expect("parse an older config");
+        assert_eq!(back.decay_from_step, 0);
+    }
+
+    #[test]
+    fn the_decay_is_a_half_cosine_to_its_final_fraction() {
+        let c = TrainingConfig::new(ModelConfig::small(), LossFormulation::Joint, Tasks::Multitask, 2000)
+            .with_learning_rate(1e-3)
+            .with_decay_from_step(1000)
+            .with_decay_final_fraction(0.1);
+        assert!(c.check().is_ok());
+        assert_eq!(c.learning_rate_at(1000, 10), 1e-3, "the peak until the decay starts");
+        assert!((c.learning_rate_at(1500, 10) - 0.55e-3).abs() < 1e-12, "halfway: (1 + f) / 2 of the peak");
+        assert!((c.learning_rate_at(2000, 10) - 1e-4).abs() < 1e-12, "the final fraction at the last step");
+        assert!(c.learning_rate_at(1200, 10) > c.learning_rate_at(1800, 10));
+        assert!(c.clone().with_decay_from_step(2000).check().is_err(), "a decay that never starts is refused");
+        assert!(c.with_decay_final_fraction(1.5).check().is_err());
     }
 }

@@ -176,11 +176,15 @@ pub fn train(
     let config_json = serde_json::to_string_pretty(config).expect("config serialises");
     if resume {
         if let Ok(existing) = std::fs::read_to_string(&config_path) {
-            // Everything but the step count must match: a resumed run may be extended.
+            // Everything but the step count and the decay must match: a resumed run may be
+            // extended, and annealed (fields an older config lacks count as their defaults).
             let without_steps = |text: &str| {
                 let mut v: serde_json::Value = serde_json::from_str(text).unwrap_or_default();
+                TrainingConfig::fill_defaults(&mut v);
                 if let Some(o) = v.as_object_mut() {
-                    o.remove("steps");
+                    for schedule in ["steps", "decay_from_step", "decay_final_fraction"] {
+                        o.remove(schedule);
+                    }
                 }
                 v
             };

@@ -1,5 +1,5 @@
 //! The inference service: loads weights onto a burn device (WebGPU through burn-wgpu when the
-//! browser gives an adapter, else ndarray on the CPU) and answers a [`Query`] on a scene with the
+//! browser gives an adapter, else burn-flex on the CPU) and answers a [`Query`] on a scene with the
 //! model's futures, their scores, the overlap and the metrics against the ground truth.
 //!
 //! On the CPU the forward pass runs in the inference worker ([`crate::worker`]) when the service
@@ -11,10 +11,9 @@
 
 use crate::perf::span;
 use crate::query::{Query, build};
-use crate::worker::{RawOutput, WorkerClient, WorkerState};
-use burn::tensor::{Device, TensorData};
+use crate::worker::{RawOutput, WorkerClient, WorkerState, forward};
+use burn::tensor::Device;
 use model::SceneTransformer;
-use model::batch::batch;
 use model::config::ModelConfig;
 use model::features::{SceneFeatures, SceneFrame, scene_features};
 use model::forecast::{AgentTruth, Forecast, HostOutput};
@@ -52,6 +51,13 @@ pub enum GpuStatus {
     NotTried,
     Ready,
     Unavailable(String),
+}
+
+/// Where one forward pass runs.
+enum Runner {
+    Worker(WorkerClient),
+    /// On the page's thread, with the model loaded on the backend's device.
+    Here(Rc<Loaded>),
 }
 
 /// A model loaded on one device.
@@ -177,10 +183,6 @@ pub async fn webgpu_device() -> Result<Device, String> {
     answer
 }
 
-fn read(data: TensorData) -> Result<Vec<f32>, InferenceError> {
-    data.convert::<f32>().try_into_vec::<f32>().map_err(|e| format!("read-back: {e:?}"))
-}
-
 impl InferenceService {
     /// A service that runs everything on the page's thread.
     pub fn new() -> InferenceService {
@@ -263,6 +265,13 @@ impl InferenceService {
         model::weights::read_header(&bytes).ok().map(|h| h.config)
     }
 
+    /// The configuration in `model`'s weights header, or why it cannot be read.
+    fn header_config(&self, model: &str) -> Result<ModelConfig, InferenceError> {
+        let bytes =
+            self.inner.borrow().weights.get(model).cloned().ok_or_else(|| format!("weights of {model} not loaded"))?;
+        model::weights::read_header(&bytes).map(|h| h.config).map_err(|e| format!("weights of {model}: {e}"))
+    }
+
     fn loaded(&self, model: &str, backend: Backend) -> Result<Rc<Loaded>, InferenceError> {
         if let Some(l) = self.inner.borrow().loaded.get(&(model.to_string(), backend)) {
             return Ok(l.clone());
@@ -294,24 +303,31 @@ impl InferenceService {
             yield_now().await;
         }
         let start = now_ms();
-        let loaded = self.loaded(model, backend)?;
-        let device = self.device(backend)?;
-        let features_span = span("st:predict:features");
-        let (prepared, mask) = build(scene, &loaded.config, query);
-        let features = scene_features(&prepared, &mask, &loaded.config.features()).map_err(|e| e.to_string())?;
-        drop(features_span);
-        let forward_span = span("st:predict:forward");
-        let worker = match backend {
-            Backend::Cpu => self.usable_worker().await,
+        // In the worker the page needs the configuration only (the worker loads the weights).
+        let runner = match backend {
+            Backend::Cpu => self.usable_worker().await.map(Runner::Worker),
             Backend::WebGpu => None,
         };
-        let in_worker = worker.is_some();
-        let raw = match worker {
-            Some(w) => {
+        let runner = match runner {
+            Some(r) => r,
+            None => Runner::Here(self.loaded(model, backend)?),
+        };
+        let config = match &runner {
+            Runner::Worker(_) => self.header_config(model)?,
+            Runner::Here(l) => l.config.clone(),
+        };
+        let features_span = span("st:predict:features");
+        let (prepared, mask) = build(scene, &config, query);
+        let features = scene_features(&prepared, &mask, &config.features()).map_err(|e| e.to_string())?;
+        drop(features_span);
+        let forward_span = span("st:predict:forward");
+        let in_worker = matches!(runner, Runner::Worker(_));
+        let raw = match runner {
+            Runner::Worker(w) => {
                 let bytes = self.inner.borrow().weights.get(model).cloned().ok_or("weights not loaded")?;
                 w.forward(model, &bytes, &features).await?
             }
-            None => forward_here(&loaded, &features, &device).await?,
+            Runner::Here(l) => forward(&l.config, &l.model, &features, &self.device(backend)?).await?,
         };
         drop(forward_span);
         let _assemble_span = span("st:predict:assemble");
@@ -324,7 +340,7 @@ impl InferenceService {
         };
         let removed = query.removed();
         let shown: Vec<usize> = agents.iter().copied().filter(|a| !removed.contains(a)).collect();
-        let prediction = assemble(model, loss, backend, &loaded.config, &prepared, scene, &features, host, &shown);
+        let prediction = assemble(model, loss, backend, &config, &prepared, scene, &features, host, &shown);
         Ok(ModelPrediction { ms: now_ms() - start, in_worker, forward_ms, ..prediction })
     }
 
@@ -341,19 +357,6 @@ impl InferenceService {
             _ => Some(worker),
         }
     }
-}
-
-/// The forward pass and read-back on the page's thread.
-async fn forward_here(loaded: &Loaded, features: &SceneFeatures, device: &Device) -> Result<RawOutput, InferenceError> {
-    let start = now_ms();
-    let input =
-        batch(std::slice::from_ref(features), loaded.config.embedding_dim, device).map_err(|e| e.to_string())?;
-    let output = loaded.model.forward(input.input);
-    let dims = output.trajectories.dims();
-    let trajectories = read(output.trajectories.into_data_async().await.map_err(|e| format!("{e:?}"))?)?;
-    let joint_logits = read(output.joint_logits.into_data_async().await.map_err(|e| format!("{e:?}"))?)?;
-    let marginal_logits = read(output.marginal_logits.into_data_async().await.map_err(|e| format!("{e:?}"))?)?;
-    Ok(RawOutput { dims, trajectories, joint_logits, marginal_logits, ms: now_ms() - start })
 }
 
 /// The forecast, overlap and metrics of one model output. Ground truth comes from the original

@@ -81,8 +81,10 @@ fn read(data: TensorData) -> Result<Vec<f32>, String> {
     data.convert::<f32>().try_into_vec::<f32>().map_err(|e| format!("read-back: {e:?}"))
 }
 
-/// Runs one forward pass on the CPU (burn-flex) and reads the outputs back.
-pub fn forward(
+/// Runs one forward pass of `model` on `features` (a batch of one) on `device` and reads the
+/// outputs back asynchronously: the one forward pass of the app, in the worker (burn-flex) and on
+/// the page (burn-flex or WebGPU) alike.
+pub async fn forward(
     config: &ModelConfig,
     model: &SceneTransformer,
     features: &SceneFeatures,
@@ -92,11 +94,12 @@ pub fn forward(
     let input = batch(std::slice::from_ref(features), config.embedding_dim, device).map_err(|e| e.to_string())?;
     let output = model.forward(input.input);
     let dims = output.trajectories.dims();
+    let read_back = |r: Result<TensorData, _>| r.map_err(|e| format!("read-back: {e:?}")).and_then(read);
     Ok(RawOutput {
         dims,
-        trajectories: read(output.trajectories.try_into_data().map_err(|e| format!("read-back: {e:?}"))?)?,
-        joint_logits: read(output.joint_logits.try_into_data().map_err(|e| format!("read-back: {e:?}"))?)?,
-        marginal_logits: read(output.marginal_logits.try_into_data().map_err(|e| format!("read-back: {e:?}"))?)?,
+        trajectories: read_back(output.trajectories.into_data_async().await)?,
+        joint_logits: read_back(output.joint_logits.into_data_async().await)?,
+        marginal_logits: read_back(output.marginal_logits.into_data_async().await)?,
         ms: now_ms() - start,
     })
 }
@@ -123,36 +126,34 @@ pub fn serve() {
     console_error_panic_hook::set_once();
     let scope: JsValue = js_sys::global().into();
     let device = Device::flex();
-    let models: RefCell<HashMap<String, (ModelConfig, SceneTransformer)>> = RefCell::default();
+    // Each model sent, or why its weights did not load (told to the forward passes that need it).
+    type Models = HashMap<String, Result<Rc<(ModelConfig, SceneTransformer)>, String>>;
+    let models: Rc<RefCell<Models>> = Rc::default();
     let reply_to = scope.clone();
-    let on_message = Closure::<dyn FnMut(web_sys::MessageEvent)>::new(move |ev: web_sys::MessageEvent| {
-        let reply = match from_bytes::<Request>(&ev.data()) {
-            Ok(Request::Load { model, weights }) => {
-                // A bad file is reported by the first forward pass that needs it.
-                match model::weights::from_bytes(&weights, &device) {
-                    Ok(loaded) => {
-                        models.borrow_mut().insert(model, loaded);
-                    }
-                    Err(e) => web_sys::console::error_1(&format!("weights of {model}: {e}").into()),
+    let on_message =
+        Closure::<dyn FnMut(web_sys::MessageEvent)>::new(move |ev: web_sys::MessageEvent| {
+            match from_bytes::<Request>(&ev.data()) {
+                Ok(Request::Load { model, weights }) => {
+                    let loaded = model::weights::from_bytes(&weights, &device)
+                        .map(Rc::new)
+                        .map_err(|e| format!("weights of {model}: {e}"));
+                    models.borrow_mut().insert(model, loaded);
                 }
-                None
+                Ok(Request::Forward { id, model, features }) => {
+                    let loaded = models.borrow().get(&model).cloned();
+                    let (device, reply_to) = (device.clone(), reply_to.clone());
+                    wasm_bindgen_futures::spawn_local(async move {
+                        let result = match loaded {
+                            Some(Ok(m)) => forward(&m.0, &m.1, &features, &device).await,
+                            Some(Err(why)) => Err(why),
+                            None => Err(format!("the worker was sent no weights for {model}")),
+                        };
+                        let _ = post(&reply_to, &to_bytes(&Reply::Output { id, result }));
+                    });
+                }
+                Err(e) => web_sys::console::error_1(&format!("inference worker: {e}").into()),
             }
-            Ok(Request::Forward { id, model, features }) => {
-                let result = match models.borrow().get(&model) {
-                    Some((config, net)) => forward(config, net, &features, &device),
-                    None => Err(format!("the worker has no weights for {model} (or they did not load)")),
-                };
-                Some(Reply::Output { id, result })
-            }
-            Err(e) => {
-                web_sys::console::error_1(&format!("inference worker: {e}").into());
-                None
-            }
-        };
-        if let Some(reply) = reply {
-            let _ = post(&reply_to, &to_bytes(&reply));
-        }
-    });
+        });
     let _ = js_sys::Reflect::set(&scope, &"onmessage".into(), on_message.as_ref());
     on_message.forget();
     let _ = post(&scope, &to_bytes(&Reply::Ready));

@@ -206,7 +206,8 @@ async fn main() {
         for &webgpu in &args.backends {
             let (_driver, client) = start_browser(BrowserOptions { webgpu }).await;
             let start = Instant::now();
-            let search = if args.page_thread { "?worker=off" } else { "" };
+            // `perf=1` turns the app's spans on (app/src/perf.rs).
+            let search = if args.page_thread { "?perf=1&worker=off" } else { "?perf=1" };
             client.goto(&format!("{}/{search}#v=1&scene={scene}&models={id}", server.url)).await.expect("open");
             wait_for(Duration::from_secs(600), "the first prediction", || async {
                 (generation(&client).await > 0).then_some(())

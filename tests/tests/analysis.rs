@@ -40,6 +40,14 @@ fn models_dir() -> TempDir {
     dir
 }
 
+/// Opens `scene_id` with `models` (a share-link fragment); gives the server's scene and its AV's id.
+async fn open_scene(client: &Client, server: &TestServer, scene_id: &str, models: &str) -> (model::Scene, String) {
+    let entry = server.scenes.get(scene_id).expect("default scene");
+    let av_id = entry.scene.agents[entry.scene.av.expect("AV")].id.clone();
+    client.goto(&format!("{}/#v=1&scene={scene_id}&models={models}", server.url)).await.expect("open the app");
+    (entry.scene.clone(), av_id)
+}
+
 /// The round the page reports once its generation passes `after`.
 async fn round_after(client: &Client, after: u64, what: &str) -> Value {
     wait_for(Duration::from_secs(120), what, || async {
@@ -209,9 +217,7 @@ async fn without_the_worker_the_cpu_runs_on_the_page_and_says_why() {
     let server = start_server_with_app(std::slice::from_ref(&models.0), &app.0).await;
     let (_driver, client) = start_browser(BrowserOptions { webgpu: false }).await;
     let scene_id = "synthetic-merge-0";
-    let entry = server.scenes.get(scene_id).expect("default scene");
-    let av_id = entry.scene.agents[entry.scene.av.expect("AV")].id.clone();
-    client.goto(&format!("{}/#v=1&scene={scene_id}&models=tiny-joint", server.url)).await.expect("open the app");
+    let (scene, av_id) = open_scene(&client, &server, scene_id, "tiny-joint").await;
     let first = round_after(&client, 0, "the first prediction without the worker").await;
     assert_eq!(first["models"][0]["backend"], "CPU");
     assert_eq!(first["models"][0]["thread"], "page", "the forward pass ran on the page's thread");
@@ -219,7 +225,7 @@ async fn without_the_worker_the_cpu_runs_on_the_page_and_says_why() {
     let text = text.as_str().unwrap_or_default().to_string();
     println!("backend line without the worker: {text}");
     assert!(text.contains("on the page's thread") && text.contains("the worker failed"), "says why: {text}");
-    assert_close(&ends(&first, &av_id), &native_av_ends(&entry.scene, None), "page-thread CPU vs native");
+    assert_close(&ends(&first, &av_id), &native_av_ends(&scene, None), "page-thread CPU vs native");
     client.close().await.expect("close");
 }
 
@@ -228,9 +234,7 @@ async fn without_the_worker_the_cpu_runs_on_the_page_and_says_why() {
 /// Screenshots are named with `prefix`.
 async fn cpu_goal_star_round_trip(client: Client, server: &TestServer, prefix: &str) {
     let scene_id = "synthetic-merge-0";
-    let entry = server.scenes.get(scene_id).expect("default scene");
-    let av_id = entry.scene.agents[entry.scene.av.expect("AV")].id.clone();
-    client.goto(&format!("{}/#v=1&scene={scene_id}&models=tiny-joint", server.url)).await.expect("open the app");
+    let (scene, av_id) = open_scene(&client, server, scene_id, "tiny-joint").await;
 
     let mut first = round_after(&client, 0, "the first prediction").await;
     let backend = js(&client, "return [document.getElementById('backend').dataset.backend, (document.getElementById('gpu-note') || {}).textContent || ''];").await;
@@ -254,7 +258,7 @@ async fn cpu_goal_star_round_trip(client: Client, server: &TestServer, prefix: &
     // for that goal, and not the motion-prediction ones. (Whether they move *toward* the goal
     // depends on training; these weights are random.)
     let end0 = point(&agent(&first, 0, &av_id)["best_end"]);
-    let native_mp = native_av_ends(&entry.scene, None);
+    let native_mp = native_av_ends(&scene, None);
     assert_close(&ends(&first, &av_id), &native_mp, "motion prediction, browser vs native");
     let aim = [end0[0] + 12.0, end0[1] - 9.0];
     let from = star(&client).await;
@@ -274,7 +278,7 @@ async fn cpu_goal_star_round_trip(client: Client, server: &TestServer, prefix: &
     let xy: Vec<f64> = xy.split(',').map(|v| v.parse().expect("number")).collect();
     let goal = [xy[0], xy[1]];
     assert!(dist(goal, aim) < 0.5, "the goal landed where the star was dropped: {goal:?} vs {aim:?}");
-    let native_gcp = native_av_ends(&entry.scene, Some(goal));
+    let native_gcp = native_av_ends(&scene, Some(goal));
     assert_close(&ends(&round, &av_id), &native_gcp, "goal-conditioned prediction, browser vs native");
     let moved = native_gcp.iter().zip(&native_mp).map(|(a, b)| dist(*a, *b)).fold(0.0, f64::max);
     assert!(moved > 1e-3, "the goal changes the AV's futures (by {moved} m)");
@@ -300,9 +304,7 @@ async fn the_shipped_joint_model_brings_the_av_to_the_dragged_goal() {
     let server = start_server_with_models(&[]).await;
     let (_driver, client) = start_browser(BrowserOptions { webgpu: false }).await;
     let scene_id = "synthetic-signalised-0";
-    let entry = server.scenes.get(scene_id).expect("default scene");
-    let av_id = entry.scene.agents[entry.scene.av.expect("AV")].id.clone();
-    client.goto(&format!("{}/#v=1&scene={scene_id}&models=joint", server.url)).await.expect("open the app");
+    let (scene, av_id) = open_scene(&client, &server, scene_id, "joint").await;
     let first = round_after(&client, 0, "the shipped joint model's first prediction").await;
     let end0 = point(&agent(&first, 0, &av_id)["best_end"]);
     let aim = [end0[0] + 12.0, end0[1] - 9.0];
@@ -318,7 +320,6 @@ async fn the_shipped_joint_model_brings_the_av_to_the_dragged_goal() {
 
     // Edit another predicted agent's future by dragging its last waypoint 6 m east, 4 m north:
     // the agent is conditioned on the edited future, which the page shows and the link keeps.
-    let scene = &entry.scene;
     let av = scene.av.expect("AV");
     let other = *scene.to_predict.iter().find(|&&x| x != av).expect("a predicted agent besides the AV");
     let other_id = scene.agents[other].id.clone();

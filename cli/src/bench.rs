@@ -114,7 +114,7 @@ fn input(config: &ModelConfig, size: ForwardSize, device: &Device) -> EncoderInp
         static_road_graph: r([1, gs, MAX_POLYLINE_POINTS, config.static_input_dim()]),
         static_point_mask: Tensor::ones([1, gs, MAX_POLYLINE_POINTS], device),
         // Anchors of zeros: the values do not change the work an anchored decoder does.
-        anchors: Tensor::zeros([1, a, t, ANCHOR_CHANNELS], device),
+        anchors: Tensor::zeros([1, 1, a, t, ANCHOR_CHANNELS], device),
     }
 }
 

@@ -47,6 +47,13 @@ impl Backend {
     }
 }
 
+/// The anchors of an anchored model ([`model::ModelConfig::lane_anchors`]).
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Anchors {
+    Straight,
+    Lanes,
+}
+
 #[derive(clap::Args)]
 pub struct TrainArgs {
     /// Model preset.
@@ -61,6 +68,10 @@ pub struct TrainArgs {
     /// Flat attention over agents × time instead of factorized pairs (the ablation).
     #[arg(long)]
     flat: bool,
+    /// Override the preset's anchors: `lanes` (vehicles on a lane follow the lane graph's
+    /// routes) or `straight` (constant velocity at spread speed factors).
+    #[arg(long, value_enum)]
+    anchors: Option<Anchors>,
     /// Loss formulation.
     #[arg(long, value_enum, default_value = "joint")]
     loss: Loss,
@@ -174,6 +185,9 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         model.num_futures = f;
     }
     model.flat_attention = args.flat;
+    if let Some(anchors) = args.anchors {
+        model.lane_anchors = anchors == Anchors::Lanes;
+    }
     if let Some(n) = args.max_agents {
         model.max_agents = Some(n);
     }

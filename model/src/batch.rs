@@ -38,6 +38,10 @@ pub fn batch(scenes: &[SceneFeatures], embedding_dim: usize, device: &Device) ->
     if let Some(other) = scenes.iter().find(|s| s.num_steps != t) {
         return Err(FeatureError::StepsDiffer(t, other.num_steps));
     }
+    let f = first.num_futures;
+    if let Some(other) = scenes.iter().find(|s| s.num_futures != f) {
+        return Err(FeatureError::FuturesDiffer(f, other.num_futures));
+    }
     let e = embedding_dim;
     let (fa, fd, fs) = (4 * e + AGENT_EXTRA_FEATURES, 4 * e + DYNAMIC_EXTRA_FEATURES, 3 * e + STATIC_EXTRA_FEATURES);
     let b = scenes.len();
@@ -53,10 +57,8 @@ pub fn batch(scenes: &[SceneFeatures], embedding_dim: usize, device: &Device) ->
             && s.ground_truth.len() == n * t * 4
             && s.ground_truth_valid.len() == n * t
             && s.predicted.len() == n
-            && s.anchors.len() == n * t * 3
-            && s.anchor_extrapolation.len() == n * t * 3
+            && s.anchors.len() == s.num_futures * n * t * 4
             && s.anchor_gap.len() == n * t
-            && s.anchor_heading.len() == n * t
             && s.static_points.len() == s.num_polylines * p * fs
             && s.static_point_mask.len() == s.num_polylines * p
             && s.dynamic.len() == s.num_signals * t * fd
@@ -71,7 +73,7 @@ pub fn batch(scenes: &[SceneFeatures], embedding_dim: usize, device: &Device) ->
     let mut gt = vec![0.0f32; b * a * t * 4];
     let mut gt_valid = vec![0.0f32; b * a * t];
     let mut predicted = vec![0.0f32; b * a];
-    let mut anchors = vec![0.0f32; b * a * t * ANCHOR_CHANNELS];
+    let mut anchors = vec![0.0f32; b * f * a * t * ANCHOR_CHANNELS];
     let mut hidden = vec![1.0f32; b * a * t];
     let mut statics = vec![0.0f32; b * gs * p * fs];
     let mut point_mask = vec![0.0f32; b * gs * p];
@@ -87,16 +89,16 @@ pub fn batch(scenes: &[SceneFeatures], embedding_dim: usize, device: &Device) ->
         place(&mut gt_valid, &valid, i * a * t);
         let pred: Vec<f32> = (0..n).map(|k| if s.predicted[k] && s.agent_present[k] { 1.0 } else { 0.0 }).collect();
         place(&mut predicted, &pred, i * a);
-        let channels: Vec<f32> = s
-            .anchors
-            .chunks_exact(3)
-            .zip(s.anchor_extrapolation.chunks_exact(3))
-            .zip(s.anchor_gap.iter().zip(&s.anchor_heading))
-            .flat_map(|((anchor, extrapolated), (gap, heading))| {
-                anchor.iter().chain(extrapolated).chain([gap, heading]).copied()
-            })
-            .collect();
-        place(&mut anchors, &channels, i * a * t * ANCHOR_CHANNELS);
+        for k in 0..f {
+            for slot in 0..n {
+                for step in 0..t {
+                    let from = ((k * n + slot) * t + step) * 4;
+                    let to = ((((i * f + k) * a + slot) * t) + step) * ANCHOR_CHANNELS;
+                    anchors[to..to + 4].copy_from_slice(&s.anchors[from..from + 4]);
+                    anchors[to + 4] = s.anchor_gap[slot * t + step];
+                }
+            }
+        }
         place(&mut hidden, &float(&s.hidden), i * a * t);
         place(&mut statics, &s.static_points, i * gs * p * fs);
         place(&mut point_mask, &float(&s.static_point_mask), i * gs * p);
@@ -114,7 +116,7 @@ pub fn batch(scenes: &[SceneFeatures], embedding_dim: usize, device: &Device) ->
             dynamic_mask: t2(dynamic_mask, [b, gd]),
             static_road_graph: t4(statics, [b, gs, p, fs]),
             static_point_mask: t3(point_mask, [b, gs, p]),
-            anchors: t4(anchors, [b, a, t, ANCHOR_CHANNELS]),
+            anchors: Tensor::<5>::from_data(TensorData::new(anchors, [b, f, a, t, ANCHOR_CHANNELS]), device),
         },
         ground_truth: t4(gt, [b, a, t, 4]),
         ground_truth_valid: t3(gt_valid, [b, a, t]),

@@ -18,6 +18,7 @@
 //! | T | 68,096 | 67,328 | `Linear(D + F → D)`; the paper's count is 768 (= 3·D) larger, which no plain MLP on `D + F` inputs gives |
 //! | Z1 | 66,817 | 67,073 | `Linear(D → D)`, batch norm (4·D as burn counts it), `Linear(D → 1)`; the paper counts 3·D for its batch norm |
 
+use crate::anchors::AnchorConfig;
 use crate::decoder::DecoderConfig;
 use crate::encoder::EncoderConfig;
 use crate::features::FeatureConfig;
@@ -99,6 +100,13 @@ pub struct ModelConfig {
     /// See [`Self::anchor_speed_min`]. Default: 1.
     #[config(default = 1.0)]
     pub anchor_speed_max: f64,
+    /// With [`Self::anchored_outputs`]: vehicles on a lane follow its centre line
+    /// past their last visible step, future `k` on one of up to three routes through the lane
+    /// graph (straight, left, right at a junction) at one of that route's speed factors
+    /// ([`crate::anchors`], [`crate::lane_graph`]); the others, and agents on no lane, go
+    /// straight as above. Default: false.
+    #[config(default = false)]
+    pub lane_anchors: bool,
 }
 
 impl ModelConfig {
@@ -131,7 +139,8 @@ impl ModelConfig {
     /// The browser and CPU-training model, sized by measurement (README, "Model"): `D = 32`, 4
     /// heads, `k = 4`, `F = 6`, every 5th step (0.5 s: 19 steps of a WOMD scene) and at most 16
     /// agents, trajectories relative to each agent's anchor ([`Self::anchored_outputs`]) with
-    /// the futures' anchors at speed factors 0.2 … 1.5 ([`Self::anchor_speed_min`]). At full
+    /// the futures' anchors at speed factors 0.2 … 1.5 ([`Self::anchor_speed_min`]), vehicles'
+    /// along their lanes' routes ([`Self::lane_anchors`]). At full
     /// resolution (40 agents × 91 steps) a `D = 64` model trained at 0.2 scenes/s on this
     /// machine's 2 cores; this one trains at about 8 scenes/s. Its browser latency is measured
     /// by the app's benchmark (README).
@@ -142,6 +151,7 @@ impl ModelConfig {
             .with_anchored_outputs(true)
             .with_anchor_speed_min(0.2)
             .with_anchor_speed_max(1.5)
+            .with_lane_anchors(true)
     }
 
     /// The scene as this model sees it: subsampled in time by [`Self::time_stride`].
@@ -151,7 +161,17 @@ impl ModelConfig {
 
     /// The feature configuration of this model (no augmentation).
     pub fn features(&self) -> FeatureConfig {
-        FeatureConfig::new(self.embedding_dim).with_max_agents(self.max_agents)
+        FeatureConfig::new(self.embedding_dim).with_max_agents(self.max_agents).with_anchors(self.anchors())
+    }
+
+    /// How this model's anchors are built ([`Self::anchored_outputs`]).
+    pub fn anchors(&self) -> AnchorConfig {
+        AnchorConfig {
+            num_futures: self.num_futures,
+            speed_min: self.anchor_speed_min as f32,
+            speed_max: self.anchor_speed_max as f32,
+            follow_lanes: self.lane_anchors,
+        }
     }
 
     /// Width of one agent-step input feature.
@@ -185,8 +205,6 @@ impl ModelConfig {
         DecoderConfig::new(self.layer(), self.num_futures)
             .with_flat_attention(self.flat_attention)
             .with_anchored(self.anchored_outputs)
-            .with_anchor_speed_min(self.anchor_speed_min)
-            .with_anchor_speed_max(self.anchor_speed_max)
     }
 
     /// Builds the model.

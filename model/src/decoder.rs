@@ -28,13 +28,6 @@ pub struct DecoderConfig {
     /// Add each agent's anchor to its predicted positions. Default: false (the paper).
     #[config(default = false)]
     pub anchored: bool,
-    /// Speed factor of the first future's anchor extrapolation; the futures' factors are evenly
-    /// spaced from this to [`Self::anchor_speed_max`]. Default: 1.
-    #[config(default = 1.0)]
-    pub anchor_speed_min: f64,
-    /// Speed factor of the last future's anchor extrapolation. Default: 1.
-    #[config(default = 1.0)]
-    pub anchor_speed_max: f64,
 }
 
 /// What the decoder produces.
@@ -77,10 +70,6 @@ pub struct Decoder {
     pub num_futures: usize,
     /// See [`DecoderConfig::anchored`].
     pub anchored: bool,
-    /// See [`DecoderConfig::anchor_speed_min`].
-    pub anchor_speed_min: f64,
-    /// See [`DecoderConfig::anchor_speed_max`].
-    pub anchor_speed_max: f64,
 }
 
 impl DecoderConfig {
@@ -102,8 +91,6 @@ impl DecoderConfig {
             trajectory_head: self.trajectory_head(device),
             num_futures: f,
             anchored: self.anchored,
-            anchor_speed_min: self.anchor_speed_min,
-            anchor_speed_max: self.anchor_speed_max,
         }
     }
 }
@@ -126,36 +113,23 @@ impl DecoderConfig {
 }
 
 impl Decoder {
-    /// The speed factor of each future's anchor extrapolation, evenly spaced from
-    /// [`DecoderConfig::anchor_speed_min`] to [`DecoderConfig::anchor_speed_max`].
-    pub fn anchor_speeds(&self) -> Vec<f64> {
-        let f = self.num_futures;
-        let (lo, hi) = (self.anchor_speed_min, self.anchor_speed_max);
-        (0..f).map(|k| if f == 1 { (lo + hi) / 2.0 } else { lo + (hi - lo) * k as f64 / (f - 1) as f64 }).collect()
-    }
-
     /// An anchored decoder's trajectories: Z2's position outputs read as longitudinal, lateral
-    /// and vertical offsets in the anchor heading's frame and scaled by the gap (seconds to the
-    /// agent's nearest visible step: a visible step's output is its input, a goal's the goal),
-    /// plus future `k`'s anchor (the anchor with its extrapolated part scaled by the `k`-th
-    /// speed factor); Z2's heading output plus the anchor heading; the scales as Z2 gives them.
+    /// and vertical offsets in the frame of future `k`'s anchor heading and scaled by the gap
+    /// (seconds to the agent's nearest visible step: a visible step's output is its input, a
+    /// goal's the goal), plus future `k`'s anchor; Z2's heading output plus the anchor heading;
+    /// the scales as Z2 gives them.
     ///
     /// # Shapes
     /// - `trajectories`: `[batch, futures, agents, time, 7]`
-    /// - `anchors`: `[batch, agents, time, 8]` ([`crate::encoder::ANCHOR_CHANNELS`])
+    /// - `anchors`: `[batch, futures, agents, time, 5]` ([`crate::encoder::ANCHOR_CHANNELS`]), or
+    ///   `[batch, 1, agents, time, 5]`: one anchor for every future
     /// - output: `[batch, futures, agents, time, 7]`
-    pub fn anchor_trajectories(&self, trajectories: Tensor<5>, anchors: Tensor<4>) -> Tensor<5> {
-        let [b, a, t, _] = anchors.dims();
-        let f = self.num_futures;
-        let device = anchors.device();
-        let channel = |range: std::ops::Range<usize>| {
-            let n = range.len();
-            anchors.clone().slice([0..b, 0..a, 0..t, range]).reshape([b, 1, a, t, n])
-        };
-        let (base, extrapolated, gap, heading) = (channel(0..3), channel(3..6), channel(6..7), channel(7..8));
-        let extra: Vec<f32> = self.anchor_speeds().iter().map(|s| (s - 1.0) as f32).collect();
-        let extra = Tensor::<5>::from_data(TensorData::new(extra, [1, f, 1, 1, 1]), &device);
-        let anchor = base.expand([b, f, a, t, 3]).add(extrapolated.mul(extra));
+    pub fn anchor_trajectories(&self, trajectories: Tensor<5>, anchors: Tensor<5>) -> Tensor<5> {
+        let [b, f, a, t, _] = trajectories.dims();
+        let channels = anchors.dims()[4];
+        let anchors = anchors.expand([b, f, a, t, channels]);
+        let channel = |range: std::ops::Range<usize>| anchors.clone().slice([0..b, 0..f, 0..a, 0..t, range]);
+        let (anchor, heading, gap) = (channel(0..3), channel(3..4), channel(4..5));
         let raw = |k: usize| trajectories.clone().slice([0..b, 0..f, 0..a, 0..t, k..k + 1]).mul(gap.clone());
         let (lon, lat, up) = (raw(0), raw(1), raw(2));
         let (sin, cos) = (heading.clone().sin(), heading.clone().cos());
@@ -204,34 +178,31 @@ mod tests {
     use burn::tensor::Distribution;
 
     #[test]
-    fn future_anchors_scale_only_the_extrapolated_part() {
+    fn offsets_turn_with_each_futures_anchor_heading_and_scale_with_the_gap() {
         let d = Device::flex();
-        let decoder = DecoderConfig::new(TransformerLayerConfig::new(8, 2), 3)
-            .with_anchored(true)
-            .with_anchor_speed_min(0.5)
-            .with_anchor_speed_max(1.5)
-            .init(&d);
-        assert_eq!(decoder.anchor_speeds(), vec![0.5, 1.0, 1.5]);
-        // One agent, one step: anchor (10, 4, 1) of which (6, 2, 0) is extrapolation, 1.5 s from
-        // the nearest visible step, heading π/2 (north); Z2 gives a longitudinal 1 (→ +1.5 m of
-        // y), scales 0.3 … 0.5 and heading 0.1.
+        let decoder = DecoderConfig::new(TransformerLayerConfig::new(8, 2), 2).with_anchored(true).init(&d);
+        // One agent, one step 1.5 s from its nearest visible step. Future 0's anchor is (10, 4, 1)
+        // heading north, future 1's (3, 2, 1) heading east; Z2 gives a longitudinal 1 and a
+        // lateral 2 (→ 1.5 m ahead, 3 m left), scales 0.3 … 0.5 and heading 0.1.
         let half_pi = std::f32::consts::FRAC_PI_2;
-        let anchors = Tensor::<4>::from_data(
-            TensorData::new(vec![10.0f32, 4.0, 1.0, 6.0, 2.0, 0.0, 1.5, half_pi], [1, 1, 1, 8]),
-            &d,
-        );
-        let raw: Vec<f32> = (0..3).flat_map(|_| [1.0f32, 0.0, 0.0, 0.3, 0.4, 0.5, 0.1]).collect();
-        let raw = Tensor::<5>::from_data(TensorData::new(raw, [1, 3, 1, 1, 7]), &d);
-        let out = decoder.anchor_trajectories(raw, anchors).into_data().try_to_vec::<f32>().expect("f32");
-        let expected = [[7.0, 4.5, 1.0], [10.0, 5.5, 1.0], [13.0, 6.5, 1.0]];
-        for (k, want) in expected.iter().enumerate() {
+        let anchors = vec![10.0f32, 4.0, 1.0, half_pi, 1.5, 3.0, 2.0, 1.0, 0.0, 1.5];
+        let anchors = Tensor::<5>::from_data(TensorData::new(anchors, [1, 2, 1, 1, 5]), &d);
+        let raw: Vec<f32> = (0..2).flat_map(|_| [1.0f32, 2.0, 0.0, 0.3, 0.4, 0.5, 0.1]).collect();
+        let raw = Tensor::<5>::from_data(TensorData::new(raw, [1, 2, 1, 1, 7]), &d);
+        let out = decoder.anchor_trajectories(raw.clone(), anchors).into_data().try_to_vec::<f32>().expect("f32");
+        let expected = [([7.0, 5.5, 1.0], half_pi + 0.1), ([4.5, 5.0, 1.0], 0.1)];
+        for (k, (want, yaw)) in expected.iter().enumerate() {
             let row = &out[k * TRAJECTORY_OUTPUTS..(k + 1) * TRAJECTORY_OUTPUTS];
             for (got, want) in row[..3].iter().zip(want) {
                 assert!((got - want).abs() < 1e-5, "future {k}: {row:?}");
             }
             assert_eq!(&row[3..6], &[0.3, 0.4, 0.5], "future {k}");
-            assert!((row[6] - (half_pi + 0.1)).abs() < 1e-6, "future {k}: {row:?}");
+            assert!((row[6] - yaw).abs() < 1e-6, "future {k}: {row:?}");
         }
+        // One anchor for every future: both futures read it.
+        let shared = Tensor::<5>::from_data(TensorData::new(vec![3.0f32, 2.0, 1.0, 0.0, 1.5], [1, 1, 1, 1, 5]), &d);
+        let out = decoder.anchor_trajectories(raw, shared).into_data().try_to_vec::<f32>().expect("f32");
+        assert!((out[TRAJECTORY_OUTPUTS] - 4.5).abs() < 1e-5 && (out[0] - 4.5).abs() < 1e-5, "{out:?}");
     }
 
     #[test]

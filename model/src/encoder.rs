@@ -48,19 +48,16 @@ pub struct EncoderInput {
     pub static_road_graph: Tensor<4>,
     /// Real points `[batch, polylines, points]`.
     pub static_point_mask: Tensor<3>,
-    /// Each agent's anchor trajectory, its extrapolated part, the gap to the nearest visible step
-    /// and the anchor heading, `[batch, agents, time, 8]` ([`ANCHOR_CHANNELS`]: x, y, z of
-    /// [`crate::features::SceneFeatures::anchors`], then of
-    /// [`crate::features::SceneFeatures::anchor_extrapolation`], then
-    /// [`crate::features::SceneFeatures::anchor_gap`] and
-    /// [`crate::features::SceneFeatures::anchor_heading`]); read only by an anchored
-    /// decoder ([`crate::ModelConfig::anchored_outputs`]), never by the encoder.
-    pub anchors: Tensor<4>,
+    /// Each future's anchor of each agent and the gap to the agent's nearest visible step,
+    /// `[batch, futures, agents, time, 5]` ([`ANCHOR_CHANNELS`]: x, y, z, heading of
+    /// [`crate::features::SceneFeatures::anchors`], then
+    /// [`crate::features::SceneFeatures::anchor_gap`]); read only by an anchored decoder
+    /// ([`crate::ModelConfig::anchored_outputs`]), never by the encoder.
+    pub anchors: Tensor<5>,
 }
 
-/// Channels of [`EncoderInput::anchors`]: the anchor's x, y, z, its extrapolated part's, the gap,
-/// the heading.
-pub const ANCHOR_CHANNELS: usize = 8;
+/// Channels of [`EncoderInput::anchors`]: the anchor's x, y, z and heading, the gap.
+pub const ANCHOR_CHANNELS: usize = 5;
 
 /// What the encoder produces.
 #[derive(Debug, Clone)]
@@ -185,7 +182,7 @@ mod tests {
             dynamic_mask: Tensor::ones([b, 2], device),
             static_road_graph: Tensor::random([b, 3, 4, config.static_input_dim], n, device),
             static_point_mask: Tensor::ones([b, 3, 4], device),
-            anchors: Tensor::zeros([b, a, t, ANCHOR_CHANNELS], device),
+            anchors: Tensor::zeros([b, 1, a, t, ANCHOR_CHANNELS], device),
         }
     }
 

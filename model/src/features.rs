@@ -10,7 +10,9 @@
 //! Padding (absent input) is distinct from the task's hidden mask. An agent with no visible step
 //! after masking (and no goal) is padded; so is a signal with no visible state.
 
+use crate::anchors::{AnchorConfig, AnchorState, future_anchors};
 use crate::config::{AGENT_EXTRA_FEATURES, DYNAMIC_EXTRA_FEATURES, STATIC_EXTRA_FEATURES};
+use crate::lane_graph::LaneGraph;
 use crate::masks::TaskMask;
 use crate::scene::{AgentKind, PolylineKind, Scene, SignalState};
 
@@ -45,6 +47,9 @@ pub enum FeatureError {
     /// Scenes of one batch must share their number of steps.
     #[error("cannot batch scenes with {0} and {1} time steps")]
     StepsDiffer(usize, usize),
+    /// Scenes of one batch must share their number of futures' anchors.
+    #[error("cannot batch scenes with anchors for {0} and {1} futures")]
+    FuturesDiffer(usize, usize),
     /// An empty batch.
     #[error("cannot build a batch of no scene")]
     EmptyBatch,
@@ -63,17 +68,24 @@ pub struct FeatureConfig {
     /// Extra rotation of the scene frame (radians), the training augmentation of the paper
     /// (uniform in [−π/2, π/2] after centring); 0 at inference.
     pub rotation: f64,
+    /// How the anchors are built.
+    pub anchors: AnchorConfig,
 }
 
 impl FeatureConfig {
     /// All agents, no rotation.
     pub fn new(embedding_dim: usize) -> Self {
-        FeatureConfig { embedding_dim, max_agents: None, rotation: 0.0 }
+        FeatureConfig { embedding_dim, max_agents: None, rotation: 0.0, anchors: AnchorConfig::constant_velocity() }
     }
 
     /// Keeps at most `max_agents` agents.
     pub fn with_max_agents(self, max_agents: Option<usize>) -> Self {
         FeatureConfig { max_agents, ..self }
+    }
+
+    /// Builds the anchors as `anchors` says.
+    pub fn with_anchors(self, anchors: AnchorConfig) -> Self {
+        FeatureConfig { anchors, ..self }
     }
 
     /// Rotates the scene frame by `rotation` radians.
@@ -135,27 +147,19 @@ pub struct SceneFeatures {
     pub ground_truth_valid: Vec<bool>,
     /// `[agents]`: the agent is one the scene asks to predict.
     pub predicted: Vec<bool>,
-    /// `[agents, T, 3]`: each agent's anchor trajectory, built from its visible steps only (a
-    /// goal counts as visible): the visible position itself; between two visible steps a
-    /// quadratic that leaves the earlier one with its velocity and reaches the later one (the
-    /// start velocity shortened where it would overshoot and come back); after the last visible
-    /// step constant velocity; before the first, constant velocity backwards from it; 0 for an
-    /// agent with none. What an anchored decoder adds to its outputs ([`anchor_at`]).
+    /// Futures `F` of [`Self::anchors`].
+    pub num_futures: usize,
+    /// `[F, agents, T, 4]`: each future's anchor of each agent, x, y, z and heading in the frame,
+    /// built from the agent's visible steps (a goal counts as visible) and, with
+    /// [`AnchorConfig::follow_lanes`], the static road graph ([`crate::anchors`]). What an
+    /// anchored decoder adds to its outputs; its position offsets are longitudinal and lateral
+    /// in the anchor heading's frame.
     pub anchors: Vec<f32>,
-    /// `[agents, T, 3]`: the part of [`Self::anchors`] that is constant-velocity extrapolation
-    /// past the last visible step (0 elsewhere); an anchored decoder scales it per future by
-    /// [`crate::ModelConfig::anchor_speed_min`] … [`crate::ModelConfig::anchor_speed_max`].
-    pub anchor_extrapolation: Vec<f32>,
     /// `[agents, T]`: seconds from the step to the agent's nearest visible step (0 at a visible
     /// step and for an agent with none); an anchored decoder scales its position offsets by it:
     /// a visible step's predicted position is its input, one unit of output is a metre per
     /// second away from the nearest observation.
     pub anchor_gap: Vec<f32>,
-    /// `[agents, T]`: the heading (frame radians) of the agent's last visible step at or before
-    /// the step that has one, else of the first after it, else 0; an anchored decoder reads its
-    /// position offsets as longitudinal and lateral in this heading's frame and adds it to the
-    /// predicted heading ([`anchor_heading_at`]).
-    pub anchor_heading: Vec<f32>,
     /// Number of static polyline pieces `G_S`.
     pub num_polylines: usize,
     /// `[G_S, MAX_POLYLINE_POINTS, static_input_dim]`.
@@ -325,18 +329,17 @@ pub fn scene_features(scene: &Scene, mask: &TaskMask, config: &FeatureConfig) ->
         }
     }
     let dt = scene.timing.dt;
-    let mut anchors = vec![0.0f32; n * t_len * 3];
-    let mut anchor_extrapolation = vec![0.0f32; n * t_len * 3];
+    let lanes = config.anchors.follow_lanes.then(|| LaneGraph::new(&scene.road_graph, &frame));
+    let f = config.anchors.num_futures.max(1);
+    let mut anchors = vec![0.0f32; f * n * t_len * 4];
     let mut anchor_gap = vec![0.0f32; n * t_len];
-    let mut anchor_heading = vec![0.0f32; n * t_len];
     for (slot, states) in visible_states.iter().enumerate() {
-        for s in 0..t_len {
-            let (anchor, extrapolated, gap) = anchor_at(states, s, dt);
-            let k = (slot * t_len + s) * 3;
-            anchors[k..k + 3].copy_from_slice(&anchor);
-            anchor_extrapolation[k..k + 3].copy_from_slice(&extrapolated);
-            anchor_gap[slot * t_len + s] = gap;
-            anchor_heading[slot * t_len + s] = anchor_heading_at(states, s);
+        let kind = scene.agents[agent_indices[slot]].kind;
+        let (futures, gaps) = future_anchors(states, kind, lanes.as_ref(), t_len, dt, &config.anchors);
+        anchor_gap[slot * t_len..(slot + 1) * t_len].copy_from_slice(&gaps);
+        for (k, future) in futures.chunks_exact(t_len).enumerate() {
+            let at = (k * n + slot) * t_len * 4;
+            anchors[at..at + t_len * 4].copy_from_slice(future.as_flattened());
         }
     }
 
@@ -393,10 +396,9 @@ pub fn scene_features(scene: &Scene, mask: &TaskMask, config: &FeatureConfig) ->
         ground_truth,
         ground_truth_valid,
         predicted,
+        num_futures: f,
         anchors,
-        anchor_extrapolation,
         anchor_gap,
-        anchor_heading,
         num_polylines: pieces.len(),
         static_points,
         static_point_mask,
@@ -404,59 +406,6 @@ pub fn scene_features(scene: &Scene, mask: &TaskMask, config: &FeatureConfig) ->
         dynamic,
         dynamic_present,
     })
-}
-
-/// A visible step of an agent, in the scene frame.
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct AnchorState {
-    step: usize,
-    position: [f32; 3],
-    velocity: [f32; 2],
-    /// Absent for a goal given without heading.
-    heading: Option<f32>,
-}
-
-/// See [`SceneFeatures::anchor_heading`].
-pub(crate) fn anchor_heading_at(states: &[AnchorState], s: usize) -> f32 {
-    let after = states.partition_point(|v| v.step <= s);
-    states[..after].iter().rev().chain(&states[after..]).find_map(|v| v.heading).unwrap_or(0.0)
-}
-
-/// The anchor at step `s` from the visible states (in time order), the part of it that is
-/// extrapolation past the last visible step, and the seconds to the nearest visible step; see
-/// [`SceneFeatures::anchors`].
-pub(crate) fn anchor_at(states: &[AnchorState], s: usize, dt: f32) -> ([f32; 3], [f32; 3], f32) {
-    let after = states.partition_point(|v| v.step < s);
-    let next = states.get(after);
-    let prev = states[..after].last();
-    match (prev, next) {
-        (_, Some(n)) if n.step == s => (n.position, [0.0; 3], 0.0),
-        (Some(p), Some(n)) => {
-            let span = (n.step - p.step) as f32 * dt;
-            let tau = (s - p.step) as f32 * dt;
-            let d = [n.position[0] - p.position[0], n.position[1] - p.position[1]];
-            let distance = d[0].hypot(d[1]);
-            let speed = p.velocity[0].hypot(p.velocity[1]);
-            // Moving backwards at the end happens when the start velocity exceeds 2·d/span.
-            let shrink = if speed * span > 2.0 * distance { 2.0 * distance / (speed * span) } else { 1.0 };
-            let v = [p.velocity[0] * shrink, p.velocity[1] * shrink];
-            let u = tau / span;
-            let along = |k: usize| p.position[k] + v[k] * tau + (d[k] - v[k] * span) * u * u;
-            let z = p.position[2] + (n.position[2] - p.position[2]) * u;
-            ([along(0), along(1), z], [0.0; 3], tau.min(span - tau))
-        }
-        (Some(p), None) => {
-            let tau = (s - p.step) as f32 * dt;
-            let moved = [p.velocity[0] * tau, p.velocity[1] * tau];
-            ([p.position[0] + moved[0], p.position[1] + moved[1], p.position[2]], [moved[0], moved[1], 0.0], tau)
-        }
-        (None, Some(n)) => {
-            let tau = (n.step - s) as f32 * dt;
-            let back = [n.position[0] - n.velocity[0] * tau, n.position[1] - n.velocity[1] * tau, n.position[2]];
-            (back, [0.0; 3], tau)
-        }
-        (None, None) => ([0.0; 3], [0.0; 3], 0.0),
-    }
 }
 
 #[cfg(test)]
@@ -487,57 +436,6 @@ mod tests {
             signals: Vec::new(),
             metadata: SceneMetadata::new(SceneSource::Synthetic),
         }
-    }
-
-    fn state(step: usize, x: f32, y: f32, vx: f32, vy: f32) -> AnchorState {
-        AnchorState { step, position: [x, y, 0.0], velocity: [vx, vy], heading: Some(vy.atan2(vx)) }
-    }
-
-    #[test]
-    fn anchor_heading_is_the_last_visible_one_else_the_next() {
-        let goal = AnchorState { step: 6, position: [5.0, 5.0, 0.0], velocity: [0.0; 2], heading: None };
-        let states = [state(2, 0.0, 0.0, 0.0, 1.0), state(3, 0.0, 1.0, 1.0, 0.0), goal];
-        assert_eq!(anchor_heading_at(&states, 0), std::f32::consts::FRAC_PI_2);
-        assert_eq!(anchor_heading_at(&states, 2), std::f32::consts::FRAC_PI_2);
-        assert_eq!(anchor_heading_at(&states, 3), 0.0);
-        // A goal without heading keeps the last known one.
-        assert_eq!(anchor_heading_at(&states, 8), 0.0);
-        assert_eq!(anchor_heading_at(&[goal], 1), 0.0);
-    }
-
-    #[test]
-    fn anchors_extrapolate_at_constant_velocity_and_mark_it() {
-        let states = [state(2, 1.0, 0.0, 2.0, 1.0)];
-        assert_eq!(anchor_at(&states, 2, 0.5), ([1.0, 0.0, 0.0], [0.0; 3], 0.0));
-        // 3 steps of 0.5 s past the last visible one: 1.5 s at (2, 1) m/s, all extrapolated.
-        assert_eq!(anchor_at(&states, 5, 0.5), ([4.0, 1.5, 0.0], [3.0, 1.5, 0.0], 1.5));
-        // Before the first visible step: backwards from it, not extrapolation into the future.
-        assert_eq!(anchor_at(&states, 0, 0.5), ([-1.0, -1.0, 0.0], [0.0; 3], 1.0));
-        assert_eq!(anchor_at(&[], 3, 0.5), ([0.0; 3], [0.0; 3], 0.0));
-    }
-
-    #[test]
-    fn anchors_bend_towards_a_later_visible_step() {
-        // Leaving (0, 0) eastwards at 1 m/s, a goal at (2, 2) four 0.5 s steps later.
-        let states = [state(0, 0.0, 0.0, 1.0, 0.0), state(4, 2.0, 2.0, 0.0, 0.0)];
-        assert_eq!(anchor_at(&states, 4, 0.5), ([2.0, 2.0, 0.0], [0.0; 3], 0.0));
-        // Halfway: x = 0 + 1·1 + (2 − 2)·¼ = 1, y = 0 + 0 + 2·¼ = 0.5; nothing extrapolated.
-        let (mid, extrapolated, gap) = anchor_at(&states, 2, 0.5);
-        assert!((mid[0] - 1.0).abs() < 1e-6 && (mid[1] - 0.5).abs() < 1e-6, "{mid:?}");
-        assert_eq!((extrapolated, gap), ([0.0; 3], 1.0));
-        // One step after the start: 0.5 s from it, 1.5 s from the goal.
-        assert_eq!(anchor_at(&states, 1, 0.5).2, 0.5);
-        // Past the goal: constant velocity from it (zero for a goal).
-        assert_eq!(anchor_at(&states, 6, 0.5), ([2.0, 2.0, 0.0], [0.0; 3], 1.0));
-    }
-
-    #[test]
-    fn anchors_towards_a_near_goal_never_go_past_it_and_back() {
-        // 10 m/s towards a goal 5 m ahead, 2 s later: the full start velocity would overshoot.
-        let states = [state(0, 0.0, 0.0, 10.0, 0.0), state(20, 5.0, 0.0, 0.0, 0.0)];
-        let xs: Vec<f32> = (0..=20).map(|s| anchor_at(&states, s, 0.1).0[0]).collect();
-        assert!(xs.windows(2).all(|w| w[1] >= w[0] - 1e-5), "{xs:?}");
-        assert!((xs[20] - 5.0).abs() < 1e-6);
     }
 
     #[test]

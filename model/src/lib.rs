@@ -2,6 +2,7 @@
 //! workspace speaks ([`scene`]). Compiles natively and for `wasm32-unknown-unknown`: nothing here
 //! touches files, threads or the network.
 
+pub mod anchors;
 pub mod batch;
 pub mod batch_norm;
 pub mod config;
@@ -13,6 +14,7 @@ pub mod factorized_attention;
 pub mod features;
 pub mod flops;
 pub mod forecast;
+pub mod lane_graph;
 pub mod loss;
 pub mod masks;
 pub mod metrics;

@@ -211,7 +211,7 @@ mod formulation_tests {
                 dynamic_mask: Tensor::zeros([1, 1], device),
                 static_road_graph: Tensor::zeros([1, 1, 1, 1], device),
                 static_point_mask: Tensor::zeros([1, 1, 1], device),
-                anchors: Tensor::zeros([1, 2, 1, crate::encoder::ANCHOR_CHANNELS], device),
+                anchors: Tensor::zeros([1, 1, 2, 1, crate::encoder::ANCHOR_CHANNELS], device),
             },
             ground_truth: Tensor::zeros([1, 2, 1, 4], device),
             ground_truth_valid: Tensor::ones([1, 2, 1], device),

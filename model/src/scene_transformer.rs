@@ -157,7 +157,7 @@ mod tests {
             dynamic_mask: Tensor::ones([b, gd], device),
             static_road_graph: Tensor::random([b, gs, p, config.static_input_dim()], n, device),
             static_point_mask: Tensor::ones([b, gs, p], device),
-            anchors: Tensor::zeros([b, a, t, crate::encoder::ANCHOR_CHANNELS], device),
+            anchors: Tensor::zeros([b, 1, a, t, crate::encoder::ANCHOR_CHANNELS], device),
         }
     }
 

@@ -515,6 +515,52 @@ mod tests {
     }
 
     #[test]
+    fn lane_anchors_follow_the_scene_lanes_in_its_frame() {
+        use crate::anchors::AnchorConfig;
+        // A vehicle eastwards at 10 m/s (1 s steps, seen at 0 and 1) 20 m before a junction
+        // where its lane goes straight on or turns right.
+        let timing = Timing { dt: 1.0, num_steps: 5, current_step: 1 };
+        let mut track = Track::invalid(5);
+        for t in 0..5 {
+            track.set(t, 100.0 + 10.0 * t as f64, 50.0, 0.0, 0.0, 10.0, 0.0);
+        }
+        let vehicle = Agent { id: "v".into(), kind: AgentKind::Vehicle, length: 4.5, width: 2.0, height: 1.5, track };
+        let lane = |id: i64, points: Vec<[f64; 3]>| Polyline { id, kind: PolylineKind::LaneSurfaceStreet, points };
+        let bend = (0..=16)
+            .map(|k| {
+                let a = std::f64::consts::FRAC_PI_2 * k as f64 / 16.0;
+                [130.0 + 10.0 * a.sin(), 40.0 + 10.0 * a.cos(), 0.0]
+            })
+            .collect();
+        let mut s = scene();
+        s.timing = timing;
+        s.agents = vec![vehicle];
+        s.to_predict = vec![0];
+        s.road_graph.polylines = vec![
+            lane(1, vec![[80.0, 50.0, 0.0], [130.0, 50.0, 0.0]]),
+            lane(2, vec![[130.0, 50.0, 0.0], [200.0, 50.0, 0.0]]),
+            lane(3, bend),
+        ];
+        let mask = TaskMask::motion_prediction(&s);
+        let speeds = AnchorConfig { num_futures: 2, speed_min: 1.0, speed_max: 1.0, follow_lanes: true };
+        let lanes = scene_features(&s, &mask, &FeatureConfig::new(4).with_anchors(speeds)).expect("features");
+        let straight = FeatureConfig::new(4).with_anchors(AnchorConfig { follow_lanes: false, ..speeds });
+        let straight = scene_features(&s, &mask, &straight).expect("features");
+        assert_eq!((lanes.num_futures, lanes.anchors.len()), (2, 2 * 5 * 4));
+        let at =
+            |f: &SceneFeatures, k: usize, step: usize| f.anchors[(k * 5 + step) * 4..(k * 5 + step) * 4 + 4].to_vec();
+        // 3 s after the current step, 30 m on: straight on 10 m past the junction, or 10 m
+        // round the bend (in the frame centred on the vehicle at step 1, x east).
+        let (on, turn) = (at(&lanes, 0, 4), at(&lanes, 1, 4));
+        assert!((on[0] - 30.0).abs() < 1e-3 && on[1].abs() < 1e-3, "{on:?}");
+        assert!(turn[1] < -4.0 && turn[3] < -0.9, "the second future turns right: {turn:?}");
+        // Straight anchors are the same for both futures; the visible steps are shared.
+        assert_eq!(at(&straight, 0, 4), at(&straight, 1, 4));
+        assert_eq!(at(&lanes, 1, 1), at(&straight, 1, 1));
+        assert_eq!(lanes.anchor_gap, vec![0.0, 0.0, 1.0, 2.0, 3.0]);
+    }
+
+    #[test]
     fn a_scene_without_agents_is_an_error() {
         let mut s = scene();
         let mask = TaskMask::motion_prediction(&s);

@@ -4,7 +4,7 @@
 use burn::tensor::{Device, Tensor};
 use model::ModelConfig;
 use model::batch::{Batch, batch};
-use model::features::{FeatureConfig, FeatureError, scene_features};
+use model::features::{FeatureError, scene_features};
 use model::masks::TaskMask;
 use model::scene::{
     Agent, AgentKind, Polyline, PolylineKind, RoadGraph, SCENE_FORMAT_VERSION, Scene, SceneMetadata, SceneSource,
@@ -19,9 +19,10 @@ pub fn tiny() -> ModelConfig {
     ModelConfig::new(16, 2, 8).with_num_futures(3).with_ff_multiplier(2)
 }
 
-/// [`tiny`] with the small preset's anchored outputs (spread anchors, agent-frame offsets).
+/// [`tiny`] with the small preset's anchored outputs (spread anchors that follow lanes,
+/// agent-frame offsets).
 pub fn tiny_anchored() -> ModelConfig {
-    tiny().with_anchored_outputs(true).with_anchor_speed_min(0.2).with_anchor_speed_max(1.5)
+    tiny().with_anchored_outputs(true).with_anchor_speed_min(0.2).with_anchor_speed_max(1.5).with_lane_anchors(true)
 }
 
 /// The models the properties are checked on: [`tiny`] and [`tiny_anchored`], the latter with a
@@ -97,7 +98,7 @@ pub fn scene(num_agents: usize, num_polylines: usize, num_signals: usize, (x0, y
 
 /// Features and batch of `scenes` under their MP masks.
 pub fn mp_batch(config: &ModelConfig, scenes: &[Scene], device: &Device) -> Result<Batch, FeatureError> {
-    let features = FeatureConfig::new(config.embedding_dim);
+    let features = config.features();
     let feats = scenes
         .iter()
         .map(|s| scene_features(s, &TaskMask::motion_prediction(s), &features))

@@ -8,9 +8,10 @@
 //!   velocity scaled by factors evenly spaced from [`AnchorConfig::speed_min`] to
 //!   [`AnchorConfig::speed_max`];
 //! - with lanes, along one of the agent's routes ([`LaneGraph::routes`]: up to
-//!   [`MAX_ROUTES`], straightest first), route `k mod R`, at the `⌊k / R⌋`-th of that route's
-//!   speed factors (evenly spaced cell centres of the same range); the agent's offset from the
-//!   centre line and its heading turn with the route.
+//!   [`MAX_ROUTES`], straightest first), route `k mod R`, at the same speed factor as a straight
+//!   future `k`, so that a future's speed means the same for every agent and each route gets
+//!   slow and fast futures; the agent's offset from the centre line and its heading turn with
+//!   the route.
 //!
 //! Not in the paper (it predicts scene-frame positions directly); the README gives the measured
 //! effect of each.
@@ -42,16 +43,10 @@ impl AnchorConfig {
         AnchorConfig { num_futures: 1, speed_min: 1.0, speed_max: 1.0, follow_lanes: false }
     }
 
-    /// Speed factor of the `j`-th of `m` straight futures: evenly spaced, both ends included.
+    /// Speed factor of future `j` of `m`: evenly spaced, both ends included.
     fn straight_speed(&self, j: usize, m: usize) -> f32 {
         let (lo, hi) = (self.speed_min, self.speed_max);
         if m <= 1 { (lo + hi) / 2.0 } else { lo + (hi - lo) * j as f32 / (m - 1) as f32 }
-    }
-
-    /// Speed factor of the `j`-th of `m` futures on one route: the centres of `m` equal cells.
-    fn route_speed(&self, j: usize, m: usize) -> f32 {
-        let (lo, hi) = (self.speed_min, self.speed_max);
-        lo + (hi - lo) * (j as f32 + 0.5) / m.max(1) as f32
     }
 }
 
@@ -83,8 +78,8 @@ pub(crate) fn future_anchors(
         for k in 0..f {
             anchors[k * num_steps + s] = match last {
                 Some(last) if r > 0 && s > last.step => {
-                    let (route, m) = (&routes[k % r], (f - k % r).div_ceil(r));
-                    let speed = last.velocity[0].hypot(last.velocity[1]) * config.route_speed(k / r, m);
+                    let speed = last.velocity[0].hypot(last.velocity[1]) * config.straight_speed(k, f);
+                    let route = &routes[k % r];
                     along_route(route, last, speed * (s - last.step) as f32 * dt)
                 }
                 _ => {
@@ -289,21 +284,22 @@ mod tests {
         let states = [state(1, -20.0, 0.5, 10.0, 0.0)];
         let (anchors, _) = future_anchors(&states, AgentKind::Vehicle, Some(&lanes), 4, 1.0, &SPEEDS);
         let at = |k: usize, s: usize| anchors[k * 4 + s];
-        // Two routes (straight first), two futures each at factors 0.75 and 1.25.
-        // Future 0: straight, 0.75 · 10 m/s · 2 s = 15 m on, 0.5 m left of the centre line.
+        // Two routes (straight first): futures 0 and 2 straight on at factors 0.5 and 7/6,
+        // 1 and 3 round the bend at 5/6 and 1.5.
+        // Future 0: 0.5 · 10 m/s · 2 s = 10 m on, 0.5 m left of the centre line.
         let [x, y, _, h] = at(0, 3);
-        assert!((x + 5.0).abs() < 1e-3 && (y - 0.5).abs() < 1e-3 && h.abs() < 1e-4, "{:?}", at(0, 3));
-        // Future 2: straight at 1.25: 25 m on.
-        assert!((at(2, 3)[0] - 5.0).abs() < 1e-3, "{:?}", at(2, 3));
-        // Future 3: the right turn at 1.25 (25 m: 20 to the junction, 5 round the bend), heading
-        // turned by half the quarter and the 0.5 m offset turned with it.
+        assert!((x + 10.0).abs() < 1e-3 && (y - 0.5).abs() < 1e-3 && h.abs() < 1e-4, "{:?}", at(0, 3));
+        // Future 2: 7/6 · 20 m on.
+        assert!((at(2, 3)[0] - (-20.0 + 70.0 / 3.0)).abs() < 1e-3, "{:?}", at(2, 3));
+        // Future 3: the right turn at 1.5 (30 m: 20 to the junction, 10 round the bend), heading
+        // turned by 1 rad and the 0.5 m offset turned with it.
         let [x, y, _, h] = at(3, 3);
-        let a = 0.5f32;
+        let a = 1.0f32;
         let want = [10.0 * a.sin() + 0.5 * a.sin(), -10.0 + 10.0 * a.cos() + 0.5 * a.cos()];
         assert!((x - want[0]).abs() < 0.05 && (y - want[1]).abs() < 0.05, "{:?} vs {want:?}", at(3, 3));
         assert!((h + a).abs() < 0.06, "{h}");
-        // Future 1 is the turn at the slow factor, still before the junction at 15 m.
-        assert!((at(1, 3)[0] + 5.0).abs() < 1e-3, "{:?}", at(1, 3));
+        // Future 1 takes the turn at 5/6, still before the junction after 16.7 m.
+        assert!((at(1, 3)[0] - (-20.0 + 50.0 / 3.0)).abs() < 1e-3, "{:?}", at(1, 3));
         // Only vehicles follow lanes.
         for kind in [AgentKind::Pedestrian, AgentKind::Cyclist] {
             let (straight, _) = future_anchors(&states, kind, Some(&lanes), 4, 1.0, &SPEEDS);

@@ -249,7 +249,7 @@ impl WorkerClient {
         self.shared.borrow().state.clone().unwrap_or(WorkerState::Starting)
     }
 
-    /// Waits until the worker has started or failed, at most [`START_TIMEOUT_MS`] from the first
+    /// Waits until the worker has started or failed, at most [`START_TIMEOUT_MS`] from this
     /// wait: a worker whose wasm fails to instantiate rejects a promise inside the worker, which
     /// fires no `error` event on the page, so silence counts as a failure.
     pub async fn ready(&self) -> WorkerState {

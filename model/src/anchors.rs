@@ -16,7 +16,7 @@
 //! Not in the paper (it predicts scene-frame positions directly); the README gives the measured
 //! effect of each.
 
-use crate::lane_graph::{LaneGraph, angle_difference};
+use crate::lane_graph::{LaneGraph, Path, angle_difference};
 use crate::scene::AgentKind;
 
 /// Routes per agent, at most.
@@ -44,7 +44,7 @@ impl AnchorConfig {
     }
 
     /// Speed factor of future `j` of `m`: evenly spaced, both ends included.
-    fn straight_speed(&self, j: usize, m: usize) -> f32 {
+    fn speed_factor(&self, j: usize, m: usize) -> f32 {
         let (lo, hi) = (self.speed_min, self.speed_max);
         if m <= 1 { (lo + hi) / 2.0 } else { lo + (hi - lo) * j as f32 / (m - 1) as f32 }
     }
@@ -76,15 +76,14 @@ pub(crate) fn future_anchors(
         let heading = anchor_heading_at(states, s);
         gaps[s] = gap;
         for k in 0..f {
+            let factor = config.speed_factor(k, f);
             anchors[k * num_steps + s] = match last {
                 Some(last) if r > 0 && s > last.step => {
-                    let speed = last.velocity[0].hypot(last.velocity[1]) * config.straight_speed(k, f);
-                    let route = &routes[k % r];
-                    along_route(route, last, speed * (s - last.step) as f32 * dt)
+                    let moved = last.velocity[0].hypot(last.velocity[1]) * factor * (s - last.step) as f32 * dt;
+                    along_route(&routes[k % r], last, moved)
                 }
                 _ => {
-                    let extra = config.straight_speed(k, f) - 1.0;
-                    let p = [0, 1, 2].map(|c| anchor[c] + extrapolated[c] * extra);
+                    let p = [0, 1, 2].map(|c| anchor[c] + extrapolated[c] * (factor - 1.0));
                     [p[0], p[1], p[2], heading]
                 }
             };
@@ -95,12 +94,7 @@ pub(crate) fn future_anchors(
 
 /// The routes of an agent whose last visible state is `last`, long enough for `horizon` seconds
 /// at the fastest speed factor.
-fn agent_routes(
-    lanes: &LaneGraph,
-    last: &AnchorState,
-    horizon: f32,
-    config: &AnchorConfig,
-) -> Vec<crate::lane_graph::Path> {
+fn agent_routes(lanes: &LaneGraph, last: &AnchorState, horizon: f32, config: &AnchorConfig) -> Vec<Path> {
     let speed = last.velocity[0].hypot(last.velocity[1]);
     let heading = last.heading.unwrap_or_else(|| last.velocity[1].atan2(last.velocity[0]));
     let reach = speed * horizon;
@@ -112,7 +106,7 @@ fn agent_routes(
 
 /// The anchor `distance` metres along `route` from `last`: the agent's offset from the route's
 /// start and its heading turned by as much as the route turns.
-fn along_route(route: &crate::lane_graph::Path, last: &AnchorState, distance: f32) -> [f32; 4] {
+fn along_route(route: &Path, last: &AnchorState, distance: f32) -> [f32; 4] {
     let (start, start_direction) = route.at(0.0);
     let (point, direction) = route.at(distance);
     let turn = angle_difference(direction, start_direction);

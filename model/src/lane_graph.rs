@@ -157,16 +157,6 @@ impl LaneGraph {
         LaneGraph { lanes, successors }
     }
 
-    /// Number of lanes.
-    pub fn len(&self) -> usize {
-        self.lanes.len()
-    }
-
-    /// Whether the graph has no lane.
-    pub fn is_empty(&self) -> bool {
-        self.lanes.is_empty()
-    }
-
     /// The routes from `position` heading `heading` that are at least `length` metres long (a
     /// lane that leads nowhere is continued straight), at most `max_routes`, straightest first,
     /// each starting at `position`'s projection on its first lane: none where the agent is on
@@ -282,7 +272,7 @@ mod tests {
     #[test]
     fn lanes_join_where_one_ends_and_the_next_starts_the_same_way() {
         let graph = junction();
-        assert_eq!(graph.len(), 4, "the road edge is not a lane");
+        assert_eq!(graph.lanes.len(), 4, "the road edge is not a lane");
         assert_eq!(graph.successors[0], vec![1, 2]);
         assert!(graph.successors[3].is_empty(), "the opposite lane ends where it ends");
     }

@@ -105,11 +105,16 @@ pub struct TrainingConfig {
 
 impl TrainingConfig {
     /// Fills the fields a configuration written before they existed lacks (the learning-rate
-    /// decay: none) in JSON, so that an older `training.json` still reads.
+    /// decay: none; the model's newer fields: [`ModelConfig::fill_defaults`]) in JSON, so that
+    /// an older `training.json` still reads and compares equal to the same run written today.
     pub fn fill_defaults(config: &mut serde_json::Value) {
         let Some(given) = config.as_object_mut() else { return };
-        given.entry("decay_from_step").or_insert(serde_json::Value::from(0));
-        given.entry("decay_final_fraction").or_insert(serde_json::Value::from(0.1));
+        if let Some(model) = given.get_mut("model") {
+            ModelConfig::fill_defaults(model);
+        }
+        let defaults = TrainingConfig::new(ModelConfig::small(), LossFormulation::Joint, Tasks::Mp, 1);
+        given.entry("decay_from_step").or_insert(defaults.decay_from_step.into());
+        given.entry("decay_final_fraction").or_insert(defaults.decay_final_fraction.into());
     }
 
     /// Warm-up steps for a training set of `train_scenes` scenes: 0.1 epoch by default, at least 1.
@@ -183,9 +188,17 @@ mod tests {
         let mut old: serde_json::Value = serde_json::from_str(&json).expect("value");
         old.as_object_mut().expect("object").remove("decay_from_step");
         old.as_object_mut().expect("object").remove("decay_final_fraction");
+        // … and one written before the model's lane anchors, with them off, equals today's.
+        old["model"].as_object_mut().expect("model").remove("lane_anchors");
         TrainingConfig::fill_defaults(&mut old);
-        let back: TrainingConfig = serde_json::from_value(old).expect("parse an older config");
+        let back: TrainingConfig = serde_json::from_value(old.clone()).expect("parse an older config");
         assert_eq!(back.decay_from_step, 0);
+        let today = TrainingConfig { model: ModelConfig::small().with_lane_anchors(false), ..c.clone() };
+        // (As the resume check reads both: from JSON text.)
+        let mut today: serde_json::Value =
+            serde_json::from_str(&serde_json::to_string(&today).expect("json")).expect("value");
+        TrainingConfig::fill_defaults(&mut today);
+        assert_eq!(old, today);
     }
 
     #[test]

@@ -33,7 +33,7 @@ pub enum TrainError {
     #[error("{0} has checkpoints of an earlier run: pass --resume to continue it, or choose another directory")]
     RunExists(PathBuf),
     #[error(
-        "--resume: {path} was written for another configuration; a run continues with the config it started with (only --steps may change)"
+        "--resume: {path} was written for another configuration; a run continues with the config it started with (only --steps and the learning-rate decay may change)"
     )]
     ConfigChanged { path: PathBuf },
     #[error("the training set is empty")]

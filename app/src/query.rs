@@ -1,13 +1,13 @@
 //! The user's query in mask space, and how it becomes the model's input: per-agent modes
 //! (predict / condition / remove), goals and edited futures, turned into a [`TaskMask`] over the
 //! scene as the model sees it ([`ModelConfig::prepare`]) by exactly the rules of
-//! `model::masks` (MP, CMP, GCP with position-only goals, agents dropped as padding).
+//! `model::input::masks` (MP, CMP, GCP with position-only goals, agents dropped as padding).
 //!
 //! Everything here is plain data: no DOM, no tensors, so the browser tests check it directly.
 
 use model::config::ModelConfig;
-use model::masks::{Goal, TaskKind, TaskMask};
-use model::scene::Scene;
+use model::input::masks::TaskMask;
+use scene::Scene;
 use std::collections::BTreeMap;
 
 /// What the model is told about one agent.
@@ -120,12 +120,6 @@ impl Query {
     }
 }
 
-/// Prepared step `k` of a scene subsampled by `stride` is original step `c % stride + k·stride`.
-pub fn original_step(prepared_step: usize, current_step: usize, stride: usize) -> usize {
-    let stride = stride.max(1);
-    current_step % stride + prepared_step * stride
-}
-
 /// The model's input for `query` on `scene` (the original scene): the prepared scene (with
 /// edited futures written into its tracks) and the task mask over it.
 pub fn build(scene: &Scene, config: &ModelConfig, query: &Query) -> (Scene, TaskMask) {
@@ -135,45 +129,16 @@ pub fn build(scene: &Scene, config: &ModelConfig, query: &Query) -> (Scene, Task
     (prepared, mask)
 }
 
-/// The task mask of `query` on a prepared scene: MP; CMP rows for conditioned agents; GCP goals
-/// (position only, at the last step, at the agent's current height) for goals; dropped agents
-/// become padding. The kind is MP, CMP or GCP when only one of them is used, else custom.
+/// The task mask of `query` on a prepared scene ([`TaskMask::builder`]): MP; CMP rows for
+/// conditioned agents; GCP goals (position only, at the last step, at the agent's current
+/// height) for goals; dropped agents become padding. The kind is MP, CMP or GCP when only one of
+/// them is used, else custom.
 pub fn mask_for(prepared: &Scene, query: &Query) -> TaskMask {
-    let n = prepared.agents.len();
-    let last = prepared.timing.num_steps.saturating_sub(1);
-    let c = prepared.timing.current_step;
-    let goals: Vec<Goal> = query
-        .goals
-        .iter()
-        .filter(|(a, _)| **a < n)
-        .map(|(&agent, p)| {
-            let track = &prepared.agents[agent].track;
-            let z =
-                (0..=c.min(track.len().saturating_sub(1))).rev().find(|&s| track.valid[s]).map_or(0.0, |s| track.z[s]);
-            Goal { agent, step: last, position: [p[0], p[1], z], heading: None }
-        })
-        .collect();
-    let conditioned: Vec<usize> = query.conditioned().into_iter().filter(|&a| a < n).collect();
-    let mut mask = if goals.is_empty() {
-        TaskMask::conditional(prepared, &conditioned)
-    } else {
-        let mut m = TaskMask::with_goals(prepared, goals);
-        for &a in &conditioned {
-            m.hidden[a].iter_mut().for_each(|h| *h = false);
-        }
-        m
-    };
-    mask.kind = match (conditioned.is_empty(), mask.goals.is_empty()) {
-        (true, true) => TaskKind::MotionPrediction,
-        (false, true) => TaskKind::ConditionalMotionPrediction,
-        (true, false) => TaskKind::GoalConditionedPrediction,
-        (false, false) => TaskKind::Custom,
-    };
-    let removed: Vec<usize> = query.removed().into_iter().filter(|&a| a < n).collect();
-    if !removed.is_empty() {
-        mask.drop_agents(&removed);
+    let mut builder = TaskMask::builder(prepared).condition(query.conditioned());
+    for (&agent, &position) in &query.goals {
+        builder = builder.goal_at_last_step(agent, position);
     }
-    mask
+    builder.drop_agents(query.removed()).build()
 }
 
 /// Writes edited futures into a prepared scene's tracks: positions as given, heading and velocity

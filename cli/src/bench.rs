@@ -7,9 +7,9 @@ use crate::info::Preset;
 use burn::tensor::{Device, Distribution, Tensor};
 use clap::ValueEnum;
 use model::ModelConfig;
-use model::encoder::{ANCHOR_CHANNELS, EncoderInput};
-use model::features::MAX_POLYLINE_POINTS;
-use model::flops::ForwardSize;
+use model::input::features::MAX_POLYLINE_POINTS;
+use model::nn::encoder::{ANCHOR_CHANNELS, EncoderInput};
+use model::nn::flops::ForwardSize;
 use serde::Serialize;
 use std::time::Instant;
 
@@ -132,8 +132,8 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
             let model = config.init(&device);
             let name = preset.to_possible_value().map(|v| v.get_name().to_string()).unwrap_or_default();
             let mut step_counts = vec![91];
-            if config.time_stride > 1 {
-                step_counts.push(model::Timing::WOMD.num_steps.div_ceil(config.time_stride));
+            if config.input.time_stride > 1 {
+                step_counts.push(scene::Timing::WOMD.num_steps.div_ceil(config.input.time_stride));
             }
             for &steps in &step_counts {
                 for &agents in &args.agents {

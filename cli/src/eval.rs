@@ -5,9 +5,9 @@ use crate::scene_sets::scene_set;
 use crate::train::{Backend, Loss};
 use anyhow::Context;
 use data::synthetic::Split;
-use model::metrics::{MetricsReport, MissCriterion};
-use model::model_card::{CARD_FILE_SUFFIX, ModelCard};
-use model::weights;
+use model::artifact::model_card::{CARD_FILE_SUFFIX, ModelCard};
+use model::artifact::weights;
+use model::output::metrics::{MetricsReport, MissCriterion};
 use std::path::{Path, PathBuf};
 use training::evaluate::{EvalOptions, EvalReport, EvalTask, evaluate};
 

@@ -4,8 +4,8 @@
 
 use crate::eval::card_beside;
 use burn::tensor::Device;
-use model::loss::LossFormulation;
-use model::metrics::{MetricsReport, MissCriterion};
+use model::nn::loss::LossFormulation;
+use model::output::metrics::{MetricsReport, MissCriterion};
 use model::{ModelConfig, SceneTransformer};
 use serde::Serialize;
 use std::path::Path;
@@ -33,7 +33,7 @@ pub struct Loaded {
 pub fn load(path: &Path, device: &Device) -> anyhow::Result<Loaded> {
     let bytes = std::fs::read(path).map_err(|e| anyhow::anyhow!("cannot read {}: {e}", path.display()))?;
     let (config, model) =
-        model::weights::from_bytes(&bytes, device).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        model::artifact::weights::from_bytes(&bytes, device).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let card = card_beside(path)?.ok_or_else(|| anyhow::anyhow!("no model card beside {}", path.display()))?;
     Ok(Loaded { config, model, loss: card.loss })
 }

@@ -1,8 +1,8 @@
 //! `scene-transformer inspect PATH`: a JSON summary of a scene file or directory.
 
 use anyhow::Context;
-use model::Scene;
-use model::scene::SceneSummary;
+use scene::Scene;
+use scene::SceneSummary;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

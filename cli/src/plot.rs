@@ -4,7 +4,7 @@
 //! minADE through training.
 
 use anyhow::Context;
-use model::metrics::MetricsReport;
+use model::output::metrics::MetricsReport;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use serde::Deserialize;
@@ -105,7 +105,7 @@ fn seconds(label: &str) -> anyhow::Result<f64> {
 
 fn by_horizon(
     report: &MetricsReport,
-    pick: impl Fn(&model::metrics::MarginalRow) -> Option<f64>,
+    pick: impl Fn(&model::output::metrics::MarginalRow) -> Option<f64>,
 ) -> anyhow::Result<Vec<(f64, f64)>> {
     let mut points = Vec::new();
     for row in report.marginal.iter().filter(|r| r.kind == "all") {
@@ -134,7 +134,7 @@ pub fn write_plots(dir: &Path, report: &EvalReport, training_log: Option<&Path>)
     let mut written = Vec::new();
     let (m, cv) = (&report.model, &report.constant_velocity);
     for (name, metric, pick) in [
-        ("min_ade_vs_horizon.svg", "minADE (m)", (|r: &model::metrics::MarginalRow| r.min_ade) as fn(&_) -> _),
+        ("min_ade_vs_horizon.svg", "minADE (m)", (|r: &model::output::metrics::MarginalRow| r.min_ade) as fn(&_) -> _),
         ("min_fde_vs_horizon.svg", "minFDE (m)", |r| r.min_fde),
         ("miss_rate_vs_horizon.svg", "miss rate", |r| r.miss_rate),
     ] {
@@ -220,7 +220,7 @@ pub fn write_plots(dir: &Path, report: &EvalReport, training_log: Option<&Path>)
 #[cfg(test)]
 mod tests {
     use super::*;
-    use model::metrics::{JointRow, MarginalRow, OverlapRow};
+    use model::output::metrics::{JointRow, MarginalRow, OverlapRow};
     use training::evaluate::{AgentCountRow, EvalTask};
 
     fn report() -> EvalReport {

@@ -1,11 +1,11 @@
 //! Writing scene files and directories: `<id>.scene` (binary) or `<id>.json`, plus an
 //! `index.json` listing the summaries of a directory (reading: `training::dataset`).
 
-use model::Scene;
-use model::scene::SceneSummary;
+use scene::Scene;
+use scene::SceneSummary;
 use std::path::{Path, PathBuf};
 
-use model::scene::{BINARY_FILE_EXTENSION, INDEX_FILE_NAME};
+use scene::{BINARY_FILE_EXTENSION, INDEX_FILE_NAME};
 use training::checkpoint::write_atomically;
 
 /// Encoding to write.

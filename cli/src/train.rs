@@ -9,9 +9,9 @@ use burn::tensor::Device;
 use clap::ValueEnum;
 use data::synthetic::Split;
 use indicatif::{ProgressBar, ProgressStyle};
-use model::loss::LossFormulation;
-use model::model_card::{CARD_FILE_SUFFIX, ModelCard, TrainingSummary};
-use model::weights::{self, Precision};
+use model::artifact::model_card::{CARD_FILE_SUFFIX, ModelCard, TrainingSummary};
+use model::artifact::weights::{self, Precision};
+use model::nn::loss::LossFormulation;
 use std::path::{Path, PathBuf};
 use training::trainer::{Observer, StepRecord, ValidationRecord};
 use training::{Tasks, TrainingConfig};
@@ -186,13 +186,13 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     }
     model.flat_attention = args.flat;
     if let Some(anchors) = args.anchors {
-        model.lane_anchors = anchors == Anchors::Lanes;
+        model.input.lane_anchors = anchors == Anchors::Lanes;
     }
     if let Some(n) = args.max_agents {
-        model.max_agents = Some(n);
+        model.input.max_agents = Some(n);
     }
     if let Some(stride) = args.time_stride {
-        model.time_stride = stride;
+        model.input.time_stride = stride;
     }
     let preset = args.preset.to_possible_value().map(|v| v.get_name().to_string()).unwrap_or_default();
     let config = TrainingConfig::new(model.clone(), args.loss.formulation(), args.tasks, args.steps)

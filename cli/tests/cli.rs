@@ -1,6 +1,6 @@
 //! The `scene-transformer` binary: generate, inspect, and the shipped default scenes.
 
-use model::Scene;
+use scene::Scene;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

@@ -2,8 +2,8 @@
 //! that folder is absent): scenes and an index the server reads, the summary, and corrupt input
 //! skipped by default or fatal with `--strict`.
 
-use model::Scene;
-use model::scene::INDEX_FILE_NAME;
+use scene::INDEX_FILE_NAME;
+use scene::Scene;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

@@ -11,17 +11,21 @@
 
 use burn::tensor::Device;
 use model::ModelConfig;
-use model::batch::batch;
-use model::masks::{Goal, TaskKind, TaskMask};
-use model::scene::Scene;
-use model::weights::{self, Precision};
+use model::artifact::weights::{self, Precision};
+use model::input::InputConfig;
+use model::input::batch::batch;
+use model::input::masks::{Goal, TaskKind, TaskMask};
+use scene::Scene;
 use serde_json::json;
 use std::path::Path;
 
 /// The tiny model of the fixture: D = 16, 2 heads, 2 futures, the small preset's stride and
 /// agent limit.
 fn tiny() -> ModelConfig {
-    ModelConfig::new(16, 2, 8).with_num_futures(2).with_ff_multiplier(2).with_time_stride(5).with_max_agents(Some(16))
+    ModelConfig::new(16, 2, 8)
+        .with_num_futures(2)
+        .with_ff_multiplier(2)
+        .with_input(InputConfig::new().with_time_stride(5).with_max_agents(Some(16)))
 }
 
 const SCENE: &[u8] = include_bytes!("../../static/scenes/synthetic-signalised-0.scene");
@@ -62,7 +66,7 @@ fn main() {
         ("mp", mp, serde_json::Value::Null, vec![], vec![]),
         ("goal_condition_remove", mixed, goal_json, vec![condition], vec![remove]),
     ] {
-        let features = model::features::scene_features(&prepared, &mask, &config.features()).expect("features");
+        let features = model::input::features::scene_features(&prepared, &mask, &config.features()).expect("features");
         let input = batch(std::slice::from_ref(&features), config.embedding_dim, &device).expect("batch");
         let output = net.forward(input.input);
         let dims = output.trajectories.dims();

@@ -18,24 +18,16 @@
 //! | T | 68,096 | 67,328 | `Linear(D + F → D)`; the paper's count is 768 (= 3·D) larger, which no plain MLP on `D + F` inputs gives |
 //! | Z1 | 66,817 | 67,073 | `Linear(D → D)`, batch norm (4·D as burn counts it), `Linear(D → 1)`; the paper counts 3·D for its batch norm |
 
-use crate::anchors::AnchorConfig;
-use crate::decoder::DecoderConfig;
-use crate::encoder::EncoderConfig;
-use crate::features::FeatureConfig;
-use crate::scene::{AgentKind, PolylineKind, Scene, SignalState};
-use crate::scene_transformer::SceneTransformer;
-use crate::transformer_layer::TransformerLayerConfig;
+use crate::input::InputConfig;
+use crate::input::anchors::AnchorConfig;
+use crate::input::features::{AGENT_EXTRA_FEATURES, DYNAMIC_EXTRA_FEATURES, FeatureConfig, STATIC_EXTRA_FEATURES};
+use crate::nn::decoder::DecoderConfig;
+use crate::nn::encoder::EncoderConfig;
+use crate::nn::scene_transformer::SceneTransformer;
+use crate::nn::transformer_layer::TransformerLayerConfig;
 use burn::config::Config;
 use burn::tensor::Device;
-
-/// Agent-step feature values besides the four sinusoidal embeddings: one-hot kind, heading
-/// (sin, cos), length/width/height, velocity (x, y) and the hidden indicator.
-pub const AGENT_EXTRA_FEATURES: usize = AgentKind::ALL.len() + 2 + 3 + 2 + 1;
-/// Dynamic road-graph feature values besides the four embeddings: one-hot state and the hidden
-/// indicator.
-pub const DYNAMIC_EXTRA_FEATURES: usize = SignalState::ALL.len() + 1;
-/// Static road-graph point feature values besides the three embeddings: one-hot polyline kind.
-pub const STATIC_EXTRA_FEATURES: usize = PolylineKind::ALL.len();
+use scene::Scene;
 
 /// Sizes of a Scene Transformer.
 #[derive(Config, Debug, PartialEq)]
@@ -55,21 +47,13 @@ pub struct ModelConfig {
     /// Replace each factorized pair by one flat attention over agents × time (the ablation).
     #[config(default = false)]
     pub flat_attention: bool,
-    /// The model sees every `time_stride`-th step of a scene ([`Scene::subsample`]), keeping the
-    /// current step. Default: 1.
-    #[config(default = 1)]
-    pub time_stride: usize,
-    /// Keep at most this many agents per scene: the AV and the agents to predict always, then
-    /// the nearest. Default: all.
-    #[config(default = "None")]
-    pub max_agents: Option<usize>,
-    /// Predict each agent's trajectory relative to its anchor, built from visible inputs only
-    /// ([`crate::features::SceneFeatures::anchors`]: a visible step's own position, a quadratic
+    /// Predict each agent's trajectory relative to its anchor (ours, not the paper's), built
+    /// from visible inputs only ([`crate::input::features::SceneFeatures::anchors`]: a visible step's own position, a quadratic
     /// towards a later visible step such as a goal, constant velocity past the last one): Z2's
     /// position outputs are longitudinal/lateral offsets in the anchor heading's frame, scaled
     /// by the seconds to the nearest visible step (so a visible step or a goal is reproduced
     /// exactly), and its heading output is added to the anchor heading
-    /// ([`crate::decoder::Decoder::anchor_trajectories`]). Default: false (the paper predicts
+    /// ([`crate::nn::decoder::Decoder::anchor_trajectories`]). Default: false (the paper predicts
     /// scene-frame positions directly).
     ///
     /// Measured (D = 32, batch 8, lr 1e-3, validation minADE@8s of the joint model against
@@ -85,38 +69,30 @@ pub struct ModelConfig {
     /// the no-leakage property are unchanged: the anchors read visible inputs only.
     #[config(default = false)]
     pub anchored_outputs: bool,
-    /// With [`Self::anchored_outputs`]: future `k`'s anchor extrapolates past the last visible
-    /// step at a speed factor evenly spaced from this to [`Self::anchor_speed_max`] (the
-    /// interpolation towards a later visible step, a goal, is not scaled). Default: 1, one
-    /// anchor for all futures.
-    ///
-    /// Measured: with one anchor for all futures, the winner-takes-all loss trained one future
-    /// and left the others where they started (the classification loss fell to 0.1, every
-    /// future stayed on constant velocity: minADE 5.79 m against its 5.82 m after 900 steps).
-    /// Spread anchors give every future scenes it wins from the first step (the small preset's
-    /// 0.2 … 1.5: 4.28 m after 100 steps, the anchors alone).
-    #[config(default = 1.0)]
-    pub anchor_speed_min: f64,
-    /// See [`Self::anchor_speed_min`]. Default: 1.
-    #[config(default = 1.0)]
-    pub anchor_speed_max: f64,
-    /// With [`Self::anchored_outputs`]: vehicles on a lane follow its centre line past their
-    /// last visible step, future `k` on route `k mod R` of their up to three routes through the
-    /// lane graph (straight, left, right at a junction) at future `k`'s speed factor
-    /// ([`crate::anchors`], [`crate::lane_graph`]); other agents, and vehicles on no lane, go
-    /// straight as above. Default: false.
-    ///
-    /// Measured (the small preset's anchors alone, 100 synthetic test scenes): minADE@8s 3.112
-    /// against 4.281 straight; trained (1,600 steps, joint) 2.671 against 3.962.
-    #[config(default = false)]
-    pub lane_anchors: bool,
+    /// How scenes become this model's input ([`InputConfig`]: time stride, agent cap, anchors).
+    #[config(default = "InputConfig::new()")]
+    pub input: InputConfig,
 }
 
 impl ModelConfig {
     /// Fills the fields a configuration written before they existed lacks (JSON, as in weights
     /// headers and model cards) with their defaults; the required fields stay as they are (a
     /// missing one is then named by the parse).
+    ///
+    /// A configuration written before the input settings were nested ([`InputConfig`]) has
+    /// them at the top level: they move into `input`.
     pub fn fill_defaults(config: &mut serde_json::Value) {
+        if let Some(given) = config.as_object_mut()
+            && !given.contains_key("input")
+        {
+            let mut input = serde_json::Map::new();
+            for name in InputConfig::FIELDS {
+                if let Some(v) = given.remove(name) {
+                    input.insert(name.to_string(), v);
+                }
+            }
+            given.insert("input".to_string(), serde_json::Value::Object(input));
+        }
         let Some(given) = config.as_object() else { return };
         let field = |name: &str| given.get(name).and_then(|v| v.as_u64()).map(|v| v as usize);
         let (Some(d), Some(h), Some(e)) = (field("d_model"), field("num_heads"), field("embedding_dim")) else {
@@ -124,7 +100,16 @@ impl ModelConfig {
         };
         let Ok(serde_json::Value::Object(mut full)) = serde_json::to_value(ModelConfig::new(d, h, e)) else { return };
         for (k, v) in given {
-            full.insert(k.clone(), v.clone());
+            match (k.as_str(), v, full.get_mut(k)) {
+                ("input", serde_json::Value::Object(fields), Some(serde_json::Value::Object(defaults))) => {
+                    for (f, value) in fields {
+                        defaults.insert(f.clone(), value.clone());
+                    }
+                }
+                _ => {
+                    full.insert(k.clone(), v.clone());
+                }
+            }
         }
         *config = serde_json::Value::Object(full);
     }
@@ -142,39 +127,35 @@ impl ModelConfig {
     /// The browser and CPU-training model, sized by measurement (README, "Model"): `D = 32`, 4
     /// heads, `k = 4`, `F = 6`, every 5th step (0.5 s: 19 steps of a WOMD scene) and at most 16
     /// agents, trajectories relative to each agent's anchor ([`Self::anchored_outputs`]) with
-    /// the futures' anchors at speed factors 0.2 … 1.5 ([`Self::anchor_speed_min`]), vehicles'
-    /// along their lanes' routes ([`Self::lane_anchors`]). At full
+    /// the futures' anchors at speed factors 0.2 … 1.5 ([`InputConfig::anchor_speed_min`]), vehicles'
+    /// along their lanes' routes ([`InputConfig::lane_anchors`]). At full
     /// resolution (40 agents × 91 steps) a `D = 64` model trained at 0.2 scenes/s on this
     /// machine's 2 cores; this one trains at about 8 scenes/s. Its browser latency is measured
     /// by the app's benchmark (README).
     pub fn small() -> Self {
-        ModelConfig::new(32, 4, 32)
-            .with_time_stride(5)
-            .with_max_agents(Some(16))
-            .with_anchored_outputs(true)
-            .with_anchor_speed_min(0.2)
-            .with_anchor_speed_max(1.5)
-            .with_lane_anchors(true)
+        ModelConfig::new(32, 4, 32).with_anchored_outputs(true).with_input(
+            InputConfig::new()
+                .with_time_stride(5)
+                .with_max_agents(Some(16))
+                .with_anchor_speed_min(0.2)
+                .with_anchor_speed_max(1.5)
+                .with_lane_anchors(true),
+        )
     }
 
-    /// The scene as this model sees it: subsampled in time by [`Self::time_stride`].
+    /// The scene as this model sees it ([`InputConfig::prepare`]).
     pub fn prepare(&self, scene: &Scene) -> Scene {
-        scene.subsample(self.time_stride)
+        self.input.prepare(scene)
     }
 
     /// The feature configuration of this model (no augmentation).
     pub fn features(&self) -> FeatureConfig {
-        FeatureConfig::new(self.embedding_dim).with_max_agents(self.max_agents).with_anchors(self.anchors())
+        self.input.features(self.embedding_dim, self.num_futures)
     }
 
     /// How this model's anchors are built ([`Self::anchored_outputs`]).
     pub fn anchors(&self) -> AnchorConfig {
-        AnchorConfig {
-            num_futures: self.num_futures,
-            speed_min: self.anchor_speed_min as f32,
-            speed_max: self.anchor_speed_max as f32,
-            follow_lanes: self.lane_anchors,
-        }
+        self.input.anchors(self.num_futures)
     }
 
     /// Width of one agent-step input feature.

@@ -1,31 +1,27 @@
-//! Scene Transformer (Ngiam et al., ICLR 2022): the model, and the scene format every crate of the
-//! workspace speaks ([`scene`]). Compiles natively and for `wasm32-unknown-unknown`: nothing here
-//! touches files, threads or the network.
+//! Scene Transformer (Ngiam et al., ICLR 2022) in burn. Compiles natively and for
+//! `wasm32-unknown-unknown`: nothing here touches files, threads or the network. It reads and
+//! writes the [`scene`] crate's format and nothing else of ours.
+//!
+//! The folders follow the data flow, and keep the paper apart from what this project adds:
+//!
+//! | folder | what | from |
+//! |---|---|---|
+//! | [`input`] | scene → tensors: [`input::features`], [`input::frame`], [`input::masks`] (MP, CMP, GCP), [`input::batch`], [`input::InputConfig`] | the paper (Methods, Appendix) |
+//! | [`input::anchors`] | one anchor per future from the visible steps and the lane graph | **ours**, not in the paper |
+//! | [`nn`] | the network: layers A–Z2, [`nn::encoder`], [`nn::decoder`], [`nn::scene_transformer`], [`nn::loss`], [`nn::flops`] | the paper (the anchored decoder output is ours) |
+//! | [`output`] | tensors → results: [`output::forecast`], [`output::metrics`] (Waymo's), [`output::overlap`], [`output::baseline`] | the paper's evaluation |
+//! | [`artifact`] | what is stored and shipped: [`artifact::weights`], [`artifact::model_card`], [`artifact::listing`] | ours |
+//!
+//! [`predict`] is the one host pipeline (features → batch → forward → read-back → forecast) that
+//! evaluation, the page and the inference worker all use; [`config::ModelConfig`] the sizes with
+//! the input settings nested ([`input::InputConfig`]).
 
-pub mod anchors;
-pub mod batch;
-pub mod batch_norm;
+pub mod artifact;
 pub mod config;
-pub mod cross_attention;
-pub mod decoder;
-pub mod embedding_mlp;
-pub mod encoder;
-pub mod factorized_attention;
-pub mod features;
-pub mod flops;
-pub mod forecast;
-pub mod lane_graph;
-pub mod loss;
-pub mod masks;
-pub mod metrics;
-pub mod model_card;
-pub mod overlap;
-pub mod pointnet;
-pub mod scene;
-pub mod scene_transformer;
-pub mod transformer_layer;
-pub mod weights;
+pub mod input;
+pub mod nn;
+pub mod output;
+pub mod predict;
 
 pub use config::ModelConfig;
-pub use scene::{Scene, SceneSource, Timing};
-pub use scene_transformer::{SceneTransformer, SceneTransformerInput, SceneTransformerOutput};
+pub use nn::scene_transformer::{SceneTransformer, SceneTransformerInput, SceneTransformerOutput};

@@ -5,10 +5,10 @@
 //! three agree through it.
 
 use burn::tensor::Device;
-use model::batch::batch;
-use model::masks::{Goal, TaskKind, TaskMask};
-use model::scene::Scene;
-use model::weights;
+use model::artifact::weights;
+use model::input::batch::batch;
+use model::input::masks::{Goal, TaskKind, TaskMask};
+use scene::Scene;
 use serde_json::Value;
 
 const WEIGHTS: &[u8] = include_bytes!("../../app/tests/fixtures/tiny.stw");
@@ -59,7 +59,7 @@ fn native_forward_matches_the_recorded_fixture() {
             mask.drop_agents(&removed);
             mask.kind = TaskKind::Custom;
         }
-        let features = model::features::scene_features(&prepared, &mask, &config.features()).expect("features");
+        let features = model::input::features::scene_features(&prepared, &mask, &config.features()).expect("features");
         assert_eq!(features.agent_indices, indices(&q["agent_indices"]), "{name}: agent selection");
         let input = batch(std::slice::from_ref(&features), config.embedding_dim, &device).expect("batch");
         let output = net.forward(input.input);

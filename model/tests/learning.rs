@@ -11,8 +11,8 @@ use burn::module::{Module, ModuleMapper, Param, ParamId};
 use burn::tensor::{Device, Gradients, Tensor};
 use common::{mp_batch, scene};
 use model::ModelConfig;
-use model::batch::Batch;
-use model::loss::{LossConfig, LossFormulation};
+use model::input::batch::Batch;
+use model::nn::loss::{LossConfig, LossFormulation};
 use model::{SceneTransformer, SceneTransformerOutput};
 use std::collections::HashMap;
 

@@ -5,9 +5,9 @@ mod common;
 
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use common::{all_finite, max_diff, mp_batch, property_models, scene, tiny};
-use model::features::FeatureError;
-use model::scene::Scene;
+use model::input::features::FeatureError;
 use model::{SceneTransformer, SceneTransformerOutput};
+use scene::Scene;
 
 fn forward(model: &SceneTransformer, scenes: &[Scene], device: &Device) -> SceneTransformerOutput {
     let batch = mp_batch(&tiny(), scenes, device).expect("features of a valid scene");
@@ -60,7 +60,7 @@ fn padding_check(model: &SceneTransformer, d: &Device) {
     // An extra agent with no valid step is padded.
     let mut with_ghost = base.clone();
     let mut ghost = base.agents[1].clone();
-    ghost.track = model::scene::Track::invalid(base.timing.num_steps);
+    ghost.track = scene::Track::invalid(base.timing.num_steps);
     with_ghost.agents.push(ghost);
     let ghosted = forward(model, &[with_ghost], &d);
     let [_, f, _, t, c] = ghosted.trajectories.dims();
@@ -135,12 +135,12 @@ fn degenerate_scenes_give_finite_outputs() {
     let mut single = scene(3, 1, 1, (0.0, 0.0));
     let track = &mut single.agents[1].track;
     let steps = track.len();
-    *track = model::scene::Track::invalid(steps);
+    *track = scene::Track::invalid(steps);
     track.set(2, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0);
     assert_finite(&[single], "an agent with one valid step");
     let mut alone = scene(4, 2, 1, (0.0, 0.0));
     for agent in alone.agents.iter_mut().skip(1) {
-        agent.track = model::scene::Track::invalid(steps);
+        agent.track = scene::Track::invalid(steps);
     }
     assert_finite(&[alone], "all agents but the AV padded");
     assert_finite(&[scene(3, 2, 1, (1e5, -1e5))], "1e5 m from the origin");
@@ -159,9 +159,9 @@ fn a_scene_without_agents_is_an_error() {
 
 #[test]
 fn conditioning_and_goals_reach_the_outputs() {
-    use model::batch::batch;
-    use model::features::{FeatureConfig, scene_features};
-    use model::masks::TaskMask;
+    use model::input::batch::batch;
+    use model::input::features::{FeatureConfig, scene_features};
+    use model::input::masks::TaskMask;
     let d = Device::flex();
     let config = tiny();
     let model = config.init(&d);
@@ -197,7 +197,7 @@ fn padding_is_invisible_to_training_mode_batch_norm() {
     let base = scene(3, 2, 1, (0.0, 0.0));
     let mut padded = base.clone();
     let mut ghost = base.agents[2].clone();
-    ghost.track = model::scene::Track::invalid(base.timing.num_steps);
+    ghost.track = scene::Track::invalid(base.timing.num_steps);
     padded.agents.push(ghost);
     let mut dark = base.signals[0].clone();
     dark.states.iter_mut().for_each(|s| *s = None);

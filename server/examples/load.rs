@@ -14,9 +14,9 @@
 use burn::tensor::Device;
 use clap::Parser;
 use model::ModelConfig;
-use model::loss::LossFormulation;
-use model::model_card::ModelCard;
-use model::weights::Precision;
+use model::artifact::model_card::ModelCard;
+use model::artifact::weights::Precision;
+use model::nn::loss::LossFormulation;
 use server::{AppState, Limits, ModelStore, SceneStore};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -62,8 +62,8 @@ fn write_model(dir: &std::path::Path, preset: &str, precision: Precision) -> any
         other => anyhow::bail!("unknown preset {other:?}: small or tiny"),
     };
     let model = config.init(&Device::flex());
-    let bytes = model::weights::to_bytes(&model, &config, precision)?;
-    let header = model::weights::read_header(&bytes)?;
+    let bytes = model::artifact::weights::to_bytes(&model, &config, precision)?;
+    let header = model::artifact::weights::read_header(&bytes)?;
     let data = "none: freshly initialised for the load benchmark";
     let card = ModelCard::untrained(
         "bench",

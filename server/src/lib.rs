@@ -37,7 +37,8 @@ pub use config::{Limits, LogFormat, ServerConfig};
 pub use error::AppError;
 pub use listen::{serve_until, shutdown_signal};
 pub use models::ModelStore;
-pub use routes::{DEFAULT_PAGE, MAX_PAGE, SCENE_MEDIA_TYPE, WEIGHTS_MEDIA_TYPE};
+pub use routes::{DEFAULT_PAGE, MAX_PAGE};
+pub use scene::listing::{SCENE_MEDIA_TYPE, WEIGHTS_MEDIA_TYPE};
 pub use scenes::SceneStore;
 pub use source::{Origin, Rejected, sha256_hex};
 

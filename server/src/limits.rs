@@ -3,13 +3,13 @@
 
 use crate::config::Limits;
 use crate::error::AppError;
-use crate::routes::{SCENE_MEDIA_TYPE, WEIGHTS_MEDIA_TYPE};
 use axum::Router;
 use axum::error_handling::HandleErrorLayer;
 use axum::extract::{Request, State};
 use axum::http::{HeaderValue, Method, header};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
+use scene::listing::{SCENE_MEDIA_TYPE, WEIGHTS_MEDIA_TYPE};
 use std::any::Any;
 use tower::ServiceBuilder;
 use tower::limit::GlobalConcurrencyLimitLayer;

@@ -6,24 +6,23 @@ use crate::error::AppError;
 use crate::http_cache::{self, CachePolicy, Representation};
 use crate::models::ModelEntry;
 use crate::scenes::{SceneEntry, SceneFilter};
-use crate::source::{Origin, Rejected};
 use axum::Json;
 use axum::body::Bytes;
 use axum::extract::{FromRequestParts, State};
 use axum::http::request::Parts;
 use axum::http::{HeaderMap, HeaderValue, Uri, header};
 use axum::response::{IntoResponse, Response};
-use model::SceneSource;
-use model::model_card::ModelCard;
-use model::scene::SceneSummary;
+use model::artifact::model_card::ModelCard;
+use scene::SceneSource;
+use scene::listing::{SCENE_MEDIA_TYPE, SceneList, SceneListItem, WEIGHTS_MEDIA_TYPE, scene_url};
+use serde::Deserialize;
 use serde::de::DeserializeOwned;
-use serde::{Deserialize, Serialize};
 use serde_json::json;
 
-/// Media type of the binary scene encoding.
-pub const SCENE_MEDIA_TYPE: &str = "application/vnd.scene-transformer.scene";
-/// Media type of a weights file (`model::weights`).
-pub const WEIGHTS_MEDIA_TYPE: &str = "application/vnd.scene-transformer.weights";
+/// One entry of `GET /api/models`: the whole model card.
+pub type ModelListItem = scene::listing::ModelListItem<ModelCard>;
+/// `GET /api/models`.
+pub type ModelList = scene::listing::ModelList<ModelCard>;
 /// Scenes in a listing page when the request names no `limit`.
 pub const DEFAULT_PAGE: usize = 100;
 /// Most scenes in one listing page.
@@ -76,33 +75,6 @@ pub struct SceneListQuery {
     pub min_agents: Option<usize>,
 }
 
-/// One entry of `GET /api/scenes`.
-#[derive(Serialize)]
-pub struct SceneListItem {
-    #[serde(flatten)]
-    pub summary: SceneSummary,
-    pub origin: Origin,
-    pub binary_bytes: usize,
-    /// SHA-256 of the binary body: its `ETag` and version.
-    pub sha256: String,
-    /// The body's content-addressed URL (`?v=<sha256>`), cacheable for ever.
-    pub url: String,
-}
-
-/// `GET /api/scenes`: one page of the matching scenes, in id order.
-#[derive(Serialize)]
-pub struct SceneList {
-    pub scenes: Vec<SceneListItem>,
-    /// Matching scenes in all pages.
-    pub total: usize,
-    pub offset: usize,
-    pub limit: usize,
-    /// The `offset` of the next page; `null` on the last.
-    pub next_offset: Option<usize>,
-    /// Scene files and directories rejected at start-up, and why.
-    pub rejected: Vec<Rejected>,
-}
-
 fn parse_sources(text: &str) -> Result<Vec<SceneSource>, AppError> {
     text.split(',')
         .map(str::trim)
@@ -148,21 +120,8 @@ fn scene_item(entry: &SceneEntry) -> SceneListItem {
         origin: entry.origin.clone(),
         binary_bytes: entry.binary.len(),
         sha256: entry.sha256.clone(),
-        url: format!("/api/scenes/{}?v={}", encode_segment(&entry.summary.id), entry.sha256),
+        url: scene_url(&entry.summary.id, &entry.sha256),
     }
-}
-
-/// Percent-encodes everything but RFC 3986's unreserved characters.
-fn encode_segment(s: &str) -> String {
-    let mut out = String::with_capacity(s.len());
-    for b in s.bytes() {
-        if b.is_ascii_alphanumeric() || matches!(b, b'-' | b'.' | b'_' | b'~') {
-            out.push(b as char);
-        } else {
-            out.push_str(&format!("%{b:02X}"));
-        }
-    }
-    out
 }
 
 /// `?v=<sha256>`: the content a URL names.
@@ -212,27 +171,6 @@ pub async fn scene_get(
             Representation { etag: entry.sha256.clone(), content_type: SCENE_MEDIA_TYPE, cache, vary_accept: true };
         http_cache::respond(&headers, rep, || entry.binary.clone())
     }
-}
-
-/// One entry of `GET /api/models`: the model card and what the server knows of the file.
-#[derive(Serialize)]
-pub struct ModelListItem {
-    #[serde(flatten)]
-    pub card: ModelCard,
-    /// Size of the weights file in bytes.
-    pub size_bytes: usize,
-    /// SHA-256 of the weights file: its `ETag` and version.
-    pub sha256: String,
-    /// The weights' content-addressed URL (`?v=<sha256>`), cacheable for ever.
-    pub weights_url: String,
-    pub origin: Origin,
-}
-
-#[derive(Serialize)]
-pub struct ModelList {
-    pub models: Vec<ModelListItem>,
-    /// Model files and directories rejected at start-up, and why.
-    pub rejected: Vec<Rejected>,
 }
 
 fn model_item(entry: &ModelEntry) -> ModelListItem {
@@ -293,6 +231,5 @@ mod tests {
     fn sources_parse_by_their_listing_names() {
         assert_eq!(parse_sources("womd, eth-ucy").unwrap(), [SceneSource::Womd, SceneSource::EthUcy]);
         assert!(matches!(parse_sources("waymo"), Err(AppError::BadQuery(_))));
-        assert_eq!(encode_segment("a b/ü"), "a%20b%2F%C3%BC");
     }
 }

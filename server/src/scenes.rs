@@ -6,8 +6,8 @@ use crate::source::sha256_hex;
 pub use crate::source::{Origin, Rejected};
 use axum::body::Bytes;
 use include_dir::{Dir, include_dir};
-use model::scene::SceneSummary;
-use model::{Scene, SceneSource};
+use scene::SceneSummary;
+use scene::{Scene, SceneSource};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -99,7 +99,7 @@ impl SceneStore {
         if self.scenes.contains_key(&scene.id) {
             return self.reject(path, format!("duplicate scene id {:?}", scene.id));
         }
-        let binary = if bytes.starts_with(&model::scene::BINARY_MAGIC) { bytes.to_vec() } else { scene.to_binary() };
+        let binary = if bytes.starts_with(&scene::BINARY_MAGIC) { bytes.to_vec() } else { scene.to_binary() };
         let sha256 = sha256_hex(&binary);
         let entry = SceneEntry { summary: scene.summary(), origin, scene, binary: Bytes::from(binary), sha256 };
         self.scenes.insert(entry.summary.id.clone(), Arc::new(entry));
@@ -138,5 +138,5 @@ impl SceneStore {
 }
 
 fn is_scene_file(path: &Path) -> bool {
-    path.file_name().and_then(|n| n.to_str()).is_some_and(model::scene::is_scene_file_name)
+    path.file_name().and_then(|n| n.to_str()).is_some_and(scene::is_scene_file_name)
 }

@@ -1,26 +1,8 @@
 //! What the stores share: where an entry was read from, what was rejected and why, and the
 //! content hash that names a served body.
 
-use serde::Serialize;
+pub use scene::listing::{Origin, Rejected};
 use sha2::{Digest, Sha256};
-use std::path::PathBuf;
-
-/// Where a served scene or model was read from.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
-#[serde(tag = "kind", content = "path", rename_all = "kebab-case")]
-pub enum Origin {
-    /// Embedded in the server binary at build time (`static/scenes`, `static/models`).
-    Embedded,
-    /// A directory named on the command line (`--scenes DIR`, `--models DIR`), as given there.
-    Directory(PathBuf),
-}
-
-/// A file or directory that could not be served, and why.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
-pub struct Rejected {
-    pub path: String,
-    pub reason: String,
-}
 
 /// Lower-case hex SHA-256 of `bytes`: the content hash served as the strong `ETag` and the
 /// `?v=` version of a body.

@@ -3,8 +3,8 @@
 
 mod support;
 
-use model::Scene;
-use model::weights::Precision;
+use model::artifact::weights::Precision;
+use scene::Scene;
 use server::{Limits, SCENE_MEDIA_TYPE, SceneStore, ServerConfig, WEIGHTS_MEDIA_TYPE, sha256_hex};
 use std::path::{Path, PathBuf};
 use support::*;
@@ -249,7 +249,7 @@ async fn scene_directories_are_served_beside_the_defaults_and_bad_files_are_repo
     std::fs::write(dir.join("extra.json"), scene.to_json()).unwrap();
     let mut womd = scene.clone();
     womd.id = "imported-womd".into();
-    womd.metadata.source = model::SceneSource::Womd;
+    womd.metadata.source = scene::SceneSource::Womd;
     std::fs::write(dir.join("imported-womd.scene"), womd.to_binary()).unwrap();
     std::fs::write(dir.join("index.json"), "{\"scenes\": []}").unwrap();
     std::fs::write(dir.join("broken.scene"), b"STSC\x01\x00\x00\x00garbage").unwrap();
@@ -340,7 +340,7 @@ async fn weights_have_a_strong_etag_immutable_versions_304_and_ranges() {
     assert_eq!(full.headers()["content-length"], len.to_string());
     let body = full.bytes().await.unwrap();
     assert_eq!(&body[..], &weights[..]);
-    let loaded = model::weights::load(&body, &tiny_config(), &burn::tensor::Device::flex());
+    let loaded = model::artifact::weights::load(&body, &tiny_config(), &burn::tensor::Device::flex());
     assert!(loaded.is_ok(), "served weights load: {:?}", loaded.err());
 
     let unversioned = client.get(&url).send().await.unwrap();

@@ -12,8 +12,8 @@
 mod support;
 
 use fantoccini::Client;
-use model::model_card::ModelCard;
-use model::weights;
+use model::artifact::model_card::ModelCard;
+use model::artifact::weights;
 use serde_json::Value;
 use std::path::Path;
 use std::time::Duration;
@@ -25,7 +25,7 @@ use support::{
 const TINY: &[u8] = include_bytes!("../../app/tests/fixtures/tiny.stw");
 
 /// Writes `<id>.stw` and its card into `dir`.
-fn write_model(dir: &Path, id: &str, bytes: &[u8], loss: model::loss::LossFormulation, note: &str) {
+fn write_model(dir: &Path, id: &str, bytes: &[u8], loss: model::nn::loss::LossFormulation, note: &str) {
     let header = weights::read_header(bytes).expect("fixture weights header");
     let card = ModelCard::untrained(id, loss, "tiny", &header, note, "test fixture");
     std::fs::write(dir.join(format!("{id}.stw")), bytes).expect("write weights");
@@ -33,7 +33,7 @@ fn write_model(dir: &Path, id: &str, bytes: &[u8], loss: model::loss::LossFormul
 }
 
 fn models_dir() -> TempDir {
-    use model::loss::LossFormulation::{Joint, Marginal};
+    use model::nn::loss::LossFormulation::{Joint, Marginal};
     let dir = TempDir::new("e2e-models");
     write_model(&dir.0, "tiny-joint", TINY, Joint, "random weights (app/tests/fixtures/tiny.stw)");
     write_model(&dir.0, "tiny-marginal", TINY, Marginal, "random weights, scored as a marginal model");
@@ -41,7 +41,7 @@ fn models_dir() -> TempDir {
 }
 
 /// Opens `scene_id` with `models` (a share-link fragment); gives the server's scene and its AV's id.
-async fn open_scene(client: &Client, server: &TestServer, scene_id: &str, models: &str) -> (model::Scene, String) {
+async fn open_scene(client: &Client, server: &TestServer, scene_id: &str, models: &str) -> (scene::Scene, String) {
     let entry = server.scenes.get(scene_id).expect("default scene");
     let av_id = entry.scene.agents[entry.scene.av.expect("AV")].id.clone();
     client.goto(&format!("{}/#v=1&scene={scene_id}&models={models}", server.url)).await.expect("open the app");
@@ -95,8 +95,8 @@ fn assert_close(got: &[[f64; 2]], want: &[[f64; 2]], what: &str) {
 /// The AV's future end points (world) from the fixture model run natively on the CPU, as the
 /// app runs it: the scene prepared by the model's stride, motion prediction or a position-only
 /// goal at the last step at the AV's current height, joint scores.
-fn native_av_ends(scene: &model::Scene, goal: Option<[f64; 2]>) -> Vec<[f64; 2]> {
-    use model::masks::{Goal, TaskMask};
+fn native_av_ends(scene: &scene::Scene, goal: Option<[f64; 2]>) -> Vec<[f64; 2]> {
+    use model::input::masks::{Goal, TaskMask};
     let device = burn::tensor::Device::flex();
     let (config, net) = weights::from_bytes(TINY, &device).expect("fixture weights");
     let prepared = config.prepare(scene);
@@ -111,15 +111,17 @@ fn native_av_ends(scene: &model::Scene, goal: Option<[f64; 2]>) -> Vec<[f64; 2]>
             TaskMask::with_goals(&prepared, vec![Goal { agent: av, step, position: [g[0], g[1], z], heading: None }])
         }
     };
-    let features = model::features::scene_features(&prepared, &mask, &config.features()).expect("features");
-    let input = model::batch::batch(std::slice::from_ref(&features), config.embedding_dim, &device).expect("batch");
+    let features = model::input::features::scene_features(&prepared, &mask, &config.features()).expect("features");
+    let input =
+        model::input::batch::batch(std::slice::from_ref(&features), config.embedding_dim, &device).expect("batch");
     let out = net.forward(input.input);
     let dims = out.trajectories.dims();
     let read = |d: burn::tensor::TensorData| d.convert::<f32>().try_into_vec::<f32>().expect("f32");
     let (t, j, m) =
         (read(out.trajectories.into_data()), read(out.joint_logits.into_data()), read(out.marginal_logits.into_data()));
-    let host = model::forecast::HostOutput { trajectories: &t, dims, joint_logits: &j, marginal_logits: &m };
-    let f = model::forecast::Forecast::from_output(host, 0, &features, prepared.timing.current_step, &[av], true);
+    let host = model::output::forecast::HostOutput { trajectories: &t, dims, joint_logits: &j, marginal_logits: &m };
+    let f =
+        model::output::forecast::Forecast::from_output(host, 0, &features, prepared.timing.current_step, &[av], true);
     let frame = features.frame;
     let (s, c) = frame.heading.sin_cos();
     f.agents[0]
@@ -335,7 +337,7 @@ async fn the_shipped_joint_model_brings_the_av_to_the_dragged_goal() {
     wait_for(Duration::from_secs(10), "the waypoint editor", || async { js(&client, editing).await.as_bool() }).await;
     // The editor's waypoints: the recorded future at the shipped (small) model's stride, held
     // where the record ends.
-    let stride = model::ModelConfig::small().time_stride;
+    let stride = model::ModelConfig::small().input.time_stride;
     let t = &scene.agents[other].track;
     let c = scene.timing.current_step;
     let mut held = [t.x[c], t.y[c]];

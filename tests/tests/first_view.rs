@@ -8,7 +8,7 @@ use std::time::Duration;
 use support::{BrowserOptions, js, screenshot, start_browser, start_server, wait_for};
 
 /// Agents of `scene` valid at `step`: what the map must draw.
-fn valid_at(scene: &model::Scene, step: usize) -> usize {
+fn valid_at(scene: &scene::Scene, step: usize) -> usize {
     scene.agents.iter().filter(|a| a.track.valid[step]).count()
 }
 

@@ -11,7 +11,7 @@
 //! `latest` is replaced by rename, so a run killed at any moment leaves the previous checkpoint
 //! intact; only the two newest are kept.
 
-use model::weights::{self, Precision};
+use model::artifact::weights::{self, Precision};
 use model::{ModelConfig, SceneTransformer};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};

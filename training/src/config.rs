@@ -6,7 +6,7 @@
 
 use burn::config::Config;
 use model::ModelConfig;
-use model::loss::LossFormulation;
+use model::nn::loss::LossFormulation;
 use serde::{Deserialize, Serialize};
 
 /// Which tasks the masks of a run are drawn from.
@@ -193,7 +193,14 @@ mod tests {
         TrainingConfig::fill_defaults(&mut old);
         let back: TrainingConfig = serde_json::from_value(old.clone()).expect("parse an older config");
         assert_eq!(back.decay_from_step, 0);
-        let today = TrainingConfig { model: ModelConfig::small().with_lane_anchors(false), ..c.clone() };
+        let today = TrainingConfig {
+            model: {
+                let mut m = ModelConfig::small();
+                m.input.lane_anchors = false;
+                m
+            },
+            ..c.clone()
+        };
         // (As the resume check reads both: from JSON text.)
         let mut today: serde_json::Value =
             serde_json::from_str(&serde_json::to_string(&today).expect("json")).expect("value");

@@ -7,11 +7,11 @@
 //! the scenes the uninterrupted run would have.
 
 use data::synthetic::{self, GeneratorConfig, Split};
-use model::Scene;
-use model::scene::is_scene_file_name;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
+use scene::Scene;
+use scene::is_scene_file_name;
 use std::path::{Path, PathBuf};
 
 /// Why scenes could not be read.

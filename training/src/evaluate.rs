@@ -11,13 +11,15 @@ use crate::dataset::SceneSet;
 use crate::sampler::SampleError;
 use burn::module::Module;
 use burn::tensor::Device;
-use model::batch::batch;
-use model::features::{SceneFeatures, scene_features};
-use model::forecast::{AGGREGATION_RADIUS, AgentTruth, Forecast, HostOutput, constant_velocity};
-use model::loss::LossFormulation;
-use model::masks::TaskMask;
-use model::metrics::{Horizon, MetricsAccumulator, MetricsReport, MissCriterion};
-use model::{ModelConfig, Scene, SceneTransformer};
+use model::input::features::SceneFeatures;
+use model::input::masks::TaskMask;
+use model::nn::loss::LossFormulation;
+use model::output::baseline::constant_velocity;
+use model::output::forecast::{AGGREGATION_RADIUS, AgentTruth, Forecast};
+use model::output::metrics::{Horizon, MetricsAccumulator, MetricsReport, MissCriterion};
+use model::predict::PredictError;
+use model::{ModelConfig, SceneTransformer};
+use scene::Scene;
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -39,15 +41,10 @@ pub enum EvalTask {
     CmpOthers,
 }
 
-/// The agent CMP and GCP condition on: the AV, else the first agent to predict.
-fn conditioned(scene: &Scene) -> usize {
-    scene.av.or_else(|| scene.to_predict.first().copied()).unwrap_or(0)
-}
-
 impl EvalTask {
     /// The task mask of `scene`.
     pub fn mask(self, scene: &Scene) -> TaskMask {
-        let av = conditioned(scene);
+        let av = scene.agent_of_interest();
         match self {
             EvalTask::Mp | EvalTask::MpAv | EvalTask::MpOthers => TaskMask::motion_prediction(scene),
             EvalTask::GcpAv => {
@@ -61,7 +58,7 @@ impl EvalTask {
 
     /// The scene agents scored.
     pub fn scored(self, scene: &Scene) -> Vec<usize> {
-        let av = conditioned(scene);
+        let av = scene.agent_of_interest();
         match self {
             EvalTask::Mp => scene.to_predict.clone(),
             EvalTask::MpAv | EvalTask::GcpAv => vec![av],
@@ -94,7 +91,8 @@ impl Default for EvalOptions {
     }
 }
 
-/// The futures of one scene in both views, with the ground truth of the scored agents.
+/// The futures of one scene in both views ([`model::predict::Prediction`]), with the ground
+/// truth of the scored agents.
 #[derive(Debug, Clone)]
 pub struct Prediction {
     pub scene_id: String,
@@ -114,13 +112,14 @@ pub fn predict(
     scenes: &[Scene],
     options: &EvalOptions,
     device: &Device,
-) -> Result<Vec<Prediction>, SampleError> {
+) -> Result<Vec<Prediction>, PredictError> {
     let masks: Vec<TaskMask> = scenes.iter().map(|s| options.task.mask(s)).collect();
     let scored: Vec<Vec<usize>> = scenes.iter().map(|s| options.task.scored(s)).collect();
     predict_with_masks(model, config, scenes, &masks, &scored, options, device)
 }
 
-/// Runs `model` on prepared `scenes`, scene `i` under `masks[i]`, scoring the agents `scored[i]`.
+/// Runs `model` on prepared `scenes`, scene `i` under `masks[i]`, scoring the agents `scored[i]`
+/// ([`model::predict::predict`], with the ground truth from the same scenes).
 pub fn predict_with_masks(
     model: &SceneTransformer,
     config: &ModelConfig,
@@ -129,42 +128,20 @@ pub fn predict_with_masks(
     scored: &[Vec<usize>],
     options: &EvalOptions,
     device: &Device,
-) -> Result<Vec<Prediction>, SampleError> {
-    let features_config = config.features();
-    let mut out = Vec::with_capacity(scenes.len());
-    let size = options.batch_size.max(1);
-    for (start, chunk) in (0..scenes.len()).step_by(size).zip(scenes.chunks(size)) {
-        let features = chunk
-            .iter()
-            .zip(&masks[start..])
-            .map(|(s, mask)| {
-                scene_features(s, mask, &features_config)
-                    .map_err(|source| SampleError::Features { id: s.id.clone(), source })
-            })
-            .collect::<Result<Vec<_>, _>>()?;
-        let input = batch(&features, config.embedding_dim, device)?;
-        let output = model.forward(input.input);
-        let dims = output.trajectories.dims();
-        let read = |t: burn::tensor::TensorData| t.convert::<f32>().try_into_vec::<f32>().expect("converted to f32");
-        let trajectories = read(output.trajectories.into_data());
-        let joint_logits = read(output.joint_logits.into_data());
-        let marginal_logits = read(output.marginal_logits.into_data());
-        let host = HostOutput {
-            trajectories: &trajectories,
-            dims,
-            joint_logits: &joint_logits,
-            marginal_logits: &marginal_logits,
-        };
-        for (b, (scene, f)) in chunk.iter().zip(features).enumerate() {
-            let agents = &scored[start + b];
-            let c = scene.timing.current_step;
-            let joint = Forecast::from_output(host, b, &f, c, agents, true);
-            let marginal = Forecast::from_output(host, b, &f, c, agents, false);
-            let truths = agents.iter().map(|&a| AgentTruth::from_scene(scene, a, &f.frame)).collect();
-            out.push(Prediction { scene_id: scene.id.clone(), features: f, joint, marginal, truths });
-        }
-    }
-    Ok(out)
+) -> Result<Vec<Prediction>, PredictError> {
+    let predictions = model::predict::predict(model, config, scenes, masks, scored, options.batch_size, device)?;
+    Ok(scenes
+        .iter()
+        .zip(predictions)
+        .zip(scored)
+        .map(|((scene, p), agents)| Prediction {
+            scene_id: scene.id.clone(),
+            truths: agents.iter().map(|&a| AgentTruth::from_scene(scene, a, &p.features.frame)).collect(),
+            features: p.features,
+            joint: p.joint,
+            marginal: p.marginal,
+        })
+        .collect())
 }
 
 /// The tables of one model and of the constant-velocity baseline on the same agents.

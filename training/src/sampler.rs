@@ -4,9 +4,9 @@
 
 use crate::config::{Tasks, TrainingConfig};
 use crate::dataset::{DatasetError, SceneSet, sample_scene};
-use model::batch::{Batch, batch};
-use model::features::{FeatureError, SceneFeatures, scene_features};
-use model::masks::{TaskMask, sample_agent_dropout, sample_task_mask};
+use model::input::batch::{Batch, batch};
+use model::input::features::{FeatureError, SceneFeatures, scene_features};
+use model::input::masks::{TaskMask, sample_agent_dropout, sample_task_mask};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -19,6 +19,8 @@ pub enum SampleError {
     Features { id: String, source: FeatureError },
     #[error("batch: {0}")]
     Batch(#[from] FeatureError),
+    #[error(transparent)]
+    Predict(#[from] model::predict::PredictError),
 }
 
 /// The random stream of sample `sample` of the run seeded `seed`.
@@ -61,7 +63,7 @@ mod tests {
     use super::*;
     use data::synthetic::Split;
     use model::ModelConfig;
-    use model::loss::LossFormulation;
+    use model::nn::loss::LossFormulation;
 
     #[test]
     fn the_same_sample_is_the_same_features() {

@@ -12,7 +12,7 @@ use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Bytes, Device};
 use model::SceneTransformer;
-use model::loss::LossConfig;
+use model::nn::loss::LossConfig;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::io::Write;

@@ -12,8 +12,8 @@
 //! prediction through the anchor.
 
 use burn::tensor::Device;
-use model::Scene;
-use model::masks::{Goal, TaskMask};
+use model::input::masks::{Goal, TaskMask};
+use scene::Scene;
 use training::evaluate::{EvalOptions, predict_with_masks};
 
 fn shipped(path: &str) -> Vec<u8> {
@@ -33,7 +33,8 @@ fn default_scenes() -> Vec<Scene> {
 #[test]
 fn moving_the_goal_moves_the_av_toward_it() {
     let device = Device::flex();
-    let (config, model) = model::weights::from_bytes(&shipped("static/models/joint.stw"), &device).expect("weights");
+    let (config, model) =
+        model::artifact::weights::from_bytes(&shipped("static/models/joint.stw"), &device).expect("weights");
     let mut moved = Vec::new();
     for scene in default_scenes() {
         let scene = config.prepare(&scene);

@@ -5,14 +5,18 @@
 use burn::tensor::Device;
 use data::synthetic::Split;
 use model::ModelConfig;
-use model::loss::LossFormulation;
-use model::weights::parameter_values;
+use model::artifact::weights::parameter_values;
+use model::input::InputConfig;
+use model::nn::loss::LossFormulation;
 use training::trainer::Silent;
 use training::{SceneSet, Tasks, TrainingConfig, train};
 
 fn config(steps: usize) -> TrainingConfig {
     TrainingConfig::new(
-        ModelConfig::new(16, 2, 8).with_num_futures(2).with_ff_multiplier(2).with_max_agents(Some(8)),
+        ModelConfig::new(16, 2, 8)
+            .with_num_futures(2)
+            .with_ff_multiplier(2)
+            .with_input(InputConfig::new().with_max_agents(Some(8))),
         LossFormulation::Joint,
         Tasks::Multitask,
         steps,

@@ -3,10 +3,11 @@
 
 use burn::tensor::{Device, Tensor};
 use model::ModelConfig;
-use model::batch::{Batch, batch};
-use model::features::{FeatureError, scene_features};
-use model::masks::TaskMask;
-use model::scene::{
+use model::input::InputConfig;
+use model::input::batch::{Batch, batch};
+use model::input::features::{FeatureError, scene_features};
+use model::input::masks::TaskMask;
+use scene::{
     Agent, AgentKind, Polyline, PolylineKind, RoadGraph, SCENE_FORMAT_VERSION, Scene, SceneMetadata, SceneSource,
     SignalState, Timing, Track, TrafficSignal,
 };
@@ -22,7 +23,9 @@ pub fn tiny() -> ModelConfig {
 /// [`tiny`] with the small preset's anchored outputs (spread anchors that follow lanes,
 /// agent-frame offsets).
 pub fn tiny_anchored() -> ModelConfig {
-    tiny().with_anchored_outputs(true).with_anchor_speed_min(0.2).with_anchor_speed_max(1.5).with_lane_anchors(true)
+    tiny()
+        .with_anchored_outputs(true)
+        .with_input(InputConfig::new().with_anchor_speed_min(0.2).with_anchor_speed_max(1.5).with_lane_anchors(true))
 }
 
 /// The models the properties are checked on: [`tiny`] and [`tiny_anchored`], the latter with a

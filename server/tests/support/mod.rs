@@ -6,9 +6,9 @@
 
 use burn::tensor::Device;
 use model::ModelConfig;
-use model::loss::LossFormulation;
-use model::model_card::ModelCard;
-use model::weights::Precision;
+use model::artifact::model_card::ModelCard;
+use model::artifact::weights::Precision;
+use model::nn::loss::LossFormulation;
 use server::{AppState, Limits, ModelStore, SceneStore};
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
@@ -85,8 +85,8 @@ pub fn tiny_config() -> ModelConfig {
 /// A real weights file of a freshly initialised tiny model, and the card that matches it.
 pub fn model_files(id: &str, config: &ModelConfig, precision: Precision) -> (Vec<u8>, ModelCard) {
     let model = config.init(&Device::flex());
-    let bytes = model::weights::to_bytes(&model, config, precision).expect("weights");
-    let header = model::weights::read_header(&bytes).expect("header");
+    let bytes = model::artifact::weights::to_bytes(&model, config, precision).expect("weights");
+    let header = model::artifact::weights::read_header(&bytes).expect("header");
     let mut card = ModelCard::untrained(
         id,
         LossFormulation::Joint,

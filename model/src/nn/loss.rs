@@ -1,0 +1,248 @@
+//! The training loss (Appendix, section `section:loss-code`): a Laplace negative log-likelihood on
+//! position, measured in each ground-truth box's longitudinal/lateral frame, a Huber loss on the
+//! wrapped heading difference, and a cross-entropy on the best future (weight 0.1, optional label
+//! smoothing). The joint loss sums over predicted agents and steps and then takes the minimum
+//! over futures; the marginal loss takes the minimum over futures per agent. Only predicted
+//! agents and valid ground-truth steps count.
+//!
+//! Z2's scale outputs are raw: the Laplace scale is `softplus(raw) + MIN_SCALE`.
+
+use crate::input::batch::Batch;
+use crate::nn::scene_transformer::SceneTransformerOutput;
+use burn::config::Config;
+use burn::tensor::Tensor;
+use burn::tensor::activation::{log_softmax, softplus};
+
+/// Smallest Laplace scale, so the likelihood stays finite.
+pub const MIN_SCALE: f64 = 1e-2;
+/// Huber threshold on the heading error (radians).
+pub const HUBER_DELTA: f64 = 1.0;
+
+/// Where the minimum over futures is taken.
+#[derive(Config, Debug, Copy, PartialEq, Eq)]
+pub enum LossFormulation {
+    /// One coherent future for all agents: sum over agents, then min over futures.
+    Joint,
+    /// Per agent: min over futures for every agent separately.
+    Marginal,
+}
+
+/// Configuration of the loss.
+#[derive(Config, Debug)]
+pub struct LossConfig {
+    /// Joint or marginal.
+    pub formulation: LossFormulation,
+    /// Weight of the best-future classification.
+    #[config(default = 0.1)]
+    pub classification_weight: f64,
+    /// Label smoothing `ε` of the classification target.
+    #[config(default = 0.0)]
+    pub label_smoothing: f64,
+}
+
+/// The loss terms; each is a one-element tensor, averaged over the scenes of the batch.
+#[derive(Debug, Clone)]
+pub struct LossOutput {
+    /// `regression + classification_weight · classification`.
+    pub total: Tensor<1>,
+    /// The position NLL and heading Huber of the best future(s).
+    pub regression: Tensor<1>,
+    /// The cross-entropy of the best future(s).
+    pub classification: Tensor<1>,
+}
+
+/// Wraps angles to `[-π, π)`.
+pub fn wrap_angle<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    use std::f64::consts::{PI, TAU};
+    x.clone().sub(x.add_scalar(PI).div_scalar(TAU).floor().mul_scalar(TAU))
+}
+
+/// Per-(future, agent, step) regression loss.
+///
+/// # Shapes
+/// - `trajectories`: `[batch, futures, agents, time, 7]`
+/// - `ground_truth`: `[batch, agents, time, 4]`
+/// - output: `[batch, futures, agents, time]`
+pub fn step_loss(trajectories: Tensor<5>, ground_truth: Tensor<4>) -> Tensor<4> {
+    let [b, f, a, t, _] = trajectories.dims();
+    let part = |k: usize| trajectories.clone().slice([0..b, 0..f, 0..a, 0..t, k..k + 1]).reshape([b, f, a, t]);
+    let truth = |k: usize| ground_truth.clone().slice([0..b, 0..a, 0..t, k..k + 1]).reshape([b, 1, a, t]);
+    let heading = truth(3);
+    let (sin, cos) = (heading.clone().sin(), heading.cos());
+    let dx = part(0).sub(truth(0));
+    let dy = part(1).sub(truth(1));
+    let longitudinal = dx.clone().mul(cos.clone()).add(dy.clone().mul(sin.clone()));
+    let lateral = dy.mul(cos).sub(dx.mul(sin));
+    let dz = part(2).sub(truth(2));
+    let laplace = |error: Tensor<4>, raw: Tensor<4>| {
+        let scale = softplus(raw, 1.0).add_scalar(MIN_SCALE);
+        error.abs().div(scale.clone()).add(scale.mul_scalar(2.0).log())
+    };
+    let position = laplace(longitudinal, part(3)).add(laplace(lateral, part(4))).add(laplace(dz, part(5)));
+    let error = wrap_angle(part(6).sub(truth(3))).abs();
+    let clipped = error.clone().clamp_max(HUBER_DELTA);
+    let huber = clipped.clone().mul(clipped.clone()).mul_scalar(0.5).add(error.sub(clipped).mul_scalar(HUBER_DELTA));
+    position.add(huber)
+}
+
+/// One-hot (ties shared) of the minimum of `loss` along `dim`, without gradient.
+fn best<const D: usize>(loss: Tensor<D>, dim: usize) -> Tensor<D> {
+    let loss = loss.detach();
+    let is_min = loss.clone().equal(loss.clone().min_dim(dim).expand(loss.dims())).float();
+    is_min.clone().div(is_min.sum_dim(dim))
+}
+
+impl LossConfig {
+    /// The loss of a batch.
+    ///
+    /// # Shapes
+    /// - `output.trajectories`: `[batch, futures, agents, time, 7]`
+    /// - `batch.ground_truth`: `[batch, agents, time, 4]`
+    /// - output: one-element tensors
+    pub fn forward(&self, output: &SceneTransformerOutput, batch: &Batch) -> LossOutput {
+        let [b, f, a, t, _] = output.trajectories.dims();
+        let weight =
+            batch.ground_truth_valid.clone().mul(batch.predicted.clone().reshape([b, a, 1])).reshape([b, 1, a, t]);
+        let per_agent = step_loss(output.trajectories.clone(), batch.ground_truth.clone())
+            .mul(weight)
+            .sum_dim(3)
+            .reshape([b, f, a]);
+        let eps = self.label_smoothing;
+        let smooth = |target: Tensor<2>| target.mul_scalar(1.0 - eps).add_scalar(eps / f as f64);
+        let (regression, classification) = match self.formulation {
+            LossFormulation::Joint => {
+                let per_future = per_agent.sum_dim(2).reshape([b, f]);
+                let target = best(per_future.clone(), 1);
+                let regression = per_future.mul(target.clone()).sum();
+                let has_target = batch.predicted.clone().sum_dim(1).clamp_max(1.0);
+                let ce = smooth(target).mul(log_softmax(output.joint_logits.clone(), 1)).sum_dim(1).neg();
+                (regression, ce.mul(has_target).sum())
+            }
+            LossFormulation::Marginal => {
+                let target = best(per_agent.clone(), 1);
+                let regression = per_agent.mul(target.clone()).sum();
+                let logits = log_softmax(output.marginal_logits.clone(), 1).swap_dims(1, 2).reshape([b * a, f]);
+                let target = smooth(target.swap_dims(1, 2).reshape([b * a, f]));
+                let ce = target.mul(logits).sum_dim(1).neg().mul(batch.predicted.clone().reshape([b * a, 1]));
+                (regression, ce.sum())
+            }
+        };
+        let scale = 1.0 / b as f64;
+        let regression = regression.mul_scalar(scale);
+        let classification = classification.mul_scalar(scale);
+        let total = regression.clone().add(classification.clone().mul_scalar(self.classification_weight));
+        LossOutput { total, regression, classification }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::{Device, TensorData};
+
+    #[test]
+    fn wrapped_angles_are_in_range() {
+        let d = Device::flex();
+        let x = Tensor::<1>::from_data(TensorData::new(vec![7.0f32, -7.0, 3.0, 0.5], [4]), &d);
+        let w = wrap_angle(x).into_data().try_to_vec::<f32>().unwrap_or_default();
+        let expected = [7.0 - std::f32::consts::TAU, -7.0 + std::f32::consts::TAU, 3.0, 0.5];
+        assert_eq!(w.len(), 4);
+        for (got, want) in w.iter().zip(expected) {
+            assert!((got - want).abs() < 1e-5, "{got} vs {want}");
+        }
+    }
+
+    #[test]
+    fn perfect_prediction_costs_only_the_scale_term() {
+        let d = Device::flex();
+        // One future, one agent, one step at (3, 4, 0) heading 1 rad; prediction exact with a
+        // huge raw scale parameter r: loss = 3·ln(2·(softplus(r) + MIN_SCALE)).
+        let r = 0.0f32;
+        let traj = Tensor::<5>::from_data(TensorData::new(vec![3.0f32, 4.0, 0.0, r, r, r, 1.0], [1, 1, 1, 1, 7]), &d);
+        let gt = Tensor::<4>::from_data(TensorData::new(vec![3.0f32, 4.0, 0.0, 1.0], [1, 1, 1, 4]), &d);
+        let loss = step_loss(traj, gt).into_scalar::<f32>();
+        let scale = (2.0f64.ln() + MIN_SCALE) as f32;
+        let expected = 3.0 * (2.0 * scale).ln();
+        assert!((loss - expected).abs() < 1e-4, "{loss} vs {expected}");
+    }
+
+    #[test]
+    fn errors_are_measured_in_the_box_frame() {
+        let d = Device::flex();
+        // Ground truth heading π/2: an x error is lateral, so swapping the x and y scales swaps
+        // which error is cheap.
+        let gt = Tensor::<4>::from_data(
+            TensorData::new(vec![0.0f32, 0.0, 0.0, std::f32::consts::FRAC_PI_2], [1, 1, 1, 4]),
+            &d,
+        );
+        let pred = |lon: f32, lat: f32| {
+            Tensor::<5>::from_data(
+                TensorData::new(vec![1.0f32, 0.0, 0.0, lon, lat, 0.0, std::f32::consts::FRAC_PI_2], [1, 1, 1, 1, 7]),
+                &d,
+            )
+        };
+        let wide_lateral = step_loss(pred(-3.0, 3.0), gt.clone()).into_scalar::<f32>();
+        let wide_longitudinal = step_loss(pred(3.0, -3.0), gt).into_scalar::<f32>();
+        assert!(wide_lateral < wide_longitudinal, "{wide_lateral} vs {wide_longitudinal}");
+    }
+}
+
+#[cfg(test)]
+mod formulation_tests {
+    use super::*;
+    use crate::nn::encoder::EncoderInput;
+    use burn::tensor::{Device, TensorData};
+
+    /// Two futures, two predicted agents, one step at the origin: future 0 is exact for agent 0
+    /// and 10 m off for agent 1; future 1 the other way round.
+    fn case(device: &Device) -> (SceneTransformerOutput, Batch) {
+        let row = |x: f32| [x, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let values: Vec<f32> = [row(0.0), row(10.0), row(10.0), row(0.0)].concat();
+        let output = SceneTransformerOutput {
+            trajectories: Tensor::from_data(TensorData::new(values, [1, 2, 2, 1, 7]), device),
+            joint_logits: Tensor::zeros([1, 2], device),
+            marginal_logits: Tensor::zeros([1, 2, 2], device),
+        };
+        let batch = Batch {
+            input: EncoderInput {
+                agents: Tensor::zeros([1, 2, 1, 1], device),
+                agent_mask: Tensor::ones([1, 2], device),
+                dynamic_road_graph: Tensor::zeros([1, 1, 1, 1], device),
+                dynamic_mask: Tensor::zeros([1, 1], device),
+                static_road_graph: Tensor::zeros([1, 1, 1, 1], device),
+                static_point_mask: Tensor::zeros([1, 1, 1], device),
+                anchors: Tensor::zeros([1, 1, 2, 1, crate::nn::encoder::ANCHOR_CHANNELS], device),
+            },
+            ground_truth: Tensor::zeros([1, 2, 1, 4], device),
+            ground_truth_valid: Tensor::ones([1, 2, 1], device),
+            predicted: Tensor::ones([1, 2], device),
+            hidden: Tensor::zeros([1, 2, 1], device),
+        };
+        (output, batch)
+    }
+
+    #[test]
+    fn marginal_takes_the_minimum_per_agent_joint_per_scene() {
+        let d = Device::flex();
+        let (output, batch) = case(&d);
+        let exact = step_loss(
+            Tensor::from_data(TensorData::new(vec![0.0f32; 7], [1, 1, 1, 1, 7]), &d),
+            Tensor::zeros([1, 1, 1, 4], &d),
+        )
+        .into_scalar::<f32>();
+        let marginal = LossConfig::new(LossFormulation::Marginal).forward(&output, &batch);
+        let joint = LossConfig::new(LossFormulation::Joint).forward(&output, &batch);
+        let marginal_reg = marginal.regression.into_scalar::<f32>();
+        let joint_reg = joint.regression.into_scalar::<f32>();
+        assert!((marginal_reg - 2.0 * exact).abs() < 1e-4, "{marginal_reg} vs {}", 2.0 * exact);
+        assert!(joint_reg > marginal_reg + 1.0, "joint {joint_reg} marginal {marginal_reg}");
+        // Uniform logits: the cross-entropy of the best future is ln 2 (shared ties included).
+        let ce = joint.classification.into_scalar::<f32>();
+        assert!((ce - 2.0f32.ln()).abs() < 1e-5, "{ce}");
+        // Non-predicted agents do not count.
+        let mut only_first = batch.clone();
+        only_first.predicted = Tensor::from_data(TensorData::new(vec![1.0f32, 0.0], [1, 2]), &d);
+        let joint = LossConfig::new(LossFormulation::Joint).forward(&output, &only_first);
+        assert!((joint.regression.into_scalar::<f32>() - exact).abs() < 1e-4);
+    }
+}

@@ -24,7 +24,19 @@ step "build the app (trunk, dev profile, no wasm-opt)"
 trunk build
 
 step "native tests (unit, integration, browser end-to-end)"
-cargo test --locked
+# Tests that need the real datasets (../shared/data, or $SCENE_TRANSFORMER_SHARED_DATA) pass
+# without running where they are absent, and list themselves in this file (data/tests/common/skip.rs).
+skipped="${CARGO_TARGET_DIR:-target}/skipped-tests.txt"
+rm -f "$skipped"
+tests_rc=0
+cargo test --locked || tests_rc=$?
+if [ -s "$skipped" ]; then
+  printf '\033[1;33m%d tests skipped:\033[0m\n' "$(sort -u "$skipped" | wc -l)" >&2
+  sort -u "$skipped" | sed 's/^/  /' >&2
+else
+  echo "0 tests skipped" >&2
+fi
+[ "$tests_rc" -eq 0 ] || exit "$tests_rc"
 
 step "wasm tests in headless Chromium (wasm-pack test --headless --chrome)"
 # The first WebGPU inference compiles every kernel on SwiftShader (about 40 s here): the runner's

@@ -1,21 +1,15 @@
-//! `scene-transformer import` on the real files in ../shared/data (skipped with a message where
-//! that folder is absent): scenes and an index the server reads, the summary, and corrupt input
-//! skipped by default or fatal with `--strict`.
+//! `scene-transformer import` on the real files in ../shared/data (skipped, and listed in
+//! target/skipped-tests.txt, where that folder is absent): scenes and an index the server reads,
+//! the summary, and corrupt input skipped by default or fatal with `--strict`.
 
 use scene::INDEX_FILE_NAME;
 use scene::Scene;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn shared_data() -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data");
-    if dir.exists() {
-        Some(dir)
-    } else {
-        eprintln!("skipped: {} is absent (the real datasets live in ../shared/data beside the project)", dir.display());
-        None
-    }
-}
+#[path = "../../data/tests/common/skip.rs"]
+mod skip;
+use skip::shared_data;
 
 fn temp_dir(tag: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("cli-import-{tag}-{}", std::process::id()));
@@ -56,7 +50,7 @@ fn read_dir(dir: &Path) -> (Vec<Scene>, Vec<String>) {
 
 #[test]
 fn every_format_imports_to_scenes_and_an_index() {
-    let Some(data) = shared_data() else { return };
+    let Some(data) = shared_data("") else { return };
     let cases: [(&str, Vec<PathBuf>, usize, usize); 5] = [
         ("womd", vec![data.join("womd/motion_data_one_scenario.tfrecord")], 1, 83),
         ("womd-example", vec![data.join("womd/motion_data_one_example.tfrecord")], 1, 128),
@@ -85,7 +79,7 @@ fn every_format_imports_to_scenes_and_an_index() {
 
 #[test]
 fn the_summary_reports_what_the_format_cannot_hold_as_json() {
-    let Some(data) = shared_data() else { return };
+    let Some(data) = shared_data("") else { return };
     let out = temp_dir("json");
     let (ok, stdout, stderr) =
         import(&["--format", "womd", "--json"], &[data.join("womd/motion_data_one_scenario.tfrecord")], &out);
@@ -99,7 +93,7 @@ fn the_summary_reports_what_the_format_cannot_hold_as_json() {
 
 #[test]
 fn interaction_windows_are_options() {
-    let Some(data) = shared_data() else { return };
+    let Some(data) = shared_data("") else { return };
     let out = temp_dir("womd-like");
     let input = data.join("interaction/tracks/DR_USA_Roundabout_FT/vehicle_tracks_000.csv");
     let (ok, stdout, stderr) = import(&["--format", "interaction", "--womd-like", "--stride", "50"], &[input], &out);
@@ -113,7 +107,7 @@ fn interaction_windows_are_options() {
 
 #[test]
 fn a_corrupt_record_is_skipped_by_default_and_fatal_with_strict() {
-    let Some(data) = shared_data() else { return };
+    let Some(data) = shared_data("") else { return };
     let dir = temp_dir("corrupt-in");
     let good = std::fs::read(data.join("womd/motion_data_one_scenario.tfrecord")).unwrap();
     let mut bad = good.clone();

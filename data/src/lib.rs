@@ -1,6 +1,6 @@
 //! Where scenes come from, natively: the deterministic synthetic generator ([`synthetic`]) and the
 //! importers of real datasets ([`import`]: WOMD, Argoverse 2, INTERACTION, ETH/UCY). Everything
-//! produces [`model::Scene`]s.
+//! produces [`scene::Scene`]s.
 
 pub mod import;
 pub mod synthetic;

@@ -4,7 +4,7 @@ mod common;
 
 use common::{import, import_bytes, shared_data};
 use data::import::{Format, ImportOptions};
-use model::scene::PolylineKind;
+use scene::PolylineKind;
 use std::path::PathBuf;
 
 const ID: &str = "0a1e6f0a-1817-4a98-b02e-db8c9327d151";
@@ -50,8 +50,7 @@ fn scenario_map_lanes_crosswalks_areas_and_boundaries() {
     assert_eq!(count(PolylineKind::DrivableArea), 2);
     assert!(s.road_graph.polylines.iter().filter(|p| p.kind == PolylineKind::Crosswalk).all(|p| p.points.len() == 4));
     // 142 lane boundaries: 92 unpainted (NONE), 13 shared by two lanes, 37 painted road lines.
-    let lines =
-        s.road_graph.polylines.iter().filter(|p| p.kind.family() == model::scene::PolylineFamily::RoadLine).count();
+    let lines = s.road_graph.polylines.iter().filter(|p| p.kind.family() == scene::PolylineFamily::RoadLine).count();
     assert_eq!(lines, 37);
     assert_eq!(out.notes.get("av2: lane boundaries of mark type NONE (no painted line: not a road line)"), 92);
     assert_eq!(out.notes.get("av2: lane boundaries shared by two lane segments (written once)"), 13);

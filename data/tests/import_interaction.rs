@@ -7,7 +7,7 @@ mod common;
 use common::{import, import_bytes, shared_data};
 use data::import::interaction::{self, WindowOptions, project, read_map};
 use data::import::{Format, ImportOptions};
-use model::scene::PolylineKind;
+use scene::PolylineKind;
 use std::path::{Path, PathBuf};
 
 const LOCATIONS: [&str; 2] = ["DR_USA_Roundabout_FT", "DR_USA_Intersection_EP0"];
@@ -125,7 +125,7 @@ fn windows_and_the_time_split_are_as_expected() {
             let n_val = out.scenes.iter().filter(|s| s.metadata.split.as_deref() == Some("val")).count();
             assert_eq!((n_train, n_val), (expect(train), expect(total - train)), "{location} {name}");
             // No validation window overlaps a training window in time.
-            let span = |s: &model::Scene| {
+            let span = |s: &scene::Scene| {
                 let f: i64 = s.metadata.extra["first_frame"].parse().unwrap();
                 (f, f + s.timing.num_steps as i64 - 1)
             };

@@ -8,7 +8,7 @@ mod common;
 use common::{Imported, import, import_bytes, shared_data};
 use data::import::tfrecord::masked_crc32c;
 use data::import::{Format, ImportOptions, Location};
-use model::scene::{AgentKind, PolylineFamily, PolylineKind, Scene, SignalState};
+use scene::{AgentKind, PolylineFamily, PolylineKind, Scene, SignalState};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 

@@ -6,8 +6,8 @@ use data::synthetic::{
     GeneratorConfig, Layout, RouteKind, Split, collisions, default_scenes, generate, pair_outcome, route_kind, stats,
     try_generate,
 };
-use model::Scene;
-use model::scene::{AgentKind, PolylineKind, SignalState};
+use scene::Scene;
+use scene::{AgentKind, PolylineKind, SignalState};
 use std::collections::BTreeSet;
 use std::sync::OnceLock;
 
@@ -58,7 +58,7 @@ fn every_scene_validates_and_is_well_formed() {
     for scene in all_scenes() {
         scene.validate().unwrap_or_else(|e| panic!("{}: {e}", scene.id));
         assert!(ids.insert(scene.id.clone()), "duplicate scene id {}", scene.id);
-        assert_eq!(scene.timing, model::Timing::WOMD);
+        assert_eq!(scene.timing, scene::Timing::WOMD);
         let n = scene.agents.len();
         assert!((10..=40).contains(&n), "{}: {n} agents", scene.id);
         let cyclists = scene.agents.iter().filter(|a| a.kind == AgentKind::Cyclist).count();
@@ -70,7 +70,7 @@ fn every_scene_validates_and_is_well_formed() {
             assert!(a.length > 0.0 && a.width > 0.0 && a.height > 0.0);
         }
         let meta = &scene.metadata;
-        assert_eq!(meta.source, model::SceneSource::Synthetic);
+        assert_eq!(meta.source, scene::SceneSource::Synthetic);
         let layout = meta.map_id.as_deref().expect("map id");
         layouts.insert(layout.to_string());
         assert!(meta.split.is_some());
@@ -184,7 +184,7 @@ fn scenes_start_in_flowing_traffic() {
     let mut flowing = 0;
     let mut total = 0;
     for scene in all_scenes() {
-        let speed = |a: &model::scene::Agent| (a.track.vx[0] as f64).hypot(a.track.vy[0] as f64);
+        let speed = |a: &scene::Agent| (a.track.vx[0] as f64).hypot(a.track.vy[0] as f64);
         let moving =
             scene.agents.iter().filter(|a| a.kind == AgentKind::Vehicle && a.track.valid[0] && speed(a) > 2.0).count();
         assert!(moving >= 1, "{}: no vehicle moves at the first step", scene.id);

@@ -82,9 +82,12 @@ impl ModelConfig {
     /// A configuration written before the input settings were nested ([`InputConfig`]) has
     /// them at the top level: they move into `input`.
     pub fn fill_defaults(config: &mut serde_json::Value) {
-        if let Some(given) = config.as_object_mut()
-            && !given.contains_key("input")
-        {
+        let Some(given) = config.as_object_mut() else { return };
+        let field = |name: &str| given.get(name).and_then(|v| v.as_u64()).map(|v| v as usize);
+        let (Some(d), Some(h), Some(e)) = (field("d_model"), field("num_heads"), field("embedding_dim")) else {
+            return;
+        };
+        if !given.contains_key("input") {
             let mut input = serde_json::Map::new();
             for name in InputConfig::FIELDS {
                 if let Some(v) = given.remove(name) {
@@ -93,13 +96,8 @@ impl ModelConfig {
             }
             given.insert("input".to_string(), serde_json::Value::Object(input));
         }
-        let Some(given) = config.as_object() else { return };
-        let field = |name: &str| given.get(name).and_then(|v| v.as_u64()).map(|v| v as usize);
-        let (Some(d), Some(h), Some(e)) = (field("d_model"), field("num_heads"), field("embedding_dim")) else {
-            return;
-        };
         let Ok(serde_json::Value::Object(mut full)) = serde_json::to_value(ModelConfig::new(d, h, e)) else { return };
-        for (k, v) in given {
+        for (k, v) in given.iter() {
             match (k.as_str(), v, full.get_mut(k)) {
                 ("input", serde_json::Value::Object(fields), Some(serde_json::Value::Object(defaults))) => {
                     for (f, value) in fields {

@@ -16,12 +16,12 @@ use super::{
     ImportError, ImportOptions, Location, Notes, Sink, file_name, file_safe_id, set_to_predict, split_from_path,
     validated,
 };
-use model::scene::{
+use parquet::file::reader::{FileReader, SerializedFileReader};
+use parquet::record::Field;
+use scene::{
     Agent, AgentKind, Polyline, PolylineKind, RoadGraph, SCENE_FORMAT_VERSION, Scene, SceneMetadata, SceneSource,
     Timing, Track,
 };
-use parquet::file::reader::{FileReader, SerializedFileReader};
-use parquet::record::Field;
 use serde::Deserialize;
 use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::{Path, PathBuf};

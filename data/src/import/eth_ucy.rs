@@ -13,8 +13,8 @@
 //! velocity never reveals a later position.
 
 use super::{ImportError, Location, Notes, Sink, file_name, file_safe_id, set_to_predict, validated};
-use model::scene::SCENE_FORMAT_VERSION;
-use model::scene::{Agent, AgentKind, RoadGraph, Scene, SceneMetadata, SceneSource, Timing, Track};
+use scene::SCENE_FORMAT_VERSION;
+use scene::{Agent, AgentKind, RoadGraph, Scene, SceneMetadata, SceneSource, Timing, Track};
 use std::collections::BTreeMap;
 use std::path::Path;
 

@@ -1,4 +1,4 @@
-//! Importers of real datasets into [`model::Scene`]s: the Waymo Open Motion Dataset as `Scenario`
+//! Importers of real datasets into [`scene::Scene`]s: the Waymo Open Motion Dataset as `Scenario`
 //! protobufs ([`womd_scenario`]) and as fixed-size `tf.Example`s ([`womd_example`]), both in
 //! TFRecord files ([`tfrecord`]); Argoverse 2 scenario parquet files with their map JSON
 //! ([`av2`]); INTERACTION recordings with lanelet2 maps ([`interaction`]); ETH/UCY pedestrian
@@ -17,8 +17,8 @@ pub mod tfrecord;
 pub mod womd_example;
 pub mod womd_scenario;
 
-use model::Scene;
-use model::scene::MAX_PREDICTED_AGENTS;
+use scene::MAX_PREDICTED_AGENTS;
+use scene::Scene;
 use std::collections::BTreeMap;
 use std::fmt;
 use std::path::{Path, PathBuf};

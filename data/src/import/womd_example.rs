@@ -20,11 +20,11 @@ use super::{
     ImportError, ImportOptions, Location, Notes, Sink, file_name, file_safe_id, set_to_predict, split_from_path,
     validated,
 };
-use model::scene::{
+use prost::Message;
+use scene::{
     Agent, Polyline, PolylineKind, RoadGraph, SCENE_FORMAT_VERSION, Scene, SceneMetadata, SceneSource, SignalState,
     Timing, Track, TrafficSignal,
 };
-use prost::Message;
 use std::collections::HashMap;
 use std::path::Path;
 

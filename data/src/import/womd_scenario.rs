@@ -19,12 +19,12 @@ use super::{
     ImportError, ImportOptions, Location, Notes, Sink, file_name, file_safe_id, set_to_predict, split_from_path,
     validated,
 };
-use model::scene::SCENE_FORMAT_VERSION;
-use model::scene::{
+use prost::Message;
+use scene::SCENE_FORMAT_VERSION;
+use scene::{
     Agent, AgentKind, Polyline, PolylineKind, RoadGraph, Scene, SceneMetadata, SceneSource, SignalState, Timing, Track,
     TrafficSignal,
 };
-use prost::Message;
 use std::collections::BTreeMap;
 use std::path::Path;
 

@@ -11,10 +11,8 @@ use super::network::ZoneKind;
 use super::rng::SceneRng;
 use super::simulate::{InteractionKind, SimResult};
 use super::stats;
-use model::scene::{
-    Agent, AgentKind, RoadGraph, SCENE_FORMAT_VERSION, SceneMetadata, SceneSource, Track, TrafficSignal,
-};
-use model::{Scene, Timing};
+use scene::{Agent, AgentKind, RoadGraph, SCENE_FORMAT_VERSION, SceneMetadata, SceneSource, Track, TrafficSignal};
+use scene::{Scene, Timing};
 use std::collections::BTreeMap;
 
 /// Largest vehicle acceleration (from positions) a scene may show, m/s².
@@ -343,7 +341,7 @@ fn select(
         .collect();
     others.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
     let mut to_predict = vec![av, other];
-    to_predict.extend(others.iter().map(|o| o.2).take(model::scene::MAX_PREDICTED_AGENTS - 2));
+    to_predict.extend(others.iter().map(|o| o.2).take(scene::MAX_PREDICTED_AGENTS - 2));
 
     scene.av = Some(av);
     scene.interacting_pair = Some([av, other]);

@@ -4,7 +4,7 @@
 //! merger in; a cautious one waits).
 
 use super::rng::SceneRng;
-use model::scene::AgentKind;
+use scene::AgentKind;
 
 /// Behaviour parameters of one agent.
 #[derive(Clone, Copy, Debug)]

@@ -97,17 +97,8 @@ impl Neg for V2 {
     }
 }
 
-/// Wraps an angle to (-π, π].
-pub(crate) fn wrap_angle(a: f64) -> f64 {
-    let two_pi = 2.0 * std::f64::consts::PI;
-    let mut r = a % two_pi;
-    if r > std::f64::consts::PI {
-        r -= two_pi;
-    } else if r <= -std::f64::consts::PI {
-        r += two_pi;
-    }
-    r
-}
+/// Wraps an angle to (-π, π] (the workspace's one wrapping).
+pub(crate) use scene::angle::wrap as wrap_angle;
 
 /// A point of a path: position, unit tangent and signed curvature (positive turning left).
 #[derive(Clone, Copy, Debug, PartialEq)]

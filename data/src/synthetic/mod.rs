@@ -1,7 +1,7 @@
 //! The deterministic synthetic driving-scene generator.
 //!
 //! [`generate`] simulates traffic on one of three maps ([`Layout`]) and returns a
-//! [`model::Scene`] in WOMD timing (91 steps of 0.1 s, current step 10):
+//! [`scene::Scene`] in WOMD timing (91 steps of 0.1 s, current step 10):
 //!
 //! * a **signalised intersection** of two four-lane roads, with protected (green arrow) and
 //!   permissive (green ball, yield to oncoming traffic) left turns and a fixed-time cycle whose
@@ -65,7 +65,7 @@ mod traffic_control;
 
 pub use stats::{GenerationStats, PairOutcome, RouteCounts, RouteKind, collisions, pair_outcome, route_kind, stats};
 
-use model::{Scene, Timing};
+use scene::{Scene, Timing};
 use std::collections::BTreeMap;
 use std::fmt;
 use std::str::FromStr;

@@ -8,7 +8,7 @@
 //! see the signals change within their future and others do not.
 
 use super::rng::SceneRng;
-use model::scene::SignalState;
+use scene::SignalState;
 
 /// Axis of the north–south approaches (arms 0 and 2).
 pub(crate) const AXIS_NS: usize = 0;

@@ -28,8 +28,8 @@
 //!   differs from its state at the current step.
 
 use super::geometry::{OrientedBox, V2, wrap_angle};
-use model::Scene;
-use model::scene::{AgentKind, Track};
+use scene::Scene;
+use scene::{AgentKind, Track};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::fmt;
@@ -415,8 +415,8 @@ impl fmt::Display for GenerationStats {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use model::scene::{Agent, SceneMetadata, SceneSource};
-    use model::{Timing, scene::RoadGraph};
+    use scene::{Agent, SceneMetadata, SceneSource};
+    use scene::{RoadGraph, Timing};
 
     fn agent(id: &str, kind: AgentKind, f: impl Fn(usize) -> Option<(f64, f64, f32)>) -> Agent {
         let mut track = Track::invalid(91);
@@ -430,7 +430,7 @@ mod tests {
 
     fn scene(agents: Vec<Agent>) -> Scene {
         Scene {
-            version: model::scene::SCENE_FORMAT_VERSION,
+            version: scene::SCENE_FORMAT_VERSION,
             id: "t".into(),
             timing: Timing::WOMD,
             agents,

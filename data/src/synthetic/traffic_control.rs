@@ -4,7 +4,7 @@
 
 use super::driver::DriverParams;
 use super::idm::{B_MAX, STOP_GAP};
-use model::scene::SignalState;
+use scene::SignalState;
 
 /// Whether the agent stops for the signal, and the amber decision to remember (`Some(true)` =
 /// stop, `Some(false)` = go; `None` when the signal is not amber).

@@ -1,21 +1,14 @@
-//! Shared by the importer tests: where the real data lives, and running an importer into memory.
+//! Shared by the importer tests: where the real data lives (`skip`), and running an importer into
+//! memory.
 
 #![allow(dead_code)] // each test crate uses a part
 
 use data::import::{Format, ImportError, ImportOptions, Notes, import_file};
-use model::Scene;
-use std::path::{Path, PathBuf};
+use scene::Scene;
+use std::path::Path;
 
-/// `../shared/data` beside the workspace, or `None` (with a message saying the test is skipped).
-pub fn shared_data(sub: &str) -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data").join(sub);
-    if dir.exists() {
-        Some(dir)
-    } else {
-        eprintln!("skipped: {} is absent (the real datasets live in ../shared/data beside the project)", dir.display());
-        None
-    }
-}
+mod skip;
+pub use skip::shared_data;
 
 /// Everything one import of one file produced.
 #[derive(Debug, Default)]

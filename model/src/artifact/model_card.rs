@@ -146,11 +146,19 @@ mod tests {
     #[test]
     fn a_card_without_newer_config_fields_reads_their_defaults() {
         let mut value: serde_json::Value = serde_json::from_str(&card().to_json()).expect("json");
-        let config = value["config"].as_object_mut().expect("object");
-        config.remove("anchor_speed_min");
-        config.remove("anchor_speed_max");
+        let input = value["config"]["input"].as_object_mut().expect("object");
+        input.remove("anchor_speed_min");
+        input.remove("anchor_speed_max");
         let read = ModelCard::from_json(&value.to_string()).expect("older card");
         assert_eq!((read.config.input.anchor_speed_min, read.config.input.anchor_speed_max), (1.0, 1.0));
+        // A card written before the input settings were nested has them at the top level.
+        let mut flat: serde_json::Value = serde_json::from_str(&card().to_json()).expect("json");
+        let config = flat["config"].as_object_mut().expect("object");
+        let input = config.remove("input").expect("nested input");
+        for (k, v) in input.as_object().expect("object") {
+            config.insert(k.clone(), v.clone());
+        }
+        assert_eq!(ModelCard::from_json(&flat.to_string()).expect("flat card"), card());
         assert_eq!(read.config.d_model, 32);
         value["config"].as_object_mut().expect("object").remove("d_model");
         let err = ModelCard::from_json(&value.to_string()).expect_err("d_model is required");

@@ -12,7 +12,7 @@
 use super::super::geometry::{Path, PathBuilder, V2, straight};
 use super::super::network::{Curb, RouteSpec, SegId, Turn};
 use super::{Entry, MapBuilder, line_points};
-use model::scene::PolylineKind;
+use scene::PolylineKind;
 
 /// Dimensions of an intersection, metres.
 #[derive(Clone, Copy, Debug)]

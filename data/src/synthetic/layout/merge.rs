@@ -9,7 +9,7 @@ use super::super::geometry::{PathBuilder, V2, straight};
 use super::super::network::{LaneChangeOption, RouteSpec, Turn};
 use super::{Entry, LayoutMap, MapBuilder, line_points};
 use crate::synthetic::Layout;
-use model::scene::PolylineKind;
+use scene::PolylineKind;
 
 /// Speed limit, m/s (60 km/h).
 const SPEED_LIMIT: f64 = 16.7;

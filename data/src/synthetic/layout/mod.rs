@@ -13,7 +13,7 @@ mod unsignalised;
 use super::Layout;
 use super::geometry::{Path, V2};
 use super::network::{Network, SegClass, SegId};
-use model::scene::{Polyline, PolylineKind};
+use scene::{Polyline, PolylineKind};
 use std::sync::OnceLock;
 
 /// Traffic control at the end of a segment (its stop line).

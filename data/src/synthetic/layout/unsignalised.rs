@@ -8,7 +8,7 @@ use super::super::network::Turn;
 use super::intersection::{self, Dims, Movement};
 use super::{Control, ControlVariant, LayoutMap, MapBuilder};
 use crate::synthetic::Layout;
-use model::scene::PolylineKind;
+use scene::PolylineKind;
 
 /// Speed limit, m/s (40 km/h).
 const SPEED_LIMIT: f64 = 11.1;

@@ -1,6 +1,7 @@
-//! **Ours, not the paper's.** Anchors: the trajectory an anchored decoder ([`crate::ModelConfig::anchored_outputs`]) adds
-//! its outputs to, one per future, built from an agent's visible steps only (a goal counts as
-//! visible) and, with [`AnchorConfig::follow_lanes`], the static road graph.
+//! **Ours, not the paper's.** Anchors: the trajectory an anchored decoder
+//! ([`crate::ModelConfig::anchored_outputs`]) adds its outputs to, one per future, built from
+//! an agent's visible steps only (a goal counts as visible) and, with
+//! [`AnchorConfig::follow_lanes`], the static road graph.
 //!
 //! At and between visible steps every future shares one anchor ([`anchor_at`]). Past the last
 //! visible step future `k` goes on at a speed factor of the last speed:

@@ -1,26 +1,12 @@
-//! The server API as the app uses it: list scenes, fetch one in the binary encoding.
+//! The server API as the app uses it: list scenes and models (the wire types of
+//! [`scene::listing`] and [`model::artifact::listing`], the ones the server serialises), fetch a
+//! scene in the binary encoding by its content-addressed URL, download weights.
 
-use model::Scene;
-use model::scene::SceneSummary;
-use serde::Deserialize;
+use model::artifact::listing::{CardSummary, ModelListing};
+use scene::Scene;
+use scene::listing::{ModelList, SCENE_MEDIA_TYPE, SceneList, SceneListItem, WEIGHTS_MEDIA_TYPE};
 use wasm_bindgen::JsCast;
 use wasm_bindgen_futures::JsFuture;
-
-/// Media type of the binary scene encoding (the server's `SCENE_MEDIA_TYPE`).
-pub const SCENE_MEDIA_TYPE: &str = "application/vnd.scene-transformer.scene";
-
-/// One entry of `GET /api/scenes`.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
-pub struct SceneListItem {
-    #[serde(flatten)]
-    pub summary: SceneSummary,
-    pub binary_bytes: usize,
-}
-
-#[derive(Deserialize)]
-struct SceneList {
-    scenes: Vec<SceneListItem>,
-}
 
 /// Why a request failed, in words for the user.
 pub type ApiError = String;
@@ -49,64 +35,31 @@ fn js_error(e: wasm_bindgen::JsValue) -> ApiError {
         .unwrap_or_else(|| format!("{e:?}"))
 }
 
-/// `GET /api/scenes`.
-pub async fn list_scenes() -> Result<Vec<SceneListItem>, ApiError> {
-    let response = fetch("/api/scenes", "application/json").await?;
+async fn get_json<T: for<'de> serde::Deserialize<'de>>(url: &str, what: &str) -> Result<T, ApiError> {
+    let response = fetch(url, "application/json").await?;
     let text = JsFuture::from(response.text().map_err(js_error)?).await.map_err(js_error)?;
-    let text = text.as_string().ok_or("scene list is not text")?;
-    let list: SceneList = serde_json::from_str(&text).map_err(|e| format!("scene list: {e}"))?;
+    let text = text.as_string().ok_or_else(|| format!("{what} is not text"))?;
+    serde_json::from_str(&text).map_err(|e| format!("{what}: {e}"))
+}
+
+/// `GET /api/scenes` (its first page).
+pub async fn list_scenes() -> Result<Vec<SceneListItem>, ApiError> {
+    let list: SceneList = get_json("/api/scenes", "scene list").await?;
     Ok(list.scenes)
 }
 
-/// `GET /api/scenes/{id}` in the binary encoding, decoded and validated.
-pub async fn fetch_scene(id: &str) -> Result<Scene, ApiError> {
-    let url = format!("/api/scenes/{}", js_sys::encode_uri_component(id));
-    let response = fetch(&url, SCENE_MEDIA_TYPE).await?;
+/// The scene of a listing item, fetched by its content-addressed URL ([`SceneListItem::url`],
+/// `/api/scenes/{id}?v=<sha256>`, served immutable) in the binary encoding, decoded and validated.
+pub async fn fetch_scene(item: &SceneListItem) -> Result<Scene, ApiError> {
+    let response = fetch(&item.url, SCENE_MEDIA_TYPE).await?;
     let buffer = JsFuture::from(response.array_buffer().map_err(js_error)?).await.map_err(js_error)?;
     let bytes = js_sys::Uint8Array::new(&buffer).to_vec();
-    Scene::from_binary(&bytes).map_err(|e| format!("scene {id}: {e}"))
-}
-
-/// One entry of `GET /api/models` (the fields the app reads).
-#[derive(Clone, Debug, PartialEq, Deserialize)]
-pub struct ModelListItem {
-    pub id: String,
-    pub loss: model::loss::LossFormulation,
-    pub preset: String,
-    pub parameters: usize,
-    pub size_bytes: usize,
-    pub sha256: String,
-    pub weights_url: String,
-    /// What the app reads of the card's configuration before the weights arrive (the weights
-    /// header, read by `model::weights`, is the authority).
-    pub config: CardConfig,
-    #[serde(default)]
-    pub validation: std::collections::BTreeMap<String, f64>,
-}
-
-/// The part of a model card's configuration the app needs up front; other fields are ignored, so
-/// a card from a newer or older model version still lists.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
-pub struct CardConfig {
-    #[serde(default = "one")]
-    pub time_stride: usize,
-}
-
-fn one() -> usize {
-    1
-}
-
-#[derive(Deserialize)]
-struct ModelList {
-    models: Vec<ModelListItem>,
+    Scene::from_binary(&bytes).map_err(|e| format!("scene {}: {e}", item.summary.id))
 }
 
 /// `GET /api/models`.
-pub async fn list_models() -> Result<Vec<ModelListItem>, ApiError> {
-    let response = fetch("/api/models", "application/json").await?;
-    let text = JsFuture::from(response.text().map_err(js_error)?).await.map_err(js_error)?;
-    let text = text.as_string().ok_or("model list is not text")?;
-    let list: ModelList = serde_json::from_str(&text).map_err(|e| format!("model list: {e}"))?;
+pub async fn list_models() -> Result<Vec<ModelListing>, ApiError> {
+    let list: ModelList<CardSummary> = get_json("/api/models", "model list").await?;
     Ok(list.models)
 }
 
@@ -150,7 +103,7 @@ pub async fn fetch_weights(
         // A cached body of the wrong size: drop it and download again.
         let _ = JsFuture::from(cache.delete_with_str(url)).await;
     }
-    let response = fetch(url, "application/vnd.scene-transformer.weights").await?;
+    let response = fetch(url, WEIGHTS_MEDIA_TYPE).await?;
     let total =
         response.headers().get("Content-Length").ok().flatten().and_then(|v| v.parse().ok()).unwrap_or(expected_bytes);
     let mut bytes = Vec::with_capacity(total);

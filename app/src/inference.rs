@@ -6,21 +6,24 @@
 //! was made [`InferenceService::with_worker`] and the worker started; otherwise (the browser tests,
 //! a worker that failed) on the page's thread, where it blocks the page for its duration. On
 //! WebGPU the kernels run in the GPU process and the read-back is awaited. Features and the
-//! forecast are computed on the page either way. [`crate::components`] throttles runs so at most
-//! one is in flight and only the latest query waits.
+//! forecast are computed on the page either way. Every step is [`model::predict`]'s (features,
+//! [`model::predict::forward_async`], [`Prediction::from_output`]): the app has no pipeline of its
+//! own. [`crate::scheduler`] throttles runs so at most one is in flight and only the latest query
+//! waits.
 
 use crate::perf::span;
 use crate::query::{Query, build};
-use crate::worker::{RawOutput, WorkerClient, WorkerState, forward};
+use crate::worker::{WorkerClient, WorkerState, timed_forward};
 use burn::tensor::Device;
 use model::SceneTransformer;
 use model::config::ModelConfig;
-use model::features::{SceneFeatures, SceneFrame, scene_features};
-use model::forecast::{AgentTruth, Forecast, HostOutput};
-use model::loss::LossFormulation;
-use model::metrics::{Horizon, MissCriterion, agent_metrics, scene_metrics};
-use model::overlap::inter_prediction_overlaps;
-use model::scene::Scene;
+use model::input::frame::SceneFrame;
+use model::nn::loss::LossFormulation;
+use model::output::forecast::{AgentTruth, Forecast};
+use model::output::metrics::{Horizon, MissCriterion, agent_metrics, scene_metrics};
+use model::output::overlap::inter_prediction_overlaps;
+use model::predict::Prediction;
+use scene::{Scene, Stride};
 use std::cell::RefCell;
 use std::collections::HashMap;
 use std::rc::Rc;
@@ -96,9 +99,9 @@ pub struct ModelPrediction {
     pub in_worker: bool,
     /// The forward pass and read-back alone, where they ran (ms).
     pub forward_ms: f64,
-    pub time_stride: usize,
-    /// Current step of the prepared scene.
-    pub current_step: usize,
+    /// How the model's steps line up with the scene's.
+    pub stride: Stride,
+    /// The scene frame of the futures ([`SceneFrame::to_world`] converts them).
     pub frame: SceneFrame,
     /// The futures as this model scores them: joint futures for a joint model, per-agent
     /// marginal futures for a marginal model.
@@ -262,14 +265,14 @@ impl InferenceService {
     /// The configuration in a model's weights header.
     pub fn config(&self, model: &str) -> Option<ModelConfig> {
         let bytes = self.inner.borrow().weights.get(model).cloned()?;
-        model::weights::read_header(&bytes).ok().map(|h| h.config)
+        model::artifact::weights::read_header(&bytes).ok().map(|h| h.config)
     }
 
     /// The configuration in `model`'s weights header, or why it cannot be read.
     fn header_config(&self, model: &str) -> Result<ModelConfig, InferenceError> {
         let bytes =
             self.inner.borrow().weights.get(model).cloned().ok_or_else(|| format!("weights of {model} not loaded"))?;
-        model::weights::read_header(&bytes).map(|h| h.config).map_err(|e| format!("weights of {model}: {e}"))
+        model::artifact::weights::read_header(&bytes).map(|h| h.config).map_err(|e| format!("weights of {model}: {e}"))
     }
 
     fn loaded(&self, model: &str, backend: Backend) -> Result<Rc<Loaded>, InferenceError> {
@@ -280,7 +283,7 @@ impl InferenceService {
             self.inner.borrow().weights.get(model).cloned().ok_or_else(|| format!("weights of {model} not loaded"))?;
         let device = self.device(backend)?;
         let (config, net) =
-            model::weights::from_bytes(&bytes, &device).map_err(|e| format!("weights of {model}: {e}"))?;
+            model::artifact::weights::from_bytes(&bytes, &device).map_err(|e| format!("weights of {model}: {e}"))?;
         let loaded = Rc::new(Loaded { config, model: net });
         self.inner.borrow_mut().loaded.insert((model.to_string(), backend), loaded.clone());
         Ok(loaded)
@@ -318,29 +321,23 @@ impl InferenceService {
         };
         let features_span = span("st:predict:features");
         let (prepared, mask) = build(scene, &config, query);
-        let features = scene_features(&prepared, &mask, &config.features()).map_err(|e| e.to_string())?;
+        let features = model::predict::features(&config, &prepared, &mask).map_err(|e| e.to_string())?;
         drop(features_span);
         let forward_span = span("st:predict:forward");
         let in_worker = matches!(runner, Runner::Worker(_));
-        let raw = match runner {
+        let (raw, forward_ms) = match runner {
             Runner::Worker(w) => {
                 let bytes = self.inner.borrow().weights.get(model).cloned().ok_or("weights not loaded")?;
                 w.forward(model, &bytes, &features).await?
             }
-            Runner::Here(l) => forward(&l.config, &l.model, &features, &self.device(backend)?).await?,
+            Runner::Here(l) => timed_forward(&l.config, &l.model, &features, &self.device(backend)?).await?,
         };
         drop(forward_span);
         let _assemble_span = span("st:predict:assemble");
-        let RawOutput { dims, trajectories, joint_logits, marginal_logits, ms: forward_ms } = raw;
-        let host = HostOutput {
-            trajectories: &trajectories,
-            dims,
-            joint_logits: &joint_logits,
-            marginal_logits: &marginal_logits,
-        };
         let removed = query.removed();
         let shown: Vec<usize> = agents.iter().copied().filter(|a| !removed.contains(a)).collect();
-        let prediction = assemble(model, loss, backend, &config, &prepared, scene, &features, host, &shown);
+        let prediction = Prediction::from_output(&raw, 0, features, prepared.timing.current_step, &shown);
+        let prediction = assemble(model, loss, backend, &config, &prepared, scene, prediction);
         Ok(ModelPrediction { ms: now_ms() - start, in_worker, forward_ms, ..prediction })
     }
 
@@ -361,7 +358,6 @@ impl InferenceService {
 
 /// The forecast, overlap and metrics of one model output. Ground truth comes from the original
 /// scene (prepared the same way), not from an edited future.
-#[allow(clippy::too_many_arguments)]
 fn assemble(
     model: &str,
     loss: LossFormulation,
@@ -369,15 +365,15 @@ fn assemble(
     config: &ModelConfig,
     prepared: &Scene,
     original: &Scene,
-    features: &SceneFeatures,
-    host: HostOutput<'_>,
-    agents: &[usize],
+    prediction: Prediction,
 ) -> ModelPrediction {
-    let c = prepared.timing.current_step;
-    let joint_model = loss == LossFormulation::Joint;
-    let forecast = Forecast::from_output(host, 0, features, c, agents, joint_model);
-    let as_joint = if joint_model { forecast.clone() } else { forecast.marginal_as_joint(forecast.num_futures()) };
-    let marginal = Forecast::from_output(host, 0, features, c, agents, false);
+    let Prediction { features, joint, marginal } = prediction;
+    let (forecast, as_joint) = if loss == LossFormulation::Joint {
+        (joint.clone(), joint)
+    } else {
+        let as_joint = marginal.marginal_as_joint(marginal.num_futures());
+        (marginal.clone(), as_joint)
+    };
     let truth_scene = config.prepare(original);
     let truths: Vec<AgentTruth> =
         forecast.agents.iter().map(|a| AgentTruth::from_scene(&truth_scene, a.agent, &features.frame)).collect();
@@ -390,8 +386,7 @@ fn assemble(
         ms: 0.0,
         in_worker: false,
         forward_ms: 0.0,
-        time_stride: config.time_stride.max(1),
-        current_step: c,
+        stride: config.input.stride(original),
         frame: features.frame,
         forecast,
         as_joint,
@@ -399,7 +394,7 @@ fn assemble(
         truths,
         overlaps,
         metrics,
-        slots: features.agent_indices.clone(),
+        slots: features.agent_indices,
     }
 }
 
@@ -429,16 +424,4 @@ fn metrics(
         overlap_rate: (!overlaps.is_empty())
             .then(|| overlaps.iter().filter(|o| **o).count() as f32 / overlaps.len() as f32),
     }
-}
-
-/// Frame → world position.
-pub fn to_world(frame: &SceneFrame, p: [f32; 3]) -> [f64; 2] {
-    let (s, c) = frame.heading.sin_cos();
-    let (x, y) = (p[0] as f64, p[1] as f64);
-    [frame.origin[0] + c * x - s * y, frame.origin[1] + s * x + c * y]
-}
-
-/// Frame → world heading.
-pub fn heading_to_world(frame: &SceneFrame, h: f32) -> f64 {
-    h as f64 + frame.heading
 }

@@ -2,9 +2,12 @@
 //!
 //! [`App`] lists the server's scenes ([`components::ScenePicker`]), draws the chosen one on a
 //! canvas ([`components::MapView`], drawing in [`draw`], world-to-screen mapping in [`view`]) and
-//! plays it with a timeline ([`components::Timeline`]). Talking to the server is [`api`]'s job;
+//! plays it with a timeline ([`components::Timeline`]). The state and what the user can do with
+//! it are [`analysis::Analysis`]; [`scheduler`] decides when [`inference`] runs (through
+//! `model::predict`, in the [`worker`] or on the page). Talking to the server is [`api`]'s job;
 //! components never fetch by themselves.
 
+pub mod analysis;
 pub mod api;
 pub mod components;
 pub mod draw;
@@ -13,6 +16,7 @@ pub mod palette;
 pub mod perf;
 pub mod plots;
 pub mod query;
+pub mod scheduler;
 pub mod share;
 pub mod view;
 pub mod worker;

@@ -1,6 +1,6 @@
 //! Colours of the map, shared by the drawing and the legend.
 
-use model::scene::{AgentKind, PolylineFamily, SignalState};
+use scene::{AgentKind, PolylineFamily, SignalState};
 
 pub const BACKGROUND: &str = "#14171c";
 pub const AV: &str = "#e8457c";

@@ -3,7 +3,7 @@
 //! the speed profile of the selected future beside the recorded one.
 
 use crate::palette;
-use model::forecast::{AgentForecast, AgentTruth};
+use model::output::forecast::{AgentForecast, AgentTruth};
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 

@@ -7,7 +7,7 @@
 //! scene, model or agent the server no longer has).
 
 use crate::query::{AgentMode, Query};
-use model::scene::Scene;
+use scene::Scene;
 use std::collections::BTreeMap;
 
 /// Version of the link format.

@@ -1,7 +1,7 @@
 //! World-to-screen mapping of the map view: pan, zoom about a point, fit to a scene.
 //! World coordinates are metres with y up; screen coordinates are CSS pixels with y down.
 
-use model::Scene;
+use scene::Scene;
 
 /// An axis-aligned box in world coordinates.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -7,19 +7,21 @@
 //!
 //! * page → worker: [`Request::Load`] (a model's weights file, once per model) and
 //!   [`Request::Forward`] (the host-side [`SceneFeatures`] of one query);
-//! * worker → page: [`Reply::Ready`] once started, [`Reply::Output`] per forward pass: the raw
-//!   trajectories and logits, or the error in words.
+//! * worker → page: [`Reply::Ready`] once started, [`Reply::Output`] per forward pass: the
+//!   [`RawOutput`] of [`model::predict::forward_async`] with the time it took, or the error in
+//!   words.
 //!
 //! Features and the forecast stay on the page (they are cheap and the page needs them for the
 //! view); the worker only turns features into outputs. WebGPU stays on the page too: its kernels
-//! already run in the GPU process and its read-back is awaited, never blocking.
+//! already run in the GPU process and its read-back is awaited, never blocking. Both run the same
+//! [`model::predict`] pipeline.
 
 use crate::inference::InferenceError;
-use burn::tensor::{Device, TensorData};
+use burn::tensor::Device;
 use model::SceneTransformer;
-use model::batch::batch;
 use model::config::ModelConfig;
-use model::features::SceneFeatures;
+use model::input::features::SceneFeatures;
+use model::predict::{RawOutput, forward_async};
 use serde::{Deserialize, Serialize};
 use std::cell::{Cell, RefCell};
 use std::collections::{HashMap, HashSet};
@@ -43,7 +45,7 @@ pub fn wanted() -> bool {
 /// A message to the worker.
 #[derive(Serialize, Deserialize)]
 pub enum Request {
-    /// A weights file (`model::weights`) under its model id.
+    /// A weights file (`model::artifact::weights`) under its model id.
     Load { model: String, weights: Vec<u8> },
     /// One forward pass of `model` on `features` (batch of one).
     Forward { id: u64, model: String, features: Box<SceneFeatures> },
@@ -54,20 +56,9 @@ pub enum Request {
 pub enum Reply {
     /// The worker runs and reads messages.
     Ready,
-    /// The answer to [`Request::Forward`] `id`.
-    Output { id: u64, result: Result<RawOutput, String> },
-}
-
-/// A forward pass's outputs on the host, as [`model::forecast::HostOutput`] reads them.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct RawOutput {
-    /// `[batch, futures, agents, time, 7]`.
-    pub dims: [usize; 5],
-    pub trajectories: Vec<f32>,
-    pub joint_logits: Vec<f32>,
-    pub marginal_logits: Vec<f32>,
-    /// Time of the forward pass and read-back inside the worker (ms).
-    pub ms: f64,
+    /// The answer to [`Request::Forward`] `id`: the outputs and the time of the forward pass and
+    /// read-back inside the worker (ms).
+    Output { id: u64, result: Result<(RawOutput, f64), String> },
 }
 
 fn now_ms() -> f64 {
@@ -77,31 +68,17 @@ fn now_ms() -> f64 {
         .map_or(0.0, |p| p.now())
 }
 
-fn read(data: TensorData) -> Result<Vec<f32>, String> {
-    data.convert::<f32>().try_into_vec::<f32>().map_err(|e| format!("read-back: {e:?}"))
-}
-
-/// Runs one forward pass of `model` on `features` (a batch of one) on `device` and reads the
-/// outputs back asynchronously: the one forward pass of the app, in the worker (burn-flex) and on
-/// the page (burn-flex or WebGPU) alike.
-pub async fn forward(
+/// One forward pass of `model` on `features` (a batch of one) on `device`, timed: the app's
+/// one forward pass ([`model::predict::forward_async`]), in the worker and on the page alike.
+pub async fn timed_forward(
     config: &ModelConfig,
     model: &SceneTransformer,
     features: &SceneFeatures,
     device: &Device,
-) -> Result<RawOutput, String> {
+) -> Result<(RawOutput, f64), String> {
     let start = now_ms();
-    let input = batch(std::slice::from_ref(features), config.embedding_dim, device).map_err(|e| e.to_string())?;
-    let output = model.forward(input.input);
-    let dims = output.trajectories.dims();
-    let read_back = |r: Result<TensorData, _>| r.map_err(|e| format!("read-back: {e:?}")).and_then(read);
-    Ok(RawOutput {
-        dims,
-        trajectories: read_back(output.trajectories.into_data_async().await)?,
-        joint_logits: read_back(output.joint_logits.into_data_async().await)?,
-        marginal_logits: read_back(output.marginal_logits.into_data_async().await)?,
-        ms: now_ms() - start,
-    })
+    let raw = forward_async(model, config, std::slice::from_ref(features), device).await.map_err(|e| e.to_string())?;
+    Ok((raw, now_ms() - start))
 }
 
 fn to_bytes<T: Serialize>(value: &T) -> js_sys::Uint8Array {
@@ -134,7 +111,7 @@ pub fn serve() {
         Closure::<dyn FnMut(web_sys::MessageEvent)>::new(move |ev: web_sys::MessageEvent| {
             match from_bytes::<Request>(&ev.data()) {
                 Ok(Request::Load { model, weights }) => {
-                    let loaded = model::weights::from_bytes(&weights, &device)
+                    let loaded = model::artifact::weights::from_bytes(&weights, &device)
                         .map(Rc::new)
                         .map_err(|e| format!("weights of {model}: {e}"));
                     models.borrow_mut().insert(model, loaded);
@@ -144,7 +121,7 @@ pub fn serve() {
                     let (device, reply_to) = (device.clone(), reply_to.clone());
                     wasm_bindgen_futures::spawn_local(async move {
                         let result = match loaded {
-                            Some(Ok(m)) => forward(&m.0, &m.1, &features, &device).await,
+                            Some(Ok(m)) => timed_forward(&m.0, &m.1, &features, &device).await,
                             Some(Err(why)) => Err(why),
                             None => Err(format!("the worker was sent no weights for {model}")),
                         };
@@ -274,13 +251,14 @@ impl WorkerClient {
         post(self.worker.as_ref(), &to_bytes(request)).map_err(|e| format!("postMessage to the worker: {e:?}"))
     }
 
-    /// Runs `model` (whose weights file is `weights`) on `features` in the worker.
+    /// Runs `model` (whose weights file is `weights`) on `features` in the worker: its outputs
+    /// and the time the worker took (ms).
     pub async fn forward(
         &self,
         model: &str,
         weights: &[u8],
         features: &SceneFeatures,
-    ) -> Result<RawOutput, InferenceError> {
+    ) -> Result<(RawOutput, f64), InferenceError> {
         if let WorkerState::Failed(why) = self.ready().await {
             return Err(format!("the inference worker failed: {why}"));
         }

@@ -4,7 +4,7 @@
 
 use app::view::{Bounds, ViewTransform, scene_bounds};
 use burn::tensor::{Device, Tensor};
-use model::Scene;
+use scene::Scene;
 use wasm_bindgen_test::*;
 
 wasm_bindgen_test_configure!(run_in_browser);
@@ -15,7 +15,7 @@ const DEFAULT_SCENE: &[u8] = include_bytes!("../../static/scenes/synthetic-signa
 #[wasm_bindgen_test]
 fn decodes_a_default_scene_in_the_browser_bit_for_bit() {
     let scene = Scene::from_binary(DEFAULT_SCENE).expect("the default scene decodes and validates");
-    assert_eq!(scene.timing, model::Timing::WOMD);
+    assert_eq!(scene.timing, scene::Timing::WOMD);
     assert!(scene.av.is_some());
     assert!(!scene.agents.is_empty() && !scene.road_graph.polylines.is_empty());
     // The browser's encoder gives the very bytes the native one wrote, and JSON round-trips.
@@ -87,7 +87,7 @@ fn view_transform_round_trips_and_zooms_about_the_pointer() {
 
 use app::query::{AgentMode, Query, mask_for};
 use app::share::{Layout, ShareState, SharedView, decode_component, encode_component};
-use model::masks::{Goal, TaskKind, TaskMask};
+use model::input::masks::{Goal, TaskKind, TaskMask};
 
 #[wasm_bindgen_test]
 fn share_link_round_trips_every_field() {
@@ -151,7 +151,7 @@ const TINY_WEIGHTS: &[u8] = include_bytes!("fixtures/tiny.stw");
 const FIXTURE_OUTPUTS: &str = include_str!("fixtures/expected.json");
 
 fn tiny_config() -> model::ModelConfig {
-    model::weights::read_header(TINY_WEIGHTS).expect("fixture header").config
+    model::artifact::weights::read_header(TINY_WEIGHTS).expect("fixture header").config
 }
 
 #[wasm_bindgen_test]
@@ -221,7 +221,7 @@ fn masks_built_from_ui_state_follow_the_model_rules() {
 // ---- Inference on both backends against the native fixture --------------------------------
 
 use app::inference::{Backend, GpuStatus, InferenceService};
-use model::loss::LossFormulation;
+use model::nn::loss::LossFormulation;
 
 fn fixture_query(q: &serde_json::Value) -> Query {
     let mut query = Query::default();
@@ -338,7 +338,7 @@ async fn inference_on_webgpu_gives_the_native_futures_and_the_cpu_ones() {
 }
 
 use app::plots::{error_svg, scores_svg, speed_svg};
-use model::forecast::{AgentForecast, AgentTruth};
+use model::output::forecast::{AgentForecast, AgentTruth};
 
 /// An agent whose future 0 drives 10 m/s east and future 1 stands still; the recording drives
 /// 10 m/s east for 3 steps of 0.5 s.
@@ -354,14 +354,14 @@ fn plotted_agent() -> (AgentForecast, AgentTruth) {
     };
     let truth = AgentTruth {
         agent: 0,
-        kind: model::scene::AgentKind::Vehicle,
+        kind: scene::AgentKind::Vehicle,
         size: [4.5, 2.0, 1.5],
         positions: east,
         headings: vec![0.0; 3],
         speeds: vec![10.0; 3],
         valid: vec![true; 3],
         current_speed: 10.0,
-        first: Some(([0.0; 3], 0.0, 10.0)),
+        current: Some(([0.0; 3], 0.0, 10.0)),
     };
     (forecast, truth)
 }

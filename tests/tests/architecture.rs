@@ -12,7 +12,8 @@ fn read(path: &str) -> String {
 }
 
 /// The top-level folders whose paths ARCHITECTURE.md names.
-const TOP_LEVEL: [&str; 10] = ["scene", "model", "data", "training", "cli", "server", "app", "tests", "static", "scripts"];
+const TOP_LEVEL: [&str; 10] =
+    ["scene", "model", "data", "training", "cli", "server", "app", "tests", "static", "scripts"];
 
 /// Backticked words of `text` that are paths into the workspace: `model/src/input/`,
 /// `scene/src/codec.rs`, `tests/tests/architecture.rs`.
@@ -85,18 +86,34 @@ fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
     }
 }
 
+/// The way `line` edits or builds a task mask by hand, if it does: writing a mask's fields, or a
+/// struct literal, instead of `TaskMask::builder`.
+fn hand_built(line: &str) -> Option<&'static str> {
+    const BY_HAND: [&str; 7] =
+        ["TaskMask {", ".hidden[", ".hidden.", ".goals.push", ".goals.retain", ".kind =", "TaskMask::custom"];
+    // A function returning a mask (`-> TaskMask {`) is not a struct literal.
+    let line = line.replace("-> TaskMask {", "");
+    BY_HAND.into_iter().find(|p| line.contains(p))
+}
+
+#[test]
+fn hand_built_masks_are_recognised() {
+    assert_eq!(hand_built("    m.hidden[a].iter_mut().for_each(|h| *h = false);"), Some(".hidden["));
+    assert_eq!(hand_built("    mask.kind = TaskKind::Custom;"), Some(".kind ="));
+    assert_eq!(hand_built("pub fn mask_for(prepared: &Scene, query: &Query) -> TaskMask {"), None);
+    assert_eq!(hand_built("    TaskMask::builder(prepared).condition(query.conditioned())"), None);
+}
+
 #[test]
 fn the_app_never_builds_a_mask_by_hand() {
     let mut files = Vec::new();
     rust_files(&root().join("app/src"), &mut files);
     assert!(files.len() > 5, "app sources not found");
-    // Writing a mask's fields, or building one field by field, instead of `TaskMask::builder`.
-    let by_hand = ["TaskMask {", ".hidden[", ".hidden.", ".goals.push", ".goals.retain", ".kind =", "TaskMask::custom"];
     let mut found = Vec::new();
     for file in &files {
         let text = std::fs::read_to_string(file).expect("readable source");
         for (n, line) in text.lines().enumerate() {
-            if let Some(p) = by_hand.iter().find(|p| line.contains(**p)) {
+            if let Some(p) = hand_built(line) {
                 found.push(format!("{}:{}: {p}", file.display(), n + 1));
             }
         }

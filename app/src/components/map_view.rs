@@ -3,14 +3,13 @@
 //! it, drag anywhere else to pan, wheel to zoom, double-click (or F) to fit. Its container
 //! reports what was drawn in `data-*` attributes (read by the end-to-end tests).
 
-use super::Analysis;
+use crate::analysis::Analysis;
 use crate::draw::{DrawStats, HANDLE_RADIUS, Overlay, RoadLayer, STAR_RADIUS, draw_overlay, draw_scene};
-use crate::inference::{ModelPrediction, to_world};
-use crate::query::AgentMode;
+use crate::inference::ModelPrediction;
 use crate::view::{ViewTransform, scene_bounds};
 use leptos::html::Canvas;
 use leptos::prelude::*;
-use model::Scene;
+use scene::Scene;
 use std::sync::Arc;
 use wasm_bindgen::JsCast;
 
@@ -53,71 +52,6 @@ enum Drag {
         x: f64,
         y: f64,
     },
-}
-
-/// Rounds a world coordinate to the centimetre (short, exact share links).
-fn cm(x: f64) -> f64 {
-    (x * 100.0).round() / 100.0
-}
-
-/// The star of `agent`: its goal, else the end of its most likely predicted future, else its
-/// last recorded position.
-pub fn star_position(a: &Analysis, scene: &Scene, agent: usize) -> Option<[f64; 2]> {
-    if let Some(g) = a.query.with(|q| q.goals.get(&agent).copied()) {
-        return Some(g);
-    }
-    let from_prediction = a.round.with(|r| {
-        let p = r.predictions.first()?;
-        let f = p.forecast.agents.iter().position(|x| x.agent == agent)?;
-        let best = p.forecast.best_futures()[f];
-        let end = *p.forecast.agents[f].positions[best].last()?;
-        Some(to_world(&p.frame, end))
-    });
-    from_prediction.or_else(|| {
-        let t = &scene.agents.get(agent)?.track;
-        t.valid_steps().last().map(|s| [t.x[s], t.y[s]])
-    })
-}
-
-/// The waypoints of `agent`'s future as the editor shows them: its edit, else its recorded
-/// future at the model's steps (held at the last valid position where the record ends).
-pub fn waypoints(a: &Analysis, scene: &Scene, agent: usize) -> Vec<[f64; 2]> {
-    if let Some(e) = a.query.with(|q| q.edited.get(&agent).cloned()) {
-        return e;
-    }
-    let stride = a
-        .selected_models
-        .with(|m| m.first().cloned())
-        .and_then(|m| a.model_item(&m))
-        .map_or(1, |m| m.config.time_stride.max(1));
-    let t = &scene.agents[agent].track;
-    let c = scene.timing.current_step;
-    let mut last = [t.x[c], t.y[c]];
-    (c + stride..scene.timing.num_steps)
-        .step_by(stride)
-        .map(|s| {
-            if t.valid[s] {
-                last = [t.x[s], t.y[s]];
-            }
-            last
-        })
-        .collect()
-}
-
-/// Which goal stars are shown: the AV's always, and the selected agent's when it is predicted.
-fn star_agents(a: &Analysis, scene: &Scene) -> Vec<usize> {
-    let q = a.query.get();
-    let mut v: Vec<usize> = scene.av.into_iter().collect();
-    v.extend(q.goals.keys().copied());
-    if let Some(s) = a.selected_agent.get()
-        && !a.editing.get()
-    {
-        v.push(s);
-    }
-    v.retain(|&x| x < scene.agents.len() && q.mode(x) == AgentMode::Predict);
-    v.sort_unstable();
-    v.dedup();
-    v
 }
 
 #[component]
@@ -222,9 +156,10 @@ pub fn MapView(
         let predictions = shown();
         let query = a.query.get();
         let selected_agent = a.selected_agent.get();
-        let stars: Vec<(usize, [f64; 2], bool)> = star_agents(&a, &s)
+        let stars: Vec<(usize, [f64; 2], bool)> = a
+            .star_agents(&s)
             .into_iter()
-            .filter_map(|ag| Some((ag, star_position(&a, &s, ag)?, query.goals.contains_key(&ag))))
+            .filter_map(|ag| Some((ag, a.star_position(&s, ag)?, query.goals.contains_key(&ag))))
             .collect();
         if let Some(&(_, p, _)) = stars.iter().find(|(ag, _, _)| Some(*ag) == s.av) {
             let (sx, sy) = tf.to_screen(p[0], p[1]);
@@ -233,14 +168,14 @@ pub fn MapView(
             set_star_screen.set(String::new());
         }
         let handles = match selected_agent {
-            Some(ag) if a.editing.get() && ag < s.agents.len() => waypoints(&a, &s, ag),
+            Some(ag) if a.editing.get() && ag < s.agents.len() => a.waypoints(&s, ag),
             _ => Vec::new(),
         };
         let overlapping: Vec<usize> = predictions
             .iter()
             .flat_map(|(p, _)| p.forecast.agents.iter().zip(&p.overlaps).filter(|(_, o)| **o).map(|(x, _)| x.agent))
             .collect();
-        let influence = super::analysis_panel::influence(&a);
+        let influence = a.influence();
         next_frame.set_value(Some(MapFrame {
             scene: s,
             step,
@@ -279,13 +214,13 @@ pub fn MapView(
             && a.editing.get_untracked()
             && ag < s.agents.len()
         {
-            let pts = waypoints(&a, &s, ag);
+            let pts = a.waypoints(&s, ag);
             if let Some(i) = pts.iter().rposition(|p| near(*p, HANDLE_RADIUS + 3.0)) {
                 return Some(Drag::Waypoint { agent: ag, index: i });
             }
         }
-        for ag in star_agents(&a, &s).into_iter().rev() {
-            if let Some(p) = star_position(&a, &s, ag)
+        for ag in a.star_agents(&s).into_iter().rev() {
+            if let Some(p) = a.star_position(&s, ag)
                 && near(p, STAR_RADIUS + 3.0)
             {
                 return Some(Drag::Goal { agent: ag });
@@ -325,7 +260,7 @@ pub fn MapView(
         let (sx, sy) = offset(&ev);
         let d = hit(sx, sy).unwrap_or(Drag::Pan { x: ev.client_x() as f64, y: ev.client_y() as f64 });
         drag.set_value(Some(d));
-        a.dragging.set(matches!(d, Drag::Goal { .. } | Drag::Waypoint { .. }));
+        a.begin_drag(matches!(d, Drag::Goal { .. } | Drag::Waypoint { .. }));
         if let Some(c) = canvas.get_untracked() {
             let _ = c.set_pointer_capture(ev.pointer_id());
             let _ = c.class_list().add_1("dragging");
@@ -343,22 +278,8 @@ pub fn MapView(
                 tf.pan(x - x0, y - y0);
                 a.view.set(Some(tf));
             }
-            Drag::Goal { agent } => a.query.update(|q| q.set_goal(agent, [cm(wx), cm(wy)])),
-            Drag::Waypoint { agent, index } => {
-                let Some(s) = a.scene_untracked() else { return };
-                let mut pts = waypoints(&a, &s, agent);
-                let Some(old) = pts.get(index).copied() else { return };
-                let (dx, dy) = (wx - old[0], wy - old[1]);
-                // Neighbours follow with a Gaussian falloff over about two steps.
-                for (i, p) in pts.iter_mut().enumerate() {
-                    let w = (-((i as f64 - index as f64).powi(2)) / (2.0 * 1.5f64.powi(2))).exp();
-                    *p = [cm(p[0] + w * dx), cm(p[1] + w * dy)];
-                }
-                a.query.update(|q| {
-                    q.set_mode(agent, AgentMode::Condition);
-                    q.edited.insert(agent, pts);
-                });
-            }
+            Drag::Goal { agent } => a.move_goal(agent, [wx, wy]),
+            Drag::Waypoint { agent, index } => a.move_waypoint(agent, index, [wx, wy]),
             Drag::Agent { agent, x, y } => {
                 if (sx - x).hypot(sy - y) > 4.0 {
                     // Not a click: pan from here.
@@ -376,12 +297,7 @@ pub fn MapView(
     let on_pointer_up = move |ev: web_sys::PointerEvent| {
         let _span = crate::perf::span("st:input:pointerup");
         match drag.get_value() {
-            Some(Drag::Agent { agent, .. }) => {
-                if a.selected_agent.get_untracked() != Some(agent) {
-                    a.editing.set(false);
-                }
-                a.selected_agent.set(Some(agent));
-            }
+            Some(Drag::Agent { agent, .. }) => a.click_agent(agent),
             Some(d @ (Drag::Goal { .. } | Drag::Waypoint { .. })) => move_to(d, &ev),
             _ => {}
         }

@@ -1,9 +1,10 @@
 //! Models (with weights download progress and their source), the backend in use with the last
 //! inference time and a switch, the comparison layout and the drawing toggles.
 
-use super::{Analysis, Warmup, WeightsState};
+use crate::analysis::{Analysis, WeightsState};
 use crate::api::WeightsSource;
 use crate::inference::{Backend, GpuStatus};
+use crate::scheduler::Warmup;
 use crate::share::Layout;
 use leptos::prelude::*;
 
@@ -14,20 +15,6 @@ fn mb(bytes: usize) -> String {
 #[component]
 pub fn ModelPanel() -> impl IntoView {
     let a = expect_context::<Analysis>();
-    let toggle_model = move |id: String| {
-        a.selected_models.update(|m| {
-            if let Some(i) = m.iter().position(|x| *x == id) {
-                if m.len() > 1 {
-                    m.remove(i);
-                }
-            } else {
-                m.push(id);
-                if m.len() > 2 {
-                    m.remove(0);
-                }
-            }
-        });
-    };
     let models = move || {
         match a.models.get() {
         None => view! { <div class="muted">"Loading models…"</div> }.into_any(),
@@ -40,7 +27,7 @@ pub fn ModelPanel() -> impl IntoView {
                 {list
                     .into_iter()
                     .map(|m| {
-                        let id = m.id.clone();
+                        let id = m.card.id.clone();
                         let id2 = id.clone();
                         let id3 = id.clone();
                         let checked = move || a.selected_models.get().contains(&id2);
@@ -78,9 +65,9 @@ pub fn ModelPanel() -> impl IntoView {
                             <li data-model-id=id_attr data-weights=state_attr>
                                 <label>
                                     <input type="checkbox" id=id_box prop:checked=checked
-                                        on:change=move |_| toggle_model(id.clone()) />
-                                    <strong>{m.id.clone()}</strong>
-                                    {format!(" · {:?} · {} · {} params · {}", m.loss, m.preset, m.parameters, mb(m.size_bytes))}
+                                        on:change=move |_| a.toggle_model(id.clone()) />
+                                    <strong>{m.card.id.clone()}</strong>
+                                    {format!(" · {:?} · {} · {} params · {}", m.card.loss, m.card.preset, m.card.parameters, mb(m.size_bytes))}
                                 </label>
                                 <div class="meta">{status}</div>
                                 {progress}
@@ -145,11 +132,7 @@ pub fn ModelPanel() -> impl IntoView {
                 <label>"Backend "
                     <select id="backend-select"
                         prop:value=move || match a.backend.get() { Some(Backend::WebGpu) => "webgpu", _ => "cpu" }
-                        on:change=move |ev| {
-                            let v = event_target_value(&ev);
-                            a.backend_chosen.set_value(true);
-                            a.backend.set(Some(if v == "webgpu" && a.gpu.get_untracked() == GpuStatus::Ready { Backend::WebGpu } else { Backend::Cpu }));
-                        }>
+                        on:change=move |ev| a.choose_backend(&event_target_value(&ev))>
                         <option value="webgpu" disabled=move || a.gpu.get() != GpuStatus::Ready>"WebGPU"</option>
                         <option value="cpu">"CPU (flex)"</option>
                     </select>

@@ -2,7 +2,7 @@
 //! futures' scores, every future's error against the recorded future over time, and the speed
 //! profile of the selected (else the most likely) future. Drawn by [`crate::plots`].
 
-use super::Analysis;
+use crate::analysis::Analysis;
 use crate::plots::{error_svg, scores_svg, speed_svg};
 use leptos::prelude::*;
 
@@ -28,7 +28,7 @@ pub fn PlotsPanel() -> impl IntoView {
         let selected = a.selected_future.get().filter(|&k| k < forecast.positions.len());
         let shown = selected.unwrap_or(p.forecast.best_futures()[i]);
         let probabilities = p.forecast.joint.clone().unwrap_or_else(|| forecast.probabilities.clone());
-        let step_seconds = scene.timing.dt as f64 * p.time_stride.max(1) as f64;
+        let step_seconds = p.stride.seconds_per_step(scene.timing.dt) as f64;
         let truth = p.truths.iter().find(|t| t.agent == agent);
         let no_truth = || Err("no recorded future for this agent".to_string());
         Some(view! {

@@ -1,19 +1,16 @@
 //! The list of the server's scenes (source, agents, duration) with a search box, and a button to
 //! open a scene file from disk (binary or JSON, validated).
 
-use crate::api::{self, ApiError, SceneListItem};
+use crate::analysis::Analysis;
+use crate::api;
 use leptos::prelude::*;
 use leptos::task::spawn_local;
-use model::Scene;
+use scene::listing::SceneListItem;
 use wasm_bindgen::JsCast;
 
 #[component]
-pub fn ScenePicker(
-    scene_list: LocalResource<Result<Vec<SceneListItem>, ApiError>>,
-    selected: ReadSignal<Option<String>>,
-    on_select: impl Fn(String) + Copy + Send + Sync + 'static,
-    on_open_file: impl Fn(Scene) + Copy + Send + Sync + 'static,
-) -> impl IntoView {
+pub fn ScenePicker() -> impl IntoView {
+    let a = expect_context::<Analysis>();
     let (search, set_search) = signal(String::new());
     let (file_error, set_file_error) = signal(None::<String>);
     let on_file = move |ev: leptos::ev::Event| {
@@ -28,7 +25,7 @@ pub fn ScenePicker(
                     match api::decode_scene_file(&name, &bytes) {
                         Ok(scene) => {
                             set_file_error.set(None);
-                            on_open_file(scene);
+                            a.open_file(scene);
                         }
                         Err(e) => set_file_error.set(Some(e)),
                     }
@@ -59,7 +56,7 @@ pub fn ScenePicker(
                 <input id="scene-file" type="file" accept=".scene,.json,application/json" on:change=on_file />
             </label>
             {move || file_error.get().map(|e| view! { <div class="error" id="file-error">{e}</div> })}
-            {move || match scene_list.get() {
+            {move || match a.scenes.get() {
                 None => view! { <div class="muted">"Loading scenes…"</div> }.into_any(),
                 Some(Err(e)) => view! { <div class="error">"Cannot list scenes: " {e}</div> }.into_any(),
                 Some(Ok(list)) if list.is_empty() => view! { <div class="muted">"The server has no scenes."</div> }.into_any(),
@@ -73,16 +70,15 @@ pub fn ScenePicker(
                             {shown
                                 .into_iter()
                                 .map(|item| {
-                                    let s = item.summary;
+                                    let s = item.summary.clone();
                                     let id = s.id.clone();
                                     let id_for_class = id.clone();
-                                    let id_for_click = id.clone();
                                     let id_attr = id.clone();
                                     view! {
                                         <li
                                             data-scene-id=id_attr
-                                            class:selected=move || selected.get().as_deref() == Some(id_for_class.as_str())
-                                            on:click=move |_| on_select(id_for_click.clone())
+                                            class:selected=move || a.selected_scene.get().as_deref() == Some(id_for_class.as_str())
+                                            on:click=move |_| a.select_scene(item.clone())
                                         >
                                             <div>{id}</div>
                                             <div class="meta">

@@ -1,6 +1,6 @@
 //! Timeline: scrub and play the observed and future steps (space plays, arrows step).
 
-use super::{Analysis, toggle_play};
+use crate::analysis::Analysis;
 use leptos::prelude::*;
 use std::time::Duration;
 
@@ -35,7 +35,7 @@ pub fn Timeline() -> impl IntoView {
 
     let toggle = move |_| {
         if let Some(t) = timing() {
-            toggle_play(a, t.num_steps.saturating_sub(1));
+            a.toggle_play(t.num_steps.saturating_sub(1));
         }
     };
 

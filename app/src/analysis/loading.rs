@@ -1,0 +1,184 @@
+//! What comes from the server or the user's disk: the scene and model listings, a scene, the
+//! weights of the selected models, and the state a share link restores on them.
+
+use super::{Analysis, Loaded, Round, WeightsState};
+use crate::api;
+use crate::query::Query;
+use crate::share::ShareState;
+use crate::view::ViewTransform;
+use leptos::prelude::*;
+use leptos::task::spawn_local;
+use model::nn::loss::LossFormulation;
+use scene::Scene;
+use scene::listing::SceneListItem;
+use std::sync::Arc;
+
+impl Analysis {
+    /// Lists the server's scenes into [`Analysis::scenes`].
+    pub fn load_scenes(&self) {
+        let a = *self;
+        spawn_local(async move {
+            let list = api::list_scenes().await;
+            a.scenes.set(Some(list));
+        });
+    }
+
+    /// Fetches and shows the scene of `item` (by its content-addressed URL); a late answer for a
+    /// scene no longer selected is dropped. The link's state is applied to the scene it names
+    /// once that scene arrives.
+    pub fn select_scene(&self, item: SceneListItem) {
+        let a = *self;
+        let id = item.summary.id.clone();
+        a.selected_scene.set(Some(id.clone()));
+        a.loaded.set(Loaded::Loading(id.clone()));
+        spawn_local(async move {
+            let result = api::fetch_scene(&item).await;
+            if a.selected_scene.get_untracked().as_deref() != Some(id.as_str()) {
+                return;
+            }
+            match result {
+                Ok(scene) => a.open_scene(Arc::new(scene), a.pending_link.try_update_value(|l| l.take()).flatten()),
+                Err(e) => a.loaded.set(Loaded::Failed(e)),
+            }
+        });
+    }
+
+    /// Once the scene list has arrived (and nothing is selected yet): opens the link's scene,
+    /// or the first one (saying so when the link names a scene the server does not have).
+    pub fn open_linked_scene(&self) {
+        if let Some(Ok(list)) = self.scenes.get()
+            && self.selected_scene.get_untracked().is_none()
+            && let Some(first) = list.first()
+        {
+            let asked = self.pending_link.with_value(|l| l.as_ref().and_then(|l| l.scene.clone()));
+            let item = match asked {
+                Some(id) => match list.iter().find(|s| s.summary.id == id) {
+                    Some(item) => item.clone(),
+                    None => {
+                        self.link_problems.update(|p| {
+                            p.push(format!(
+                                "scene: the server has no scene “{id}”; opened {} instead",
+                                first.summary.id
+                            ))
+                        });
+                        first.clone()
+                    }
+                },
+                None => first.clone(),
+            };
+            self.select_scene(item);
+        }
+    }
+
+    /// Shows a scene the user opened from disk.
+    pub fn open_file(&self, scene: Scene) {
+        self.selected_scene.set(Some(scene.id.clone()));
+        self.open_scene(Arc::new(scene), None);
+    }
+
+    /// Shows `scene`, restoring what `link` says about it (or starting fresh).
+    fn open_scene(&self, scene: Arc<Scene>, link: Option<ShareState>) {
+        self.previous.set(None);
+        self.round.set(Round::default());
+        self.editing.set(false);
+        self.playing.set(false);
+        let Some(link) = link else {
+            self.query.set(Query::default());
+            self.selected_agent.set(None);
+            self.selected_future.set(None);
+            self.step.set(scene.timing.current_step);
+            self.view.set(None);
+            self.loaded.set(Loaded::Ready(scene));
+            self.fit_request.update(|n| *n += 1);
+            return;
+        };
+        let horizon = untrack(|| self.first_model_stride(&scene)).map(|s| s.num_future_steps(scene.timing.num_steps));
+        let (query, selected, mut problems) = link.resolve(&scene, horizon);
+        let last = scene.timing.num_steps.saturating_sub(1);
+        let step = match link.step {
+            Some(s) if s <= last => s,
+            Some(s) => {
+                problems.push(format!("step: {s} is past the scene's last step {last}; showing the current step"));
+                scene.timing.current_step
+            }
+            None => scene.timing.current_step,
+        };
+        self.link_problems.update(|p| p.append(&mut problems));
+        self.query.set(query);
+        self.selected_agent.set(selected);
+        self.step.set(step);
+        self.view.set(link.view.map(|v| ViewTransform {
+            center_x: v.center_x,
+            center_y: v.center_y,
+            scale: v.scale.clamp(ViewTransform::MIN_SCALE, ViewTransform::MAX_SCALE),
+            width: 0.0,
+            height: 0.0,
+        }));
+        self.loaded.set(Loaded::Ready(scene));
+        if link.view.is_none() {
+            self.fit_request.update(|n| *n += 1);
+        }
+    }
+
+    /// Lists the server's models and selects the link's (saying which it does not have), else
+    /// the first joint model, else the first.
+    pub fn load_models(&self) {
+        let a = *self;
+        spawn_local(async move {
+            let list = api::list_models().await;
+            if let Ok(models) = &list {
+                let asked = a.pending_link.with_value(|l| l.as_ref().map(|l| l.models.clone()).unwrap_or_default());
+                let (known, unknown): (Vec<String>, Vec<String>) =
+                    asked.into_iter().partition(|m| models.iter().any(|x| &x.card.id == m));
+                if !unknown.is_empty() {
+                    a.link_problems.update(|p| {
+                        p.push(format!("models: the server has no model {}; left out", unknown.join(", ")))
+                    });
+                }
+                let wanted = if known.is_empty() {
+                    let joint = models.iter().find(|m| m.card.loss == LossFormulation::Joint);
+                    joint.or(models.first()).map(|m| vec![m.card.id.clone()]).unwrap_or_default()
+                } else {
+                    known
+                };
+                a.selected_models.set(wanted);
+            }
+            a.models.set(Some(list));
+        });
+    }
+
+    /// Fetches the weights of every selected model not fetched yet (from the browser's cache
+    /// when it has them), reporting the download's progress, and hands them to the service.
+    pub fn fetch_selected_weights(&self) {
+        let a = *self;
+        let wanted = a.selected_models.get();
+        for id in wanted {
+            if a.weights.with_untracked(|w| w.contains_key(&id)) {
+                continue;
+            }
+            let Some(item) = a.model_item(&id) else { continue };
+            a.weights.update(|w| {
+                w.insert(id.clone(), WeightsState::Downloading { bytes: 0, total: item.size_bytes });
+            });
+            spawn_local(async move {
+                let id = item.card.id.clone();
+                let set = |state: WeightsState| {
+                    a.weights.update(|w| {
+                        w.insert(id.clone(), state);
+                    })
+                };
+                let progress = |bytes: usize, total: usize| set(WeightsState::Downloading { bytes, total });
+                match api::fetch_weights(&item.weights_url, item.size_bytes, progress).await {
+                    Ok((bytes, source)) => match model::artifact::weights::read_header(&bytes) {
+                        Ok(_) => {
+                            a.service.get_value().add_weights(&id, bytes);
+                            set(WeightsState::Ready(source));
+                        }
+                        Err(e) => set(WeightsState::Failed(format!("{id}: {e}"))),
+                    },
+                    Err(e) => set(WeightsState::Failed(e)),
+                }
+            });
+        }
+    }
+}

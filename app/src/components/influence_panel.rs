@@ -1,0 +1,30 @@
+//! How far the other agents' most likely futures moved with the last change.
+
+use crate::analysis::Analysis;
+use leptos::prelude::*;
+
+#[component]
+pub fn InfluencePanel() -> impl IntoView {
+    let a = expect_context::<Analysis>();
+    let list = move || {
+        let _span = crate::perf::span("st:render:influence");
+        let scene = a.scene()?;
+        let inf = a.influence();
+        if inf.is_empty() {
+            return Some(view! { <div class="muted">"Change a goal or a mask to see how the other agents' predictions move."</div> }.into_any());
+        }
+        Some(view! {
+            <ol class="influence" id="influence">
+                {inf.into_iter().map(|(i, d)| view! {
+                    <li data-agent-id=scene.agents[i].id.clone()>{format!("{} moved {:.2} m", scene.agents[i].id, d)}</li>
+                }).collect_view()}
+            </ol>
+        }.into_any())
+    };
+    view! {
+        <section>
+            <h2>"Influence of the last change"</h2>
+            {list}
+        </section>
+    }
+}

@@ -1,5 +1,7 @@
-//! `scene-transformer eval`: marginal and joint metrics tables (per kind, at each horizon), the
-//! overlap rate and the constant-velocity baseline on the same agents, as text or JSON.
+//! `scene-transformer eval`: marginal metrics tables (per kind, pooled over kinds as `all`, averaged
+//! over kinds as `type-mean`, at each horizon), joint tables (over all scored agents, and over the
+//! interacting pair as `jointPair` in JSON), the overlap rate and the constant-velocity baseline on
+//! the same agents, as text or JSON.
 
 use crate::scene_sets::scene_set;
 use crate::train::{Backend, Loss};
@@ -7,7 +9,7 @@ use anyhow::Context;
 use data::synthetic::Split;
 use model::artifact::model_card::{CARD_FILE_SUFFIX, ModelCard};
 use model::artifact::weights;
-use model::output::metrics::{MetricsReport, MissCriterion};
+use model::output::metrics::{MetricsReport, MissCriterion, POOLED, TYPE_MEAN};
 use std::path::{Path, PathBuf};
 use training::evaluate::{EvalOptions, EvalReport, EvalTask, evaluate};
 
@@ -139,20 +141,28 @@ pub fn print_tables(title: &str, model: &MetricsReport, baseline: &MetricsReport
             fmt(row.map)
         );
     }
-    println!("  joint        scenes  minSADE (cv)       minSFDE (cv)       SMR (cv)");
-    for row in &model.joint {
-        let cv = baseline.joint_row(&row.horizon);
-        println!(
-            "  {:<12} {:>6}  {:>7} ({:>7})  {:>7} ({:>7})  {:>6} ({:>6})",
-            row.horizon,
-            row.scenes,
-            fmt(row.min_sade),
-            fmt(cv.and_then(|r| r.min_sade)),
-            fmt(row.min_sfde),
-            fmt(cv.and_then(|r| r.min_sfde)),
-            fmt(row.smr),
-            fmt(cv.and_then(|r| r.smr))
-        );
+    println!("  (kind `{POOLED}`: every agent counts once; `{TYPE_MEAN}`: the mean of the per-kind figures)");
+    let tables = [
+        ("joint, all agents", &model.joint, &baseline.joint),
+        ("joint, interacting pair", &model.joint_pair, &baseline.joint_pair),
+    ];
+    for (name, rows, cv_rows) in tables {
+        println!("  {name}");
+        println!("  horizon      scenes  minSADE (cv)       minSFDE (cv)       SMR (cv)");
+        for row in rows {
+            let cv = cv_rows.iter().find(|r| r.horizon == row.horizon);
+            println!(
+                "  {:<12} {:>6}  {:>7} ({:>7})  {:>7} ({:>7})  {:>6} ({:>6})",
+                row.horizon,
+                row.scenes,
+                fmt(row.min_sade),
+                fmt(cv.and_then(|r| r.min_sade)),
+                fmt(row.min_sfde),
+                fmt(cv.and_then(|r| r.min_sfde)),
+                fmt(row.smr),
+                fmt(cv.and_then(|r| r.smr))
+            );
+        }
     }
     println!(
         "  inter-prediction overlap rate: {} ({} of {} agents)",

@@ -81,6 +81,12 @@ pub fn findings(
     push(1, claim1, format!("minSADE@{h}"), jr.min_sade, mr.min_sade);
     push(1, claim1, format!("minSFDE@{h}"), jr.min_sfde, mr.min_sfde);
     push(1, claim1, format!("SMR@{h}"), jr.smr, mr.smr);
+    // The same on the interacting pair (as WOMD's interactive metrics), where the scenes name one.
+    if let (Some(jp), Some(mp)) = (j.joint_pair_row(&h), m.joint_pair_row(&h)) {
+        push(1, claim1, format!("minSADE@{h} pair"), jp.min_sade, mp.min_sade);
+        push(1, claim1, format!("minSFDE@{h} pair"), jp.min_sfde, mp.min_sfde);
+        push(1, claim1, format!("SMR@{h} pair"), jp.smr, mp.smr);
+    }
     let claim2 = "marginal beats joint-as-marginal";
     push(2, claim2, format!("minADE@{h}"), mm.min_ade, jm.min_ade);
     push(2, claim2, format!("minFDE@{h}"), mm.min_fde, jm.min_fde);

@@ -242,6 +242,7 @@ mod tests {
                 min_sfde: Some(k),
                 smr: Some(0.5),
             }],
+            joint_pair: Vec::new(),
             overlap: OverlapRow { agents: 10, overlapping: 1, rate: Some(0.1) },
         };
         let bin = |lo: usize, ade: f64| AgentCountRow {

@@ -188,8 +188,14 @@ mod tests {
         let mut old: serde_json::Value = serde_json::from_str(&json).expect("value");
         old.as_object_mut().expect("object").remove("decay_from_step");
         old.as_object_mut().expect("object").remove("decay_final_fraction");
-        // … and one written before the model's lane anchors, with them off, equals today's.
-        old["model"].as_object_mut().expect("model").remove("lane_anchors");
+        // … and one written before the model's lane anchors and before its input settings were
+        // nested (all at the top level of `model`), with lane anchors off, equals today's.
+        let model = old["model"].as_object_mut().expect("model");
+        let input = model.remove("input").expect("nested input settings");
+        for (k, v) in input.as_object().expect("object") {
+            model.insert(k.clone(), v.clone());
+        }
+        model.remove("lane_anchors");
         TrainingConfig::fill_defaults(&mut old);
         let back: TrainingConfig = serde_json::from_value(old.clone()).expect("parse an older config");
         assert_eq!(back.decay_from_step, 0);

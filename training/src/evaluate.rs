@@ -4,8 +4,10 @@
 //! A model is scored in both views the paper compares: the **marginal** table uses per-agent
 //! futures and scores (a joint model's futures are scored joint-as-marginal), the **joint** table
 //! uses scene-level futures (a marginal model's are built marginal-as-joint: the top `F` of the
-//! `F^n` combinations by product of probabilities). The overlap rate is measured on the model's
-//! own view (joint futures for a joint model, per-agent futures for a marginal one).
+//! `F^n` combinations by product of probabilities), the **pair** table the interacting pair's
+//! joint futures (for a marginal model the top `F` of the pair's `F²` combinations). The overlap
+//! rate is measured on the model's own view (joint futures for a joint model, per-agent futures
+//! for a marginal one). [`Scorer`] (and [`score`]) sum the tables from [`Prediction`]s.
 
 use crate::dataset::SceneSet;
 use crate::sampler::SampleError;
@@ -16,7 +18,7 @@ use model::input::masks::TaskMask;
 use model::nn::loss::LossFormulation;
 use model::output::baseline::constant_velocity;
 use model::output::forecast::{AGGREGATION_RADIUS, AgentTruth, Forecast};
-use model::output::metrics::{Horizon, MetricsAccumulator, MetricsReport, MissCriterion};
+use model::output::metrics::{Horizon, MetricsAccumulator, MetricsReport, MissCriterion, POOLED, pair_forecast};
 use model::predict::PredictError;
 use model::{ModelConfig, SceneTransformer};
 use scene::Scene;
@@ -188,6 +190,149 @@ fn horizons_for(options: &EvalOptions, scene: &Scene) -> Vec<Horizon> {
     }
 }
 
+/// Sums the tables of one model's [`Prediction`]s and of the constant-velocity baseline on the
+/// same agents, scene by scene ([`evaluate`] feeds it the model's predictions; a test can feed
+/// hand-made ones).
+///
+/// Views: the marginal table scores per-agent futures (a joint model's joint-as-marginal), the
+/// all-agent joint table scene-level futures (a marginal model's marginal-as-joint over all its
+/// scored agents), the pair table the interacting pair's joint futures (a joint model's joint
+/// futures of the two agents; a marginal model's marginal-as-joint of the two agents alone, the
+/// top `F` of its `F²` combinations). Scenes whose pair are not both scored add no pair row.
+#[derive(Debug, Clone)]
+pub struct Scorer {
+    formulation: LossFormulation,
+    num_futures: usize,
+    task: EvalTask,
+    aggregate: bool,
+    criterion: MissCriterion,
+    model: MetricsAccumulator,
+    baseline: MetricsAccumulator,
+    last_horizon: Vec<Horizon>,
+    /// Per agent-count bin: scenes, the model's and the baseline's marginal sums at the longest horizon.
+    bins: BTreeMap<usize, (usize, MetricsAccumulator, MetricsAccumulator)>,
+    scenes: usize,
+}
+
+impl Scorer {
+    /// A scorer at `horizons` of a model trained with `formulation` that predicts `num_futures`
+    /// futures.
+    pub fn new(
+        formulation: LossFormulation,
+        num_futures: usize,
+        horizons: Vec<Horizon>,
+        options: &EvalOptions,
+    ) -> Self {
+        let last_horizon: Vec<Horizon> = horizons.iter().max_by_key(|h| h.steps).into_iter().copied().collect();
+        Scorer {
+            formulation,
+            num_futures,
+            task: options.task,
+            aggregate: options.aggregate,
+            criterion: options.criterion,
+            model: MetricsAccumulator::new(horizons.clone(), options.criterion),
+            baseline: MetricsAccumulator::new(horizons, options.criterion),
+            last_horizon,
+            bins: BTreeMap::new(),
+            scenes: 0,
+        }
+    }
+
+    /// Adds the prediction `p` of `scene` (the prepared scene it was made on); a prediction
+    /// without scored agents is skipped.
+    pub fn add(&mut self, scene: &Scene, p: &Prediction) {
+        if p.truths.is_empty() {
+            return;
+        }
+        self.scenes += 1;
+        let agg = |f: Forecast| if self.aggregate { f.aggregate(AGGREGATION_RADIUS) } else { f };
+        let (marginal_view, joint_view, own) = match self.formulation {
+            LossFormulation::Joint => (p.joint.joint_as_marginal(), p.joint.clone(), p.joint.clone()),
+            LossFormulation::Marginal => {
+                (p.marginal.clone(), p.marginal.marginal_as_joint(self.num_futures), p.marginal.clone())
+            }
+        };
+        let marginal_view = agg(marginal_view);
+        self.model.add_marginal(&marginal_view, &p.truths);
+        self.model.add_joint(&agg(joint_view), &p.truths);
+        self.model.add_overlap(&own, &p.truths);
+        let scored: Vec<usize> = p.truths.iter().map(|t| t.agent).collect();
+        let cv = constant_velocity(scene, &p.features.frame, &scored);
+        self.baseline.add_marginal(&cv, &p.truths);
+        self.baseline.add_joint(&cv, &p.truths);
+        self.baseline.add_overlap(&cv, &p.truths);
+        if let Some(pair) = scene.interacting_pair.filter(|pair| pair.iter().all(|a| scored.contains(a))) {
+            let pair_view = match self.formulation {
+                LossFormulation::Joint => pair_forecast(&p.joint, pair),
+                LossFormulation::Marginal => {
+                    pair_forecast(&p.marginal, pair).map(|f| f.marginal_as_joint(self.num_futures))
+                }
+            };
+            if let Some(view) = pair_view {
+                self.model.add_pair(&agg(view), &p.truths, pair);
+            }
+            self.baseline.add_pair(&cv, &p.truths, pair);
+        }
+        let bin = scene.agents.len().saturating_sub(1) / AGENT_COUNT_BIN;
+        let entry = self.bins.entry(bin).or_insert_with(|| {
+            let new = || MetricsAccumulator::new(self.last_horizon.clone(), self.criterion);
+            (0, new(), new())
+        });
+        entry.0 += 1;
+        entry.1.add_marginal(&marginal_view, &p.truths);
+        entry.2.add_marginal(&cv, &p.truths);
+    }
+
+    /// The report of everything added.
+    pub fn finish(self) -> EvalReport {
+        let by_agent_count = match self.last_horizon.first().map(Horizon::label) {
+            Some(label) => self
+                .bins
+                .into_iter()
+                .map(|(bin, (scenes, model, cv))| {
+                    let (model, cv) = (model.report(), cv.report());
+                    let row = model.marginal_row(&label, POOLED);
+                    AgentCountRow {
+                        min_agents: bin * AGENT_COUNT_BIN + 1,
+                        max_agents: (bin + 1) * AGENT_COUNT_BIN,
+                        scenes,
+                        horizon: label.clone(),
+                        agents: row.map_or(0, |r| r.agents),
+                        min_ade: row.and_then(|r| r.min_ade),
+                        cv_min_ade: cv.marginal_row(&label, POOLED).and_then(|r| r.min_ade),
+                    }
+                })
+                .collect(),
+            None => Vec::new(),
+        };
+        EvalReport {
+            task: self.task,
+            scenes: self.scenes,
+            model: self.model.report(),
+            constant_velocity: self.baseline.report(),
+            by_agent_count,
+        }
+    }
+}
+
+/// The report of `predictions` of a model trained with `formulation` (`num_futures` futures),
+/// prediction `i` made on the prepared scene `scenes[i]`, at the horizons of `options` for the
+/// first scene.
+pub fn score(
+    formulation: LossFormulation,
+    num_futures: usize,
+    scenes: &[Scene],
+    predictions: &[Prediction],
+    options: &EvalOptions,
+) -> EvalReport {
+    let horizons = scenes.first().map_or_else(Vec::new, |s| horizons_for(options, s));
+    let mut scorer = Scorer::new(formulation, num_futures, horizons, options);
+    for (scene, p) in scenes.iter().zip(predictions) {
+        scorer.add(scene, p);
+    }
+    scorer.finish()
+}
+
 /// Evaluates a model trained with `formulation` on `set`.
 pub fn evaluate(
     model: &SceneTransformer,
@@ -199,75 +344,16 @@ pub fn evaluate(
 ) -> Result<EvalReport, SampleError> {
     let model = model.valid();
     let first = config.prepare(&set.get(0)?);
-    let horizons = horizons_for(options, &first);
-    let mut acc = MetricsAccumulator::new(horizons.clone(), options.criterion);
-    let mut baseline = MetricsAccumulator::new(horizons.clone(), options.criterion);
-    // Per agent-count bin: scenes, the model's and the baseline's marginal sums at the longest horizon.
-    let last_horizon: Vec<Horizon> = horizons.iter().max_by_key(|h| h.steps).into_iter().copied().collect();
-    let longest = last_horizon.first().map(Horizon::label);
-    let mut bins: BTreeMap<usize, (usize, MetricsAccumulator, MetricsAccumulator)> = BTreeMap::new();
+    let mut scorer = Scorer::new(formulation, config.num_futures, horizons_for(options, &first), options);
     let chunk = options.batch_size.max(1) * 4;
-    let mut scenes_seen = 0;
     for start in (0..set.len()).step_by(chunk) {
         let scenes = (start..(start + chunk).min(set.len()))
             .map(|i| set.get(i).map(|s| config.prepare(&s)))
             .collect::<Result<Vec<_>, _>>()?;
         let predictions = predict(&model, config, &scenes, options, device)?;
         for (scene, p) in scenes.iter().zip(&predictions) {
-            if p.truths.is_empty() {
-                continue;
-            }
-            scenes_seen += 1;
-            let agg = |f: Forecast| if options.aggregate { f.aggregate(AGGREGATION_RADIUS) } else { f };
-            let (marginal_view, joint_view, own) = match formulation {
-                LossFormulation::Joint => (p.joint.joint_as_marginal(), p.joint.clone(), p.joint.clone()),
-                LossFormulation::Marginal => {
-                    (p.marginal.clone(), p.marginal.marginal_as_joint(config.num_futures), p.marginal.clone())
-                }
-            };
-            let marginal_view = agg(marginal_view);
-            acc.add_marginal(&marginal_view, &p.truths);
-            acc.add_joint(&agg(joint_view), &p.truths);
-            acc.add_overlap(&own, &p.truths);
-            let scored: Vec<usize> = p.truths.iter().map(|t| t.agent).collect();
-            let cv = constant_velocity(scene, &p.features.frame, &scored);
-            baseline.add_marginal(&cv, &p.truths);
-            baseline.add_joint(&cv, &p.truths);
-            baseline.add_overlap(&cv, &p.truths);
-            let bin = scene.agents.len().saturating_sub(1) / AGENT_COUNT_BIN;
-            let entry = bins.entry(bin).or_insert_with(|| {
-                let new = || MetricsAccumulator::new(last_horizon.clone(), options.criterion);
-                (0, new(), new())
-            });
-            entry.0 += 1;
-            entry.1.add_marginal(&marginal_view, &p.truths);
-            entry.2.add_marginal(&cv, &p.truths);
+            scorer.add(scene, p);
         }
     }
-    let by_agent_count = match &longest {
-        Some(label) => bins
-            .into_iter()
-            .map(|(bin, (scenes, model, cv))| {
-                let (model, cv) = (model.report(), cv.report());
-                let row = model.marginal_row(label, "all");
-                AgentCountRow {
-                    min_agents: bin * AGENT_COUNT_BIN + 1,
-                    max_agents: (bin + 1) * AGENT_COUNT_BIN,
-                    scenes,
-                    horizon: label.clone(),
-                    agents: row.map_or(0, |r| r.agents),
-                    min_ade: row.and_then(|r| r.min_ade),
-                    cv_min_ade: cv.marginal_row(label, "all").and_then(|r| r.min_ade),
-                }
-            })
-            .collect(),
-        None => Vec::new(),
-    };
-    Ok(EvalReport {
-        task: options.task,
-        scenes: scenes_seen,
-        model: acc.report(),
-        constant_velocity: baseline.report(),
-        by_agent_count,
-    })
+    Ok(scorer.finish())
 }

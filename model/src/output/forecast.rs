@@ -57,9 +57,9 @@ pub struct AgentTruth {
     pub valid: Vec<bool>,
     /// Speed at the current step (scales the miss thresholds); 0 when the current step is invalid.
     pub current_speed: f32,
-    /// The first valid state of the whole track (history included): position, heading, speed;
-    /// the start of the trajectory-type classification.
-    pub first: Option<([f32; 3], f32, f32)>,
+    /// The state at the current step: position, heading, speed; `None` when that step is invalid.
+    /// The start of the trajectory-type classification (Waymo's `ClassifyTrack` starts there).
+    pub current: Option<([f32; 3], f32, f32)>,
 }
 
 /// Speed of step `s` of agent `a`.
@@ -76,6 +76,7 @@ impl AgentTruth {
         let c = scene.timing.current_step;
         let steps = c + 1..scene.timing.num_steps;
         let pos = |s: usize| frame.to_frame([track.x[s], track.y[s], track.z[s]]);
+        let current_valid = track.valid.get(c).copied().unwrap_or(false);
         AgentTruth {
             agent: a,
             kind: agent.kind,
@@ -84,11 +85,8 @@ impl AgentTruth {
             headings: steps.clone().map(|s| frame.heading_to_frame(track.heading[s])).collect(),
             speeds: steps.clone().map(|s| speed(scene, a, s)).collect(),
             valid: steps.map(|s| track.valid[s]).collect(),
-            current_speed: if track.valid.get(c).copied().unwrap_or(false) { speed(scene, a, c) } else { 0.0 },
-            first: track
-                .valid_steps()
-                .next()
-                .map(|s| (pos(s), frame.heading_to_frame(track.heading[s]), speed(scene, a, s))),
+            current_speed: if current_valid { speed(scene, a, c) } else { 0.0 },
+            current: current_valid.then(|| (pos(c), frame.heading_to_frame(track.heading[c]), speed(scene, a, c))),
         }
     }
 }

@@ -83,31 +83,25 @@ impl ModelConfig {
     /// them at the top level: they move into `input`.
     pub fn fill_defaults(config: &mut serde_json::Value) {
         let Some(given) = config.as_object_mut() else { return };
+        if !given.contains_key("input") {
+            let moved = InputConfig::FIELDS.iter().filter_map(|&f| given.remove(f).map(|v| (f.to_string(), v)));
+            let input: serde_json::Map<String, serde_json::Value> = moved.collect();
+            given.insert("input".to_string(), serde_json::Value::Object(input));
+        }
+        if let Some(serde_json::Value::Object(input)) = given.get_mut("input")
+            && let Ok(serde_json::Value::Object(defaults)) = serde_json::to_value(InputConfig::new())
+        {
+            for (k, v) in defaults {
+                input.entry(k).or_insert(v);
+            }
+        }
         let field = |name: &str| given.get(name).and_then(|v| v.as_u64()).map(|v| v as usize);
         let (Some(d), Some(h), Some(e)) = (field("d_model"), field("num_heads"), field("embedding_dim")) else {
             return;
         };
-        if !given.contains_key("input") {
-            let mut input = serde_json::Map::new();
-            for name in InputConfig::FIELDS {
-                if let Some(v) = given.remove(name) {
-                    input.insert(name.to_string(), v);
-                }
-            }
-            given.insert("input".to_string(), serde_json::Value::Object(input));
-        }
         let Ok(serde_json::Value::Object(mut full)) = serde_json::to_value(ModelConfig::new(d, h, e)) else { return };
         for (k, v) in given.iter() {
-            match (k.as_str(), v, full.get_mut(k)) {
-                ("input", serde_json::Value::Object(fields), Some(serde_json::Value::Object(defaults))) => {
-                    for (f, value) in fields {
-                        defaults.insert(f.clone(), value.clone());
-                    }
-                }
-                _ => {
-                    full.insert(k.clone(), v.clone());
-                }
-            }
+            full.insert(k.clone(), v.clone());
         }
         *config = serde_json::Value::Object(full);
     }

@@ -111,28 +111,10 @@ fn native_av_ends(scene: &scene::Scene, goal: Option<[f64; 2]>) -> Vec<[f64; 2]>
             TaskMask::with_goals(&prepared, vec![Goal { agent: av, step, position: [g[0], g[1], z], heading: None }])
         }
     };
-    let features = model::input::features::scene_features(&prepared, &mask, &config.features()).expect("features");
-    let input =
-        model::input::batch::batch(std::slice::from_ref(&features), config.embedding_dim, &device).expect("batch");
-    let out = net.forward(input.input);
-    let dims = out.trajectories.dims();
-    let read = |d: burn::tensor::TensorData| d.convert::<f32>().try_into_vec::<f32>().expect("f32");
-    let (t, j, m) =
-        (read(out.trajectories.into_data()), read(out.joint_logits.into_data()), read(out.marginal_logits.into_data()));
-    let host = model::output::forecast::HostOutput { trajectories: &t, dims, joint_logits: &j, marginal_logits: &m };
-    let f =
-        model::output::forecast::Forecast::from_output(host, 0, &features, prepared.timing.current_step, &[av], true);
-    let frame = features.frame;
-    let (s, c) = frame.heading.sin_cos();
-    f.agents[0]
-        .positions
-        .iter()
-        .map(|p| {
-            let q = p.last().expect("a future step");
-            let (x, y) = (q[0] as f64, q[1] as f64);
-            [frame.origin[0] + c * x - s * y, frame.origin[1] + s * x + c * y]
-        })
-        .collect()
+    let features = model::predict::features(&config, &prepared, &mask).expect("features");
+    let raw = model::predict::forward(&net, &config, std::slice::from_ref(&features), &device).expect("forward");
+    let p = model::predict::Prediction::from_output(&raw, 0, features, prepared.timing.current_step, &[av]);
+    p.joint.agents[0].positions.iter().map(|f| p.features.frame.to_world(*f.last().expect("a future step"))).collect()
 }
 
 /// Drags from canvas point `from` to `to` (CSS pixels in the canvas) with pointer events.
@@ -251,6 +233,18 @@ async fn cpu_goal_star_round_trip(client: Client, server: &TestServer, prefix: &
     }
     assert_eq!(first["models"][0]["backend"], "CPU");
     assert_eq!(first["models"][0]["thread"], "worker", "the CPU forward pass runs in the inference worker");
+    // The scene came by its content-addressed URL (served immutable), not the unversioned one.
+    let fetched = js(
+        &client,
+        "return performance.getEntriesByType('resource').map(e => e.name).filter(n => n.includes('/api/scenes/'));",
+    )
+    .await;
+    let versioned = format!("/api/scenes/{scene_id}?v={}", server.scenes.get(scene_id).expect("scene").sha256);
+    let fetched: Vec<&str> = fetched.as_array().expect("names").iter().filter_map(|n| n.as_str()).collect();
+    assert!(
+        !fetched.is_empty() && fetched.iter().all(|n| n.ends_with(&versioned)),
+        "{prefix}: scene bodies fetched {fetched:?}, expected {versioned}"
+    );
     let text = js(&client, "return document.getElementById('backend').textContent;").await;
     assert!(text.as_str().is_some_and(|t| t.contains("in a Web Worker")), "the page says where it runs: {text}");
     screenshot(&client, &format!("analysis-{prefix}cpu-first-prediction")).await;

@@ -1,36 +1,24 @@
 //! `scene-transformer bench model`: forward latency of the presets at 8, 32, 64 and 128 agents on
 //! each native CPU backend built in, with the analytic FLOP count, the achieved GFLOP/s and, in
 //! the same run, a 1024² matmul as the machine's reference, so figures stay comparable on a
-//! noisy machine. Prints a Markdown table (the README's), or JSON.
+//! noisy machine; with `--train-step`, also one optimiser step (forward, joint loss, backward,
+//! gradient clipping, Adam) as the PyTorch peer's `--train-step` times it. Prints a Markdown table
+//! (the README's), or JSON.
 
+use crate::backend::Backend;
 use crate::info::Preset;
+use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Distribution, Tensor};
 use clap::ValueEnum;
 use model::ModelConfig;
+use model::input::batch::Batch;
 use model::input::features::MAX_POLYLINE_POINTS;
 use model::nn::encoder::{ANCHOR_CHANNELS, EncoderInput};
 use model::nn::flops::ForwardSize;
+use model::nn::loss::{LossConfig, LossFormulation};
 use serde::Serialize;
 use std::time::Instant;
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum BenchBackend {
-    /// burn-flex (burn 0.22's recommended CPU backend).
-    Flex,
-    /// burn-ndarray (deprecated in burn 0.22 in favour of flex), default features.
-    Ndarray,
-}
-
-impl BenchBackend {
-    fn device(self) -> Device {
-        match self {
-            BenchBackend::Flex => Device::flex(),
-            #[allow(deprecated)]
-            BenchBackend::Ndarray => Device::ndarray(),
-        }
-    }
-}
+use training::optimizer::clip_global_norm;
 
 #[derive(clap::Subcommand)]
 pub enum BenchCommand {
@@ -48,7 +36,7 @@ pub struct ModelBenchArgs {
     agents: Vec<usize>,
     /// Backends.
     #[arg(long, value_enum, value_delimiter = ',', default_value = "flex,ndarray")]
-    backends: Vec<BenchBackend>,
+    backends: Vec<Backend>,
     /// Static road-graph polylines of the synthetic input.
     #[arg(long, default_value_t = 256)]
     polylines: usize,
@@ -58,14 +46,28 @@ pub struct ModelBenchArgs {
     /// Timed runs per point (after one warm-up run); the median is reported.
     #[arg(long, default_value_t = 3)]
     repeats: usize,
+    /// Also time one training step (forward, joint loss, backward, clipping, Adam) at 91 steps.
+    #[arg(long)]
+    train_step: bool,
     /// Print JSON instead of a Markdown table.
     #[arg(long)]
     json: bool,
 }
 
+/// What a row times.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+enum Mode {
+    /// One forward pass, batch 1.
+    Forward,
+    /// One optimiser step, batch 1.
+    TrainStep,
+}
+
 #[derive(Serialize)]
 struct Row {
-    backend: BenchBackend,
+    backend: Backend,
+    mode: Mode,
     preset: String,
     agents: usize,
     steps: usize,
@@ -77,7 +79,7 @@ struct Row {
 
 #[derive(Serialize)]
 struct BackendReference {
-    backend: BenchBackend,
+    backend: Backend,
     matmul_gflops: f64,
 }
 
@@ -101,6 +103,47 @@ fn matmul_gflops(device: &Device, repeats: usize) -> f64 {
     time(&run);
     let t = median((0..repeats.max(3)).map(|_| time(&run)).collect());
     2.0 * (n as f64).powi(3) / t / 1e9
+}
+
+/// A batch of one random scene of `size` for a training step: every agent predicted, its whole
+/// future hidden and valid (the motion-prediction task's shape of work).
+fn training_batch(config: &ModelConfig, size: ForwardSize, device: &Device) -> Batch {
+    let [a, t] = [size.agents, size.steps];
+    let past = scene::Timing::WOMD.observed_steps().min(t);
+    let hidden = Tensor::<1>::from_data(
+        burn::tensor::TensorData::new((0..t).map(|s| if s < past { 0.0f32 } else { 1.0 }).collect(), [t]),
+        device,
+    );
+    Batch {
+        input: input(config, size, device),
+        ground_truth: Tensor::random([1, a, t, 4], Distribution::Normal(0.0, 1.0), device),
+        ground_truth_valid: Tensor::ones([1, a, t], device),
+        predicted: Tensor::ones([1, a], device),
+        hidden: hidden.reshape([1, 1, t]).expand([1, a, t]),
+    }
+}
+
+/// Median seconds of one optimiser step (after one warm-up step).
+fn train_step_seconds(config: &ModelConfig, size: ForwardSize, device: &Device, repeats: usize) -> f64 {
+    let ad = device.clone().autodiff();
+    let mut model = config.init(&ad);
+    let mut optim = AdamConfig::new().init();
+    let batch = training_batch(config, size, &ad);
+    let loss = LossConfig::new(LossFormulation::Joint);
+    let mut times = Vec::new();
+    for run in 0..=repeats.max(1) {
+        let start = Instant::now();
+        let terms = loss.forward(&model.forward(batch.input.clone()), &batch);
+        let mut grads = GradientsParams::from_grads(terms.total.backward(), &model);
+        clip_global_norm(&model, &mut grads, 5.0);
+        model = optim.step(1e-4, model, grads);
+        // Adam's update is lazy on some backends: reading a parameter back forces it.
+        let _ = model.decoder.future_mlp.weight.val().sum().into_scalar::<f32>();
+        if run > 0 {
+            times.push(start.elapsed().as_secs_f64());
+        }
+    }
+    median(times)
 }
 
 fn input(config: &ModelConfig, size: ForwardSize, device: &Device) -> EncoderInput {
@@ -145,6 +188,7 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
                     let gflop = config.forward_flops(size) / 1e9;
                     let row = Row {
                         backend,
+                        mode: Mode::Forward,
                         preset: name.clone(),
                         agents,
                         steps,
@@ -158,6 +202,27 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
                         row.milliseconds, row.gflops
                     );
                     rows.push(row);
+                    if args.train_step && steps == 91 {
+                        let seconds = train_step_seconds(&config, size, &device, args.repeats);
+                        // A training step is about three forward passes of work (forward, and
+                        // backward's two products per matmul).
+                        let gflop = 3.0 * gflop;
+                        eprintln!(
+                            "{backend:?} {name} {agents}×{steps} train step: {:.1} ms, ≈{gflop:.2} GFLOP",
+                            seconds * 1e3
+                        );
+                        rows.push(Row {
+                            backend,
+                            mode: Mode::TrainStep,
+                            preset: name.clone(),
+                            agents,
+                            steps,
+                            gflop,
+                            milliseconds: seconds * 1e3,
+                            gflops: gflop / seconds,
+                            share_of_matmul: gflop / seconds / reference,
+                        });
+                    }
                 }
             }
         }
@@ -166,12 +231,16 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "references": references, "rows": rows }))?);
         return Ok(());
     }
-    println!("| backend | preset | agents × steps | GFLOP | forward ms | GFLOP/s | of matmul |");
-    println!("|---|---|---|---|---|---|---|");
+    println!("| backend | what | preset | agents × steps | GFLOP | ms | GFLOP/s | of matmul |");
+    println!("|---|---|---|---|---|---|---|---|");
     for r in &rows {
         println!(
-            "| {:?} | {} | {} × {} | {:.2} | {:.1} | {:.1} | {:.0} % |",
+            "| {:?} | {} | {} | {} × {} | {:.2} | {:.1} | {:.1} | {:.0} % |",
             r.backend,
+            match r.mode {
+                Mode::Forward => "forward",
+                Mode::TrainStep => "train step",
+            },
             r.preset,
             r.agents,
             r.steps,
@@ -186,7 +255,13 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
         for preset in rows.iter().map(|r| r.preset.clone()).collect::<std::collections::BTreeSet<_>>() {
             let at = |a: usize| {
                 rows.iter()
-                    .find(|r| r.backend == reference.backend && r.preset == preset && r.agents == a && r.steps == 91)
+                    .find(|r| {
+                        r.backend == reference.backend
+                            && r.mode == Mode::Forward
+                            && r.preset == preset
+                            && r.agents == a
+                            && r.steps == 91
+                    })
                     .map(|r| r.milliseconds)
             };
             if let (Some(t32), Some(t128)) = (at(32), at(128)) {

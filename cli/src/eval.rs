@@ -3,8 +3,9 @@
 //! interacting pair as `jointPair` in JSON), the overlap rate and the constant-velocity baseline on
 //! the same agents, as text or JSON.
 
+use crate::backend::Backend;
 use crate::scene_sets::scene_set;
-use crate::train::{Backend, Loss};
+use crate::train::Loss;
 use anyhow::Context;
 use data::synthetic::Split;
 use model::artifact::model_card::{CARD_FILE_SUFFIX, ModelCard};

@@ -1,5 +1,6 @@
 //! `scene-transformer`: the native command line of the project.
 
+mod backend;
 mod bench;
 mod eval;
 mod findings;

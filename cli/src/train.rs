@@ -2,6 +2,7 @@
 //! metrics log, validation and atomic checkpoints in a run directory (`--resume` continues it),
 //! and exports the final weights with their model card.
 
+use crate::backend::Backend;
 use crate::info::Preset;
 use crate::scene_sets::scene_set;
 use anyhow::Context;
@@ -28,21 +29,6 @@ impl Loss {
         match self {
             Loss::Joint => LossFormulation::Joint,
             Loss::Marginal => LossFormulation::Marginal,
-        }
-    }
-}
-
-/// The CPU backends training and evaluation can run on.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum Backend {
-    /// burn-flex: the fastest measured here (see `bench model`).
-    Flex,
-}
-
-impl Backend {
-    pub fn device(self) -> Device {
-        match self {
-            Backend::Flex => Device::flex(),
         }
     }
 }
@@ -161,8 +147,12 @@ impl Observer for Progress {
     fn step(&mut self, r: &StepRecord) {
         self.bar.set_position(r.step as u64);
         self.bar.set_message(format!(
-            "loss {:.2}  lr {:.1e}  |g| {:.1}  {:.1} scenes/s",
-            r.loss, r.learning_rate, r.grad_norm, r.scenes_per_second
+            "loss {:.2}  lr {:.1e}  |g| {:.1}  {:.1} scenes/s  input {:.0} %",
+            r.loss,
+            r.learning_rate,
+            r.grad_norm,
+            r.scenes_per_second,
+            100.0 * r.input_share
         ));
     }
     fn validation(&mut self, r: &ValidationRecord) {
@@ -262,7 +252,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                 seed: args.seed,
                 scenes_per_second: outcome.scenes_per_second,
                 wall_seconds: outcome.wall_seconds,
-                backend: format!("{:?}", args.backend).to_lowercase(),
+                backend: args.backend.name(),
                 command,
             },
             validation: outcome.validation.map(|v| v.metrics).unwrap_or_default(),

@@ -4,7 +4,6 @@
 
 use crate::config::{Tasks, TrainingConfig};
 use crate::dataset::{DatasetError, SceneSet, sample_scene};
-use model::input::batch::{Batch, batch};
 use model::input::features::{FeatureError, SceneFeatures, scene_features};
 use model::input::masks::{TaskMask, sample_agent_dropout, sample_task_mask};
 use rand::{Rng, SeedableRng};
@@ -44,18 +43,15 @@ pub fn training_features(config: &TrainingConfig, set: &SceneSet, sample: u64) -
     scene_features(&scene, &mask, &features).map_err(|source| SampleError::Features { id: scene.id.clone(), source })
 }
 
-/// The batch of optimiser step `step` (0-based): samples `step·B .. (step + 1)·B`.
-pub fn training_batch(
+/// The features of optimiser step `step` (0-based): samples `step·B .. (step + 1)·B`. Host side
+/// only, so the trainer builds the next step's while the device runs this one.
+pub fn training_step_features(
     config: &TrainingConfig,
     set: &SceneSet,
     step: usize,
-    device: &burn::tensor::Device,
-) -> Result<Batch, SampleError> {
+) -> Result<Vec<SceneFeatures>, SampleError> {
     let b = config.batch_size as u64;
-    let features = (step as u64 * b..(step as u64 + 1) * b)
-        .map(|sample| training_features(config, set, sample))
-        .collect::<Result<Vec<_>, _>>()?;
-    Ok(batch(&features, config.model.embedding_dim, device)?)
+    (step as u64 * b..(step as u64 + 1) * b).map(|sample| training_features(config, set, sample)).collect()
 }
 
 #[cfg(test)]

@@ -7,11 +7,12 @@ use crate::config::TrainingConfig;
 use crate::dataset::SceneSet;
 use crate::evaluate::{EvalOptions, EvalReport, evaluate};
 use crate::optimizer::clip_global_norm;
-use crate::sampler::{SampleError, training_batch};
+use crate::sampler::{SampleError, training_step_features};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Bytes, Device};
 use model::SceneTransformer;
+use model::input::batch::batch;
 use model::nn::loss::LossConfig;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -55,6 +56,9 @@ pub struct StepRecord {
     pub grad_norm: f64,
     pub scenes_per_second: f64,
     pub elapsed_seconds: f64,
+    /// Share of this segment's wall time the step waited for its batch (scene preparation,
+    /// features and anchors run on another thread, one step ahead) and built its tensors.
+    pub input_share: f64,
 }
 
 /// One validation.
@@ -225,51 +229,69 @@ pub fn train(
     observer.start(start, config.steps);
     let began = Instant::now();
     let mut last_validation = None;
-    for step in start..config.steps {
-        let batch = training_batch(config, train_set, step, &ad)?;
-        let output = model.forward(batch.input.clone());
-        let terms = loss_config.forward(&output, &batch);
-        let value = terms.total.clone().inner().into_scalar::<f32>();
-        if !value.is_finite() {
-            return Err(TrainError::NonFinite { step: step + 1, value });
+    let mut input_seconds = 0.0f64;
+    std::thread::scope(|scope| -> Result<(), TrainError> {
+        // The next steps' features are built beside the running step (two steps ahead at most).
+        let (next, features) = std::sync::mpsc::sync_channel(2);
+        scope.spawn(move || {
+            for step in start..config.steps {
+                if next.send(training_step_features(config, train_set, step)).is_err() {
+                    break; // training stopped
+                }
+            }
+        });
+        for step in start..config.steps {
+            let waiting = Instant::now();
+            let step_features = features.recv().expect("the feature thread runs to the last step")?;
+            let batch = batch(&step_features, config.model.embedding_dim, &ad).map_err(SampleError::from)?;
+            input_seconds += waiting.elapsed().as_secs_f64();
+            let output = model.forward(batch.input.clone());
+            let terms = loss_config.forward(&output, &batch);
+            let value = terms.total.clone().inner().into_scalar::<f32>();
+            if !value.is_finite() {
+                return Err(TrainError::NonFinite { step: step + 1, value });
+            }
+            let regression = terms.regression.clone().inner().into_scalar::<f32>();
+            let classification = terms.classification.clone().inner().into_scalar::<f32>();
+            let mut grads = GradientsParams::from_grads(terms.total.backward(), &model);
+            let grad_norm = clip_global_norm(&model, &mut grads, config.grad_clip_norm);
+            let learning_rate = config.learning_rate_at(step + 1, warmup);
+            model = optim.step(learning_rate, model.clone(), grads);
+            let seconds = began.elapsed().as_secs_f64();
+            let record = StepRecord {
+                step: step + 1,
+                loss: value,
+                regression,
+                classification,
+                learning_rate,
+                grad_norm,
+                scenes_per_second: ((step + 1 - start) * config.batch_size) as f64 / seconds.max(1e-9),
+                elapsed_seconds: elapsed_before + seconds,
+                input_share: input_seconds / seconds.max(1e-9),
+            };
+            log.write("step", &record)?;
+            observer.step(&record);
+            let done = step + 1;
+            let last = done == config.steps;
+            if config.validate_every > 0
+                && done.is_multiple_of(config.validate_every)
+                && !last
+                && let Some(v) = validate(&model, done)?
+            {
+                log.write("validation", &v)?;
+                observer.validation(&v);
+                last_validation = Some(v);
+            }
+            if (config.checkpoint_every > 0 && done.is_multiple_of(config.checkpoint_every)) || last {
+                let optimizer = optim.into_bytes().map_err(|e| TrainError::Optimizer(e.to_string()))?;
+                let state =
+                    CheckpointState { step: done, elapsed_seconds: elapsed_before + began.elapsed().as_secs_f64() };
+                let dir = checkpoint::save(run, &model, &config.model, &optimizer, &state)?;
+                observer.checkpoint(done, &dir);
+            }
         }
-        let regression = terms.regression.clone().inner().into_scalar::<f32>();
-        let classification = terms.classification.clone().inner().into_scalar::<f32>();
-        let mut grads = GradientsParams::from_grads(terms.total.backward(), &model);
-        let grad_norm = clip_global_norm(&model, &mut grads, config.grad_clip_norm);
-        let learning_rate = config.learning_rate_at(step + 1, warmup);
-        model = optim.step(learning_rate, model, grads);
-        let seconds = began.elapsed().as_secs_f64();
-        let record = StepRecord {
-            step: step + 1,
-            loss: value,
-            regression,
-            classification,
-            learning_rate,
-            grad_norm,
-            scenes_per_second: ((step + 1 - start) * config.batch_size) as f64 / seconds.max(1e-9),
-            elapsed_seconds: elapsed_before + seconds,
-        };
-        log.write("step", &record)?;
-        observer.step(&record);
-        let done = step + 1;
-        let last = done == config.steps;
-        if config.validate_every > 0
-            && done.is_multiple_of(config.validate_every)
-            && !last
-            && let Some(v) = validate(&model, done)?
-        {
-            log.write("validation", &v)?;
-            observer.validation(&v);
-            last_validation = Some(v);
-        }
-        if (config.checkpoint_every > 0 && done.is_multiple_of(config.checkpoint_every)) || last {
-            let optimizer = optim.into_bytes().map_err(|e| TrainError::Optimizer(e.to_string()))?;
-            let state = CheckpointState { step: done, elapsed_seconds: elapsed_before + began.elapsed().as_secs_f64() };
-            let dir = checkpoint::save(run, &model, &config.model, &optimizer, &state)?;
-            observer.checkpoint(done, &dir);
-        }
-    }
+        Ok(())
+    })?;
     let seconds = began.elapsed().as_secs_f64();
     let steps_run = config.steps.saturating_sub(start);
     if let Some(v) = validate(&model, config.steps)? {

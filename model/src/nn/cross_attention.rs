@@ -1,8 +1,9 @@
 //! Cross-attention from the agents to the road graph (layers J, K, N, O): queries from the agent
 //! features, keys and values from the road-graph features, which are not updated. Attention is
 //! across time: at every time step all agents attend to the road-graph elements (attention matrix
-//! `[T, A, G]`). Static elements are the same at every step; dynamic elements have one feature per
-//! step.
+//! `[T, A, G]`). Static elements are the same at every step, so all agent-steps attend to them as
+//! one set of queries and their keys and values are projected once; dynamic elements have one
+//! feature per step.
 
 use crate::nn::transformer_layer::{LayerInput, TransformerLayer, TransformerLayerConfig};
 use burn::config::Config;
@@ -58,28 +59,30 @@ impl CrossAttention {
     pub fn forward(&self, input: CrossAttentionInput) -> Tensor<4> {
         let CrossAttentionInput { x, elements, element_mask } = input;
         let [b, a, t, d] = x.dims();
-        let context = match elements {
-            RoadGraphElements::Static(e) => {
-                let g = e.dims()[1];
-                e.reshape([b, 1, g, d]).expand([b, t, g, d]).reshape([b * t, g, d])
+        match elements {
+            // The same elements at every step: every agent-step is one query over them, so the
+            // keys and values are projected once per element, not once per step.
+            RoadGraphElements::Static(context) => {
+                let queries = x.reshape([b, a * t, d]);
+                let input = LayerInput::cross_attention(queries, context, element_mask);
+                self.layer.forward(input).reshape([b, a, t, d])
             }
             RoadGraphElements::Dynamic(e) => {
                 let g = e.dims()[1];
-                e.swap_dims(1, 2).reshape([b * t, g, d])
+                let context = e.swap_dims(1, 2).reshape([b * t, g, d]);
+                let mask = element_mask.reshape([b, 1, g]).expand([b, t, g]).reshape([b * t, g]);
+                let queries = x.swap_dims(1, 2).reshape([b * t, a, d]);
+                let input = LayerInput::cross_attention(queries, context, mask);
+                self.layer.forward(input).reshape([b, t, a, d]).swap_dims(1, 2)
             }
-        };
-        let g = context.dims()[1];
-        let mask = element_mask.reshape([b, 1, g]).expand([b, t, g]).reshape([b * t, g]);
-        let queries = x.swap_dims(1, 2).reshape([b * t, a, d]);
-        let input = LayerInput::cross_attention(queries, context, mask);
-        self.layer.forward(input).reshape([b, t, a, d]).swap_dims(1, 2)
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use burn::tensor::Distribution;
+    use burn::tensor::{Distribution, TensorData};
 
     #[test]
     fn shapes_and_static_equals_constant_dynamic() {
@@ -87,18 +90,18 @@ mod tests {
         let layer = CrossAttentionConfig::new(TransformerLayerConfig::new(8, 2)).init(&d);
         let x = Tensor::<4>::random([2, 3, 4, 8], Distribution::Normal(0.0, 1.0), &d);
         let g = Tensor::<3>::random([2, 5, 8], Distribution::Normal(0.0, 1.0), &d);
+        // The second scene's last two elements are padding.
+        let mask =
+            Tensor::<2>::from_data(TensorData::new(vec![1.0f32, 1., 1., 1., 1., 1., 1., 1., 0., 0.], [2, 5]), &d);
         let s = layer.forward(CrossAttentionInput {
             x: x.clone(),
             elements: RoadGraphElements::Static(g.clone()),
-            element_mask: Tensor::ones([2, 5], &d),
+            element_mask: mask.clone(),
         });
         assert_eq!(s.dims(), [2, 3, 4, 8]);
         let tiled = g.reshape([2, 5, 1, 8]).expand([2, 5, 4, 8]);
-        let dy = layer.forward(CrossAttentionInput {
-            x,
-            elements: RoadGraphElements::Dynamic(tiled),
-            element_mask: Tensor::ones([2, 5], &d),
-        });
+        let dy =
+            layer.forward(CrossAttentionInput { x, elements: RoadGraphElements::Dynamic(tiled), element_mask: mask });
         assert!(s.sub(dy).abs().max().into_scalar::<f32>() < 1e-5);
     }
 }

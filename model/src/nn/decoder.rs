@@ -150,11 +150,16 @@ impl Decoder {
     pub fn forward(&self, features: Tensor<4>, agent_mask: Tensor<2>) -> DecoderOutput {
         let [b, a1, t1, d] = features.dims();
         let f = self.num_futures;
-        let device = features.device();
-        let tiled = features.reshape([b, 1, a1, t1, d]).expand([b, f, a1, t1, d]);
-        let one_hot = Tensor::<2>::eye(f, &device).reshape([1, f, 1, 1, f]).expand([b, f, a1, t1, f]);
-        let x = Tensor::cat(vec![tiled, one_hot], 4).reshape([b * f * a1 * t1, d + f]);
-        let x = relu(self.future_mlp.forward(x)).reshape([b * f, a1, t1, d]);
+        // T on [features, one-hot future k] is W_x·features + (row k of W_e + bias): the product
+        // with the features does not depend on the future, so it runs once, not F times.
+        let weight = self.future_mlp.weight.val();
+        let shared = features.reshape([b * a1 * t1, d]).matmul(weight.clone().slice([0..d, 0..d]));
+        let mut per_future = weight.slice([d..d + f, 0..d]);
+        if let Some(bias) = &self.future_mlp.bias {
+            per_future = per_future.add(bias.val().reshape([1, d]));
+        }
+        let x = shared.reshape([b, 1, a1, t1, d]).add(per_future.reshape([1, f, 1, 1, d]));
+        let x = relu(x).reshape([b * f, a1, t1, d]);
         let mask = agent_mask.reshape([b, 1, a1]).expand([b, f, a1]).reshape([b * f, a1]);
         let x = self.pair_uv.forward(x, mask.clone());
         let x = self.pair_wx.forward(x, mask.clone());

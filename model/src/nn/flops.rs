@@ -3,8 +3,10 @@
 //! layers' projections, attention scores, weighted sums and feed-forwards, and the heads.
 //! Element-wise work (norms, softmax, activations) is left out; it is a few percent.
 //!
-//! The cross-attention to the static road graph projects keys and values once per time step (the
-//! context is tiled over time), so that projection is counted `T + 1` times, as it runs.
+//! The cross-attention to the static road graph projects its keys and values once per polyline
+//! (every agent-step attends to the same elements), and the decoder's layer T multiplies the
+//! features once for all futures (the one-hot future id only adds a row of its weights); both are
+//! counted as they run.
 
 use crate::config::ModelConfig;
 use crate::input::features::MAX_POLYLINE_POINTS;
@@ -57,9 +59,8 @@ impl ModelConfig {
             + linear(gs * MAX_POLYLINE_POINTS, self.static_input_dim(), d)
             + linear(gs * MAX_POLYLINE_POINTS, d, d);
         let self_attention = pair(self, a, t) + 4.0 * pair(self, a1, t1);
-        let cross = 2.0 * layer(self, a1 * t1, gs, gs * t1) + 2.0 * layer(self, a1 * t1, gd, gd * t1);
-        let decoder_rows = f * a1 * t1;
-        let decoder = linear(decoder_rows, d + f, d)
+        let cross = 2.0 * layer(self, a1 * t1, gs, gs) + 2.0 * layer(self, a1 * t1, gd, gd * t1);
+        let decoder = linear(a1 * t1, d, d)
             + 2.0 * f as f64 * pair(self, a1, t1)
             + linear(f * a * t, d, crate::nn::decoder::TRAJECTORY_OUTPUTS)
             + linear(f * a1, d, d)
@@ -74,8 +75,8 @@ mod tests {
 
     #[test]
     fn paper_model_at_32_agents_is_near_the_reference_count() {
-        // The PyTorch reference: 202 GFLOP at 32 agents, T = 91, 256 polylines, F = 6
-        // (its static cross-attention projects the road graph once, ours once per step).
+        // The PyTorch peer in ../shared/bench: 202 GFLOP at 32 agents, T = 91, 256 polylines,
+        // F = 6; both project the static road graph once.
         let size = ForwardSize { agents: 32, steps: 91, polylines: 256, signals: 16 };
         let gflop = ModelConfig::paper_womd().forward_flops(size) / 1e9;
         assert!((150.0..300.0).contains(&gflop), "{gflop} GFLOP");

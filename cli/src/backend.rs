@@ -26,8 +26,10 @@ impl Backend {
             Backend::Flex => Device::flex(),
             #[allow(deprecated)]
             Backend::Ndarray => Device::ndarray(),
+            // burn 0.22 deprecates burn-tch; it is here to be measured against.
             #[cfg(feature = "tch")]
-            Backend::Tch => Device::LibTorch(Default::default()),
+            #[allow(deprecated)]
+            Backend::Tch => Device::libtorch(),
         }
     }
 

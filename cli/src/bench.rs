@@ -77,6 +77,31 @@ struct Row {
     share_of_matmul: f64,
 }
 
+impl Row {
+    /// The row of `seconds` for `gflop` of work, against the backend's matmul `reference` (GFLOP/s).
+    fn new(
+        backend: Backend,
+        mode: Mode,
+        preset: &str,
+        size: ForwardSize,
+        gflop: f64,
+        seconds: f64,
+        reference: f64,
+    ) -> Row {
+        Row {
+            backend,
+            mode,
+            preset: preset.to_string(),
+            agents: size.agents,
+            steps: size.steps,
+            gflop,
+            milliseconds: seconds * 1e3,
+            gflops: gflop / seconds,
+            share_of_matmul: gflop / seconds / reference,
+        }
+    }
+}
+
 #[derive(Serialize)]
 struct BackendReference {
     backend: Backend,
@@ -186,17 +211,8 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
                     time(&run);
                     let seconds = median((0..args.repeats.max(1)).map(|_| time(&run)).collect());
                     let gflop = config.forward_flops(size) / 1e9;
-                    let row = Row {
-                        backend,
-                        mode: Mode::Forward,
-                        preset: name.clone(),
-                        agents,
-                        steps,
-                        gflop,
-                        milliseconds: seconds * 1e3,
-                        gflops: gflop / seconds,
-                        share_of_matmul: gflop / seconds / reference,
-                    };
+                    let at = |mode, gflop, seconds| Row::new(backend, mode, &name, size, gflop, seconds, reference);
+                    let row = at(Mode::Forward, gflop, seconds);
                     eprintln!(
                         "{backend:?} {name} {agents}×{steps}: {:.1} ms, {gflop:.2} GFLOP, {:.1} GFLOP/s",
                         row.milliseconds, row.gflops
@@ -211,17 +227,7 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
                             "{backend:?} {name} {agents}×{steps} train step: {:.1} ms, ≈{gflop:.2} GFLOP",
                             seconds * 1e3
                         );
-                        rows.push(Row {
-                            backend,
-                            mode: Mode::TrainStep,
-                            preset: name.clone(),
-                            agents,
-                            steps,
-                            gflop,
-                            milliseconds: seconds * 1e3,
-                            gflops: gflop / seconds,
-                            share_of_matmul: gflop / seconds / reference,
-                        });
+                        rows.push(at(Mode::TrainStep, gflop, seconds));
                     }
                 }
             }

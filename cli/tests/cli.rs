@@ -164,3 +164,38 @@ fn info_prints_the_paper_layer_table() {
     let sum: u64 = layers.iter().map(|l| l["params"].as_u64().unwrap()).sum();
     assert_eq!(sum as f64, total);
 }
+
+#[test]
+fn bench_times_the_forward_pass_and_a_training_step() {
+    let (ok, stdout, stderr) = run(bin().args([
+        "bench",
+        "model",
+        "--presets",
+        "small",
+        "--agents",
+        "2",
+        "--polylines",
+        "3",
+        "--signals",
+        "1",
+        "--backends",
+        "flex",
+        "--repeats",
+        "1",
+        "--train-step",
+        "--json",
+    ]));
+    assert!(ok, "{stderr}");
+    let report: serde_json::Value = serde_json::from_str(&stdout).expect("bench --json prints JSON");
+    let rows = report["rows"].as_array().expect("rows");
+    let modes = |mode: &str| rows.iter().filter(|r| r["mode"] == mode).count();
+    // The small preset runs at 91 steps and at its stride's 19; the training step only at 91.
+    assert_eq!(modes("forward"), 2, "{stdout}");
+    assert_eq!(modes("train_step"), 1, "{stdout}");
+    for row in rows {
+        assert_eq!(row["backend"], "flex");
+        assert!(row["milliseconds"].as_f64().is_some_and(|ms| ms > 0.0), "{row}");
+        assert!(row["gflop"].as_f64().is_some_and(|g| g > 0.0), "{row}");
+    }
+    assert!(report["references"][0]["matmul_gflops"].as_f64().is_some_and(|g| g > 0.0));
+}

@@ -80,6 +80,10 @@ pub struct TrainArgs {
     /// The decay's final rate, as a fraction of the peak.
     #[arg(long, default_value_t = 0.1)]
     decay_final_fraction: f64,
+    /// Data-parallel shards of each batch, one thread and model replica each, gradients summed
+    /// (batch norm's batch statistics become per shard). A resumed run may change it.
+    #[arg(long, default_value_t = 1)]
+    shards: usize,
     /// Override the preset's agent limit (the AV and predicted agents always kept, then the nearest).
     #[arg(long)]
     max_agents: Option<usize>,
@@ -166,6 +170,7 @@ impl Observer for Progress {
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(args.shards >= 1, "--shards must be at least 1, not {}", args.shards);
     let mut model = args.preset.config();
     if let Some(d) = args.d_model {
         model.d_model = d;
@@ -191,6 +196,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .with_learning_rate(args.lr)
         .with_decay_from_step(args.decay_from_step)
         .with_decay_final_fraction(args.decay_final_fraction)
+        .with_shards(args.shards)
         .with_label_smoothing(args.label_smoothing)
         .with_seed(args.seed)
         .with_validate_every(args.validate_every)

@@ -101,6 +101,11 @@ pub struct TrainingConfig {
     /// Where the decay ends, as a fraction of the peak rate. Default: 0.1.
     #[config(default = 0.1)]
     pub decay_final_fraction: f64,
+    /// Data-parallel shards of each batch, each on its own thread with its own replica of the
+    /// model, gradients summed (`crate::shards`). Batch norm's batch statistics are then per
+    /// shard. Default: 1 (the whole batch on one thread).
+    #[config(default = 1)]
+    pub shards: usize,
 }
 
 impl TrainingConfig {
@@ -115,6 +120,7 @@ impl TrainingConfig {
         let defaults = TrainingConfig::new(ModelConfig::small(), LossFormulation::Joint, Tasks::Mp, 1);
         given.entry("decay_from_step").or_insert(defaults.decay_from_step.into());
         given.entry("decay_final_fraction").or_insert(defaults.decay_final_fraction.into());
+        given.entry("shards").or_insert(defaults.shards.into());
     }
 
     /// Warm-up steps for a training set of `train_scenes` scenes: 0.1 epoch by default, at least 1.

@@ -10,6 +10,7 @@ pub mod dataset;
 pub mod evaluate;
 pub mod optimizer;
 pub mod sampler;
+pub mod shards;
 pub mod trainer;
 
 pub use config::{Tasks, TrainingConfig};

@@ -8,11 +8,11 @@ use crate::dataset::SceneSet;
 use crate::evaluate::{EvalOptions, EvalReport, evaluate};
 use crate::optimizer::clip_global_norm;
 use crate::sampler::{SampleError, training_step_features};
+use crate::shards::{StepGradients, step_gradients};
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::AdamConfig;
 use burn::tensor::{Bytes, Device};
 use model::SceneTransformer;
-use model::input::batch::batch;
 use model::nn::loss::LossConfig;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -56,8 +56,8 @@ pub struct StepRecord {
     pub grad_norm: f64,
     pub scenes_per_second: f64,
     pub elapsed_seconds: f64,
-    /// Share of this segment's wall time the step waited for its batch (scene preparation,
-    /// features and anchors run on another thread, one step ahead) and built its tensors.
+    /// Share of this segment's wall time the step waited for its scenes' features (scene
+    /// preparation, features and anchors run on another thread, two steps ahead at most).
     pub input_share: f64,
 }
 
@@ -180,13 +180,14 @@ pub fn train(
     let config_json = serde_json::to_string_pretty(config).expect("config serialises");
     if resume {
         if let Ok(existing) = std::fs::read_to_string(&config_path) {
-            // Everything but the step count and the decay must match: a resumed run may be
-            // extended, and annealed (fields an older config lacks count as their defaults).
+            // Everything but the step count, the decay and the shards must match: a resumed run
+            // may be extended, annealed and spread over another number of threads (fields an
+            // older config lacks count as their defaults).
             let without_steps = |text: &str| {
                 let mut v: serde_json::Value = serde_json::from_str(text).unwrap_or_default();
                 TrainingConfig::fill_defaults(&mut v);
                 if let Some(o) = v.as_object_mut() {
-                    for schedule in ["steps", "decay_from_step", "decay_final_fraction"] {
+                    for schedule in ["steps", "decay_from_step", "decay_final_fraction", "shards"] {
                         o.remove(schedule);
                     }
                 }
@@ -243,17 +244,13 @@ pub fn train(
         for step in start..config.steps {
             let waiting = Instant::now();
             let step_features = features.recv().expect("the feature thread runs to the last step")?;
-            let batch = batch(&step_features, config.model.embedding_dim, &ad).map_err(SampleError::from)?;
             input_seconds += waiting.elapsed().as_secs_f64();
-            let output = model.forward(batch.input.clone());
-            let terms = loss_config.forward(&output, &batch);
-            let value = terms.total.clone().inner().into_scalar::<f32>();
+            let StepGradients { mut grads, loss: value, regression, classification } =
+                step_gradients(&model, &step_features, config.shards, config.model.embedding_dim, &loss_config, &ad)
+                    .map_err(SampleError::from)?;
             if !value.is_finite() {
                 return Err(TrainError::NonFinite { step: step + 1, value });
             }
-            let regression = terms.regression.clone().inner().into_scalar::<f32>();
-            let classification = terms.classification.clone().inner().into_scalar::<f32>();
-            let mut grads = GradientsParams::from_grads(terms.total.backward(), &model);
             let grad_norm = clip_global_norm(&model, &mut grads, config.grad_clip_norm);
             let learning_rate = config.learning_rate_at(step + 1, warmup);
             model = optim.step(learning_rate, model.clone(), grads);

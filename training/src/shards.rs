@@ -1,0 +1,167 @@
+//! One optimiser step's gradients, optionally over data-parallel shards of the batch: each shard
+//! runs the forward and backward pass on its own thread with its own replica of the model
+//! (`Module::fork`: the same parameters as fresh autodiff leaves, so the shards' graphs are
+//! independent), and the gradients are summed weighted by each shard's share of the scenes. The
+//! loss is a mean over the batch's scenes, so this is the gradient of the whole batch except for
+//! batch normalisation, whose batch statistics are then each shard's own (as in DDP without
+//! synchronised batch norm); the running averages are shared and see every shard.
+
+use burn::module::{Module, ModuleVisitor, Param};
+use burn::optim::GradientsParams;
+use burn::tensor::{Device, Tensor};
+use model::SceneTransformer;
+use model::input::batch::batch;
+use model::input::features::{FeatureError, SceneFeatures};
+use model::nn::loss::LossConfig;
+
+/// The gradients of one step and the loss terms they came from (means over the batch).
+pub struct StepGradients {
+    pub grads: GradientsParams,
+    pub loss: f32,
+    pub regression: f32,
+    pub classification: f32,
+}
+
+/// Adds every gradient of `from` into `into`.
+struct Sum<'a> {
+    into: &'a mut GradientsParams,
+    from: &'a mut GradientsParams,
+}
+
+impl ModuleVisitor for Sum<'_> {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        if let Some(g) = self.from.remove::<D>(param.id) {
+            let total = match self.into.remove::<D>(param.id) {
+                Some(t) => t.add(g),
+                None => g,
+            };
+            self.into.register(param.id, total);
+        }
+    }
+}
+
+/// Scales every gradient by `factor`.
+struct Scale<'a> {
+    grads: &'a mut GradientsParams,
+    factor: f64,
+    seen: Vec<burn::module::ParamId>,
+}
+
+impl ModuleVisitor for Scale<'_> {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        if !self.seen.contains(&param.id)
+            && let Some(g) = self.grads.remove::<D>(param.id)
+        {
+            self.grads.register(param.id, g.mul_scalar(self.factor));
+            self.seen.push(param.id);
+        }
+    }
+}
+
+fn one_shard(
+    model: &SceneTransformer,
+    features: &[SceneFeatures],
+    embedding_dim: usize,
+    loss: &LossConfig,
+    device: &Device,
+) -> Result<StepGradients, FeatureError> {
+    let batch = batch(features, embedding_dim, device)?;
+    let terms = loss.forward(&model.forward(batch.input.clone()), &batch);
+    let scalar = |t: &Tensor<1>| t.clone().inner().into_scalar::<f32>();
+    let (value, regression, classification) =
+        (scalar(&terms.total), scalar(&terms.regression), scalar(&terms.classification));
+    let grads = GradientsParams::from_grads(terms.total.backward(), model);
+    Ok(StepGradients { grads, loss: value, regression, classification })
+}
+
+/// The gradients of the batch `features` on `shards` threads (1, or 0: on this one, no replica;
+/// never more shards than scenes).
+pub fn step_gradients(
+    model: &SceneTransformer,
+    features: &[SceneFeatures],
+    shards: usize,
+    embedding_dim: usize,
+    loss: &LossConfig,
+    device: &Device,
+) -> Result<StepGradients, FeatureError> {
+    let shards = shards.clamp(1, features.len().max(1));
+    if shards == 1 {
+        return one_shard(model, features, embedding_dim, loss, device);
+    }
+    let per_shard = features.len().div_ceil(shards);
+    let parts: Vec<&[SceneFeatures]> = features.chunks(per_shard).collect();
+    let results: Vec<Result<StepGradients, FeatureError>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = parts
+            .iter()
+            .map(|&part| {
+                let replica = model.clone().fork(device);
+                scope.spawn(move || {
+                    let mut out = one_shard(&replica, part, embedding_dim, loss, device)?;
+                    // Gradients are keyed by parameter id, which the replica shares with `model`.
+                    let mut scale = Scale { grads: &mut out.grads, factor: 1.0, seen: Vec::new() };
+                    scale.factor = part.len() as f64 / features.len() as f64;
+                    replica.visit(&mut scale);
+                    Ok(out)
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().expect("a shard's thread panicked")).collect()
+    });
+    let mut total: Option<StepGradients> = None;
+    for (part, result) in parts.iter().zip(results) {
+        let mut shard = result?;
+        let w = part.len() as f32 / features.len() as f32;
+        total = Some(match total.take() {
+            None => StepGradients {
+                loss: w * shard.loss,
+                regression: w * shard.regression,
+                classification: w * shard.classification,
+                grads: shard.grads,
+            },
+            Some(mut t) => {
+                model.visit(&mut Sum { into: &mut t.grads, from: &mut shard.grads });
+                t.loss += w * shard.loss;
+                t.regression += w * shard.regression;
+                t.classification += w * shard.classification;
+                t
+            }
+        });
+    }
+    Ok(total.expect("at least one shard"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::optimizer::global_norm;
+    use model::ModelConfig;
+    use model::input::features::scene_features;
+    use model::input::masks::TaskMask;
+    use model::nn::loss::LossFormulation;
+
+    /// Two shards give the whole batch's gradient up to batch norm's per-shard statistics: with
+    /// the same scene in both halves, those statistics are the whole batch's too.
+    #[test]
+    fn two_shards_of_a_repeated_scene_give_the_batch_gradient() {
+        let device = Device::flex().autodiff();
+        device.seed(3);
+        let config = ModelConfig::small();
+        let model = config.init(&device);
+        let generator = data::synthetic::GeneratorConfig::default();
+        let scene = config.prepare(&data::synthetic::generate(&generator, 0, data::synthetic::Split::Train, 1));
+        let mask = TaskMask::motion_prediction(&scene);
+        let one = scene_features(&scene, &mask, &config.features()).expect("features");
+        let features = vec![one.clone(), one.clone(), one.clone(), one];
+        let loss = LossConfig::new(LossFormulation::Joint);
+        let whole = step_gradients(&model, &features, 1, config.embedding_dim, &loss, &device).unwrap();
+        let split = step_gradients(&model, &features, 2, config.embedding_dim, &loss, &device).unwrap();
+        assert!(
+            (whole.loss - split.loss).abs() <= 1e-4 * whole.loss.abs().max(1.0),
+            "{} vs {}",
+            whole.loss,
+            split.loss
+        );
+        let (a, b) = (global_norm(&model, &whole.grads), global_norm(&model, &split.grads));
+        assert!(a > 0.0 && (a - b).abs() <= 1e-3 * a, "gradient norms {a} vs {b}");
+    }
+}

@@ -43,6 +43,12 @@ if ! "$PEER/bin/python" -c 'import torch' 2>/dev/null; then
 fi
 
 export RAYON_NUM_THREADS=$THREADS OMP_NUM_THREADS=$THREADS
+if [ "$BACKEND" = tch ] && [ -z "${LD_LIBRARY_PATH:-}" ]; then
+  # The tch build links the libtorch of the PyTorch first on PATH (LIBTORCH_USE_PYTORCH=1).
+  torch_lib=$(python3 -c 'import os, torch; print(os.path.join(os.path.dirname(torch.__file__), "lib"))') || {
+    echo "BACKEND=tch: no torch importable by python3 on PATH to find libtorch (set LD_LIBRARY_PATH)" >&2; exit 2; }
+  export LD_LIBRARY_PATH=$torch_lib
+fi
 ratios=()
 for round in $(seq 1 "$ROUNDS"); do
   ours_json=$("$OURS" bench model --presets paper-womd --agents "$AGENTS" --backends "$BACKEND" --repeats 3 --json "${OURS_FLAGS[@]}" 2>/dev/null)

@@ -47,12 +47,16 @@ pub fn global_norm<M: Module>(module: &M, grads: &GradientsParams) -> f64 {
     norm.total.map_or(0.0, |t| (t.into_scalar::<f32>() as f64).sqrt())
 }
 
+/// Multiplies every gradient of `module`'s parameters in `grads` by `factor`.
+pub fn scale_gradients<M: Module>(module: &M, grads: &mut GradientsParams, factor: f64) {
+    module.visit(&mut Scale { grads, factor, seen: Vec::new() });
+}
+
 /// Scales `grads` so their global norm is at most `max_norm`; returns the norm before clipping.
 pub fn clip_global_norm<M: Module>(module: &M, grads: &mut GradientsParams, max_norm: f64) -> f64 {
     let norm = global_norm(module, grads);
     if norm.is_finite() && norm > max_norm {
-        let mut scale = Scale { grads, factor: max_norm / norm, seen: Vec::new() };
-        module.visit(&mut scale);
+        scale_gradients(module, grads, max_norm / norm);
     }
     norm
 }

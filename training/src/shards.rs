@@ -6,6 +6,7 @@
 //! batch normalisation, whose batch statistics are then each shard's own (as in DDP without
 //! synchronised batch norm); the running averages are shared and see every shard.
 
+use crate::optimizer::scale_gradients;
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::GradientsParams;
 use burn::tensor::{Device, Tensor};
@@ -36,24 +37,6 @@ impl ModuleVisitor for Sum<'_> {
                 None => g,
             };
             self.into.register(param.id, total);
-        }
-    }
-}
-
-/// Scales every gradient by `factor`.
-struct Scale<'a> {
-    grads: &'a mut GradientsParams,
-    factor: f64,
-    seen: Vec<burn::module::ParamId>,
-}
-
-impl ModuleVisitor for Scale<'_> {
-    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-        if !self.seen.contains(&param.id)
-            && let Some(g) = self.grads.remove::<D>(param.id)
-        {
-            self.grads.register(param.id, g.mul_scalar(self.factor));
-            self.seen.push(param.id);
         }
     }
 }
@@ -93,41 +76,28 @@ pub fn step_gradients(
     let results: Vec<Result<StepGradients, FeatureError>> = std::thread::scope(|scope| {
         let handles: Vec<_> = parts
             .iter()
-            .map(|&part| {
-                let replica = model.clone().fork(device);
-                scope.spawn(move || {
-                    let mut out = one_shard(&replica, part, embedding_dim, loss, device)?;
-                    // Gradients are keyed by parameter id, which the replica shares with `model`.
-                    let mut scale = Scale { grads: &mut out.grads, factor: 1.0, seen: Vec::new() };
-                    scale.factor = part.len() as f64 / features.len() as f64;
-                    replica.visit(&mut scale);
-                    Ok(out)
-                })
+            .enumerate()
+            .map(|(i, &part)| {
+                // The first shard runs on the model itself, the others on replicas; gradients are
+                // keyed by parameter id, which a replica shares with `model`.
+                let replica = if i == 0 { model.clone() } else { model.clone().fork(device) };
+                scope.spawn(move || one_shard(&replica, part, embedding_dim, loss, device))
             })
             .collect();
         handles.into_iter().map(|h| h.join().expect("a shard's thread panicked")).collect()
     });
-    let mut total: Option<StepGradients> = None;
+    let mut total = StepGradients { grads: GradientsParams::new(), loss: 0.0, regression: 0.0, classification: 0.0 };
     for (part, result) in parts.iter().zip(results) {
         let mut shard = result?;
-        let w = part.len() as f32 / features.len() as f32;
-        total = Some(match total.take() {
-            None => StepGradients {
-                loss: w * shard.loss,
-                regression: w * shard.regression,
-                classification: w * shard.classification,
-                grads: shard.grads,
-            },
-            Some(mut t) => {
-                model.visit(&mut Sum { into: &mut t.grads, from: &mut shard.grads });
-                t.loss += w * shard.loss;
-                t.regression += w * shard.regression;
-                t.classification += w * shard.classification;
-                t
-            }
-        });
+        let share = part.len() as f64 / features.len() as f64;
+        scale_gradients(model, &mut shard.grads, share);
+        model.visit(&mut Sum { into: &mut total.grads, from: &mut shard.grads });
+        let share = share as f32;
+        total.loss += share * shard.loss;
+        total.regression += share * shard.regression;
+        total.classification += share * shard.classification;
     }
-    Ok(total.expect("at least one shard"))
+    Ok(total)
 }
 
 #[cfg(test)]

@@ -2,6 +2,7 @@
 
 use crate::scene_files::{Encoding, write_index, write_scene};
 use anyhow::Context;
+use data::synthetic::counterfactual::{self, CounterfactualStats, Intervention};
 use data::synthetic::{self, GeneratorConfig, Layout, Split};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
@@ -38,6 +39,12 @@ pub struct GenerateArgs {
     /// Write the fixed default set the app opens with (ignores --seed, --count, --split, --layout).
     #[arg(long)]
     defaults: bool,
+    /// Also write, beside each scene, K counterfactual re-runs: the same past with the AV's
+    /// behaviour changed (go first, yield, stop, brake hard, another route, faster, slower),
+    /// every other agent reacting; the K with the largest reaction are kept. --stats then
+    /// reports them.
+    #[arg(long, value_name = "K")]
+    counterfactuals: Option<usize>,
 }
 
 pub fn run(args: GenerateArgs) -> anyhow::Result<()> {
@@ -65,10 +72,23 @@ pub fn run(args: GenerateArgs) -> anyhow::Result<()> {
             })
             .collect()
     };
-    let mut summaries = Vec::with_capacity(scenes.len());
+    let mut cf_stats = CounterfactualStats::default();
+    let mut counterfactual_scenes = Vec::new();
+    if let Some(k) = args.counterfactuals {
+        anyhow::ensure!(k > 0, "--counterfactuals 0 writes nothing: give K of 1 to {}", Intervention::BEHAVIOURS.len());
+        bar.set_position(0);
+        bar.set_message("counterfactuals");
+        for scene in &scenes {
+            let selection = counterfactual::select(scene, k).with_context(|| format!("scene {}", scene.id))?;
+            cf_stats.add(scene, &selection);
+            counterfactual_scenes.extend(selection.chosen.into_iter().map(|cf| cf.scene));
+            bar.inc(1);
+        }
+    }
+    let mut summaries = Vec::with_capacity(scenes.len() + counterfactual_scenes.len());
     if let Some(out) = &args.out {
         bar.set_position(0);
-        for scene in &scenes {
+        for scene in scenes.iter().chain(&counterfactual_scenes) {
             write_scene(out, scene, args.encoding)?;
             summaries.push(scene.summary());
             bar.inc(1);
@@ -77,14 +97,28 @@ pub fn run(args: GenerateArgs) -> anyhow::Result<()> {
     }
     bar.finish_and_clear();
     if let Some(out) = &args.out {
-        eprintln!("wrote {} scenes to {}", scenes.len(), out.display());
+        eprintln!(
+            "wrote {} scenes and {} counterfactuals to {}",
+            scenes.len(),
+            counterfactual_scenes.len(),
+            out.display()
+        );
     }
     if args.stats {
         let stats = synthetic::stats(&scenes);
         if args.json {
-            println!("{}", serde_json::to_string_pretty(&stats)?);
+            let value = if args.counterfactuals.is_some() {
+                serde_json::json!({ "factual": stats, "counterfactual": cf_stats })
+            } else {
+                serde_json::to_value(&stats)?
+            };
+            println!("{}", serde_json::to_string_pretty(&value)?);
         } else {
             println!("{stats}");
+            if args.counterfactuals.is_some() {
+                println!("counterfactuals");
+                println!("{cf_stats}");
+            }
         }
     }
     Ok(())

@@ -82,6 +82,61 @@ fn generate_stats_reports_a_collision_free_ground_truth() {
 }
 
 #[test]
+fn generate_writes_counterfactuals_beside_their_scenes() {
+    let a = temp_dir("cf-a");
+    let b = temp_dir("cf-b");
+    for dir in [&a, &b] {
+        let (ok, _, err) = run(bin()
+            .args(["generate", "--seed", "4", "--count", "3", "--split", "test", "--counterfactuals", "2", "--out"])
+            .arg(dir));
+        assert!(ok, "{err}");
+    }
+    let index: serde_json::Value = serde_json::from_slice(&std::fs::read(a.join("index.json")).unwrap()).unwrap();
+    let ids: Vec<&str> = index["scenes"].as_array().unwrap().iter().map(|s| s["id"].as_str().unwrap()).collect();
+    assert_eq!(ids.len(), 3 + 3 * 2, "{ids:?}");
+    let mut counterfactuals = 0;
+    for id in &ids {
+        let bytes = std::fs::read(a.join(format!("{id}.scene"))).unwrap();
+        assert_eq!(bytes, std::fs::read(b.join(format!("{id}.scene"))).unwrap(), "{id}: same seed, same bytes");
+        let scene = Scene::from_binary(&bytes).expect("counterfactual scenes validate");
+        if let Some(of) = scene.metadata.extra.get("counterfactual_of") {
+            counterfactuals += 1;
+            assert!(ids.contains(&of.as_str()), "{id}: its factual scene {of} is written beside it");
+            let factual = Scene::from_binary(&std::fs::read(a.join(format!("{of}.scene"))).unwrap()).unwrap();
+            let c = scene.timing.current_step;
+            let av = &factual.agents[factual.av.unwrap()];
+            let same = scene.agents.iter().find(|x| x.id == av.id).unwrap();
+            assert_eq!(same.track.x[..=c], av.track.x[..=c], "{id}: the same past");
+            assert_eq!(scene.metadata.extra["intervened_agent"], av.id);
+            assert!(id.ends_with(&format!("-cf-{}", scene.metadata.extra["intervention"])), "{id}");
+        }
+    }
+    assert_eq!(counterfactuals, 6);
+
+    let (ok, out, err) = run(bin().args([
+        "generate",
+        "--seed",
+        "4",
+        "--count",
+        "6",
+        "--split",
+        "test",
+        "--counterfactuals",
+        "2",
+        "--stats",
+        "--json",
+    ]));
+    assert!(ok, "{err}");
+    let stats: serde_json::Value = serde_json::from_str(&out).expect("stats are JSON");
+    assert_eq!(stats["counterfactual"]["counterfactuals"], 12, "{stats}");
+    assert_eq!(stats["counterfactual"]["collisions_among_others"], 0, "{stats}");
+    assert!(stats["counterfactual"]["reacting_share"].as_f64().unwrap() >= 0.5, "{stats}");
+    assert_eq!(stats["factual"]["scenes"], 6, "{stats}");
+    let (ok, _, err) = run(bin().args(["generate", "--count", "1", "--stats", "--counterfactuals", "0"]));
+    assert!(!ok && err.contains("--counterfactuals 0"), "{err}");
+}
+
+#[test]
 fn generate_without_output_or_stats_says_so() {
     let (ok, _, err) = run(bin().args(["generate", "--count", "1"]));
     assert!(!ok);

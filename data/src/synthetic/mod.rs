@@ -49,6 +49,7 @@
 //! are the same on every platform.
 
 mod assemble;
+pub mod counterfactual;
 mod driver;
 mod geometry;
 mod idm;

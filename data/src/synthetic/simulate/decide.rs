@@ -98,6 +98,7 @@ impl World<'_> {
         if plan.spec.dead_end {
             hard_stop = hard_stop.min(plan.len - 0.2);
         }
+        hard_stop = hard_stop.min(self.intervention_stop(i));
 
         let lead = self.leader(i);
         let mut acc = idm::free_accel(me.v, v0, &p).min(limit);
@@ -142,7 +143,16 @@ impl World<'_> {
             acc = acc.min(idm::stop_accel(me.v, v0, stop_pt - front, &p));
             d.stop_s = stop_pt;
         }
-        d.a_cmd = acc.clamp(-B_MAX, p.a_max);
+        d.a_cmd = self.intervention_accel(i, acc).clamp(-B_MAX, p.a_max);
+        if let Some((claims, stop)) = self.path_intent(i, self.step.saturating_sub(self.cfg.warm_steps)) {
+            // Its path decides; what others see of it is where it will go.
+            d.claims = claims;
+            d.stop_s = stop;
+            d.yield_to = None;
+            d.yield_zone = None;
+            d.noticed = None;
+            d.lane_change = None;
+        }
         d
     }
 

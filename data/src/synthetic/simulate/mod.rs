@@ -21,6 +21,7 @@
 //! (moving the agents and recording their poses).
 
 mod decide;
+pub(crate) mod intervene;
 mod lane_changes;
 mod motion;
 mod perception;
@@ -131,6 +132,9 @@ pub(crate) struct SimResult {
     pub demand: f64,
     /// Cycle length and whether each axis has a protected left phase (signalised layout).
     pub signal_plan: Option<(f64, [bool; 2])>,
+    /// How the intervention went, if there was one (a simulation whose intervention could not
+    /// apply stops at its step).
+    pub intervention: Option<intervene::Outcome>,
 }
 
 struct World<'m> {
@@ -151,10 +155,23 @@ struct World<'m> {
     next_uid: u32,
     cyclists: usize,
     window_agents: usize,
+    intervention: Option<intervene::Override>,
+    active: Option<intervene::Active>,
 }
 
 /// Runs the simulation of one scene of `map`, drawing everything from `rng`.
 pub(crate) fn simulate(map: &LayoutMap, cfg: SimConfig, rng: &mut SceneRng) -> SimResult {
+    simulate_with(map, cfg, rng, None)
+}
+
+/// [`simulate`] with an intervention on one agent from a recorded step on
+/// ([`intervene`]); before that step it draws and does exactly what [`simulate`] does.
+pub(crate) fn simulate_with(
+    map: &LayoutMap,
+    cfg: SimConfig,
+    rng: &mut SceneRng,
+    intervention: Option<intervene::Override>,
+) -> SimResult {
     let variant = &map.variants[rng.weighted(&map.variants.iter().map(|v| v.weight).collect::<Vec<_>>())];
     let mut controls = vec![Control::None; map.net.segs.len()];
     for &(seg, c) in &variant.controls {
@@ -186,7 +203,10 @@ pub(crate) fn simulate(map: &LayoutMap, cfg: SimConfig, rng: &mut SceneRng) -> S
         next_uid: 0,
         cyclists: 0,
         window_agents: 0,
+        intervention,
+        active: None,
     };
+    let mut outcome = None;
     w.populate();
     let total = cfg.warm_steps + cfg.steps;
     for step in 0..total {
@@ -197,10 +217,27 @@ pub(crate) fn simulate(map: &LayoutMap, cfg: SimConfig, rng: &mut SceneRng) -> S
                 w.window_agents = w.agents.iter().filter(|a| a.alive).count();
             }
             w.record(step - cfg.warm_steps);
+            if let Some(ov) = w.intervention.clone()
+                && step == cfg.warm_steps + ov.step
+            {
+                match w.begin_intervention(&ov) {
+                    Ok(active) => {
+                        outcome = Some(intervene::Outcome::Applied {
+                            path_deviation: active.path.as_ref().map(|p| p.deviation),
+                        });
+                        w.active = Some(active);
+                    }
+                    Err(why) => {
+                        outcome = Some(why);
+                        break;
+                    }
+                }
+            }
         }
         if step + 1 == total {
             break;
         }
+        w.update_intervention();
         for i in 0..w.agents.len() {
             if w.agents[i].alive {
                 let d = w.decide(i);
@@ -208,6 +245,9 @@ pub(crate) fn simulate(map: &LayoutMap, cfg: SimConfig, rng: &mut SceneRng) -> S
             }
         }
         w.integrate();
+        if step >= cfg.warm_steps {
+            w.follow_path(step - cfg.warm_steps);
+        }
         w.spawn();
     }
     let signal_states = match &w.signal {
@@ -227,6 +267,7 @@ pub(crate) fn simulate(map: &LayoutMap, cfg: SimConfig, rng: &mut SceneRng) -> S
         variant: variant.name,
         demand,
         signal_plan,
+        intervention: outcome,
     }
 }
 

@@ -38,7 +38,9 @@ impl World<'_> {
 
     pub(super) fn integrate(&mut self) {
         let net = &self.map.net;
-        for a in self.agents.iter_mut().filter(|a| a.alive) {
+        // An agent on an imposed path is moved by `follow_path`.
+        let imposed = self.path_agent();
+        for (_, a) in self.agents.iter_mut().enumerate().filter(|(i, a)| a.alive && Some(*i) != imposed) {
             let (acc, v, ds) = idm::actuate(a.v, a.a, a.a_cmd, SIM_DT);
             a.a = acc;
             a.v = v;

@@ -121,6 +121,16 @@ impl World<'_> {
                 let kappa =
                     self.map.net.routes[o.route].zones.iter().find(|z| z.z.id == rz.z.id).map_or(0.0, |z| z.kappa);
                 let theirs = self.party(j, rz.z.id, je, jx, kappa, None);
+                match self.forced_order(i, j) {
+                    // An intervention: it goes first, whatever the rules say.
+                    Some(true) => continue,
+                    // An intervention: it gives way while it still can.
+                    Some(false) if can_stop || theirs.view.inside => {
+                        found = Some((zk, pt, Some(j)));
+                        break;
+                    }
+                    _ => {}
+                }
                 match right_of_way::verdict(&mine, &theirs) {
                     Verdict::Yield if can_stop || theirs.view.inside => {
                         found = Some((zk, pt, Some(j)));

@@ -12,6 +12,7 @@ use model::artifact::model_card::{CARD_FILE_SUFFIX, ModelCard};
 use model::artifact::weights;
 use model::output::metrics::{MetricsReport, MissCriterion, POOLED, TYPE_MEAN};
 use std::path::{Path, PathBuf};
+use training::counterfactual::{CounterfactualMetrics, evaluate_counterfactuals, pair_up};
 use training::evaluate::{EvalOptions, EvalReport, EvalTask, evaluate};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -92,6 +93,11 @@ pub struct EvalArgs {
     /// The run's metrics log (`<run>/metrics.jsonl`) for the loss and validation plots.
     #[arg(long, value_name = "FILE", requires = "plot")]
     training_log: Option<PathBuf>,
+    /// A directory written by `generate --counterfactuals K`: each counterfactual with its
+    /// factual scene, the model conditioned (CMP) on the intervened agent's imposed and then
+    /// factual future, the other agents' predicted reaction scored against the simulator's re-run.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["findings", "scene_dirs", "synthetic", "plot"])]
+    counterfactuals: Option<PathBuf>,
     /// CPU backend.
     #[arg(long, value_enum, default_value = "flex")]
     backend: Backend,
@@ -221,6 +227,9 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             args.weights.display()
         ),
     };
+    if let Some(dir) = &args.counterfactuals {
+        return run_counterfactuals(dir, &args, &model, &config, formulation, &device);
+    }
     let set = scene_set(&args.scene_dirs, args.synthetic, args.split, args.data_seed)?.materialize()?;
     let options = EvalOptions {
         task: args.task.eval_task(),
@@ -230,8 +239,24 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         batch_size: 8,
     };
     let report: EvalReport = evaluate(&model, &config, formulation, &set, &options, &device)?;
+    // Finding 5 as numbers: the other agents' minADE at the longest horizon with the AV's
+    // future shown (CMP) and without it (MP), on the same scenes.
+    let others = |task: EvalTask| -> anyhow::Result<Option<f64>> {
+        let r = evaluate(&model, &config, formulation, &set, &EvalOptions { task, ..options.clone() }, &device)?;
+        let h = r.model.marginal.iter().map(|row| row.horizon.clone()).next_back().unwrap_or_default();
+        Ok(r.model.marginal_row(&h, POOLED).and_then(|row| row.min_ade))
+    };
+    let finding5 = if options.task == EvalTask::Mp {
+        Some((others(EvalTask::CmpOthers)?, others(EvalTask::MpOthers)?))
+    } else {
+        None
+    };
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        let mut value = serde_json::to_value(&report)?;
+        if let Some((cmp, mp)) = finding5 {
+            value["findings"] = serde_json::json!({ "cmp_others_min_ade": cmp, "mp_others_min_ade": mp });
+        }
+        println!("{}", serde_json::to_string_pretty(&value)?);
     } else {
         let title = format!(
             "{} ({:?} loss) on {}, task {:?}: {} scenes",
@@ -243,11 +268,74 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         );
         print_tables(&title, &report.model, &report.constant_velocity);
         print_agent_counts(&report);
+        if let Some((cmp, mp)) = finding5 {
+            println!(
+                "  the other agents' minADE with the AV's future shown (CMP) {} against {} without (MP)",
+                fmt(cmp),
+                fmt(mp)
+            );
+        }
     }
     if let Some(dir) = &args.plot {
         for path in crate::plot::write_plots(dir, &report, args.training_log.as_deref())? {
             eprintln!("wrote {}", path.display());
         }
+    }
+    Ok(())
+}
+
+fn print_counterfactual(name: &str, m: &CounterfactualMetrics) {
+    println!(
+        "  {:<16} {:>5} {:>8}  {:>7}  {:>7}  {:>8}  {:>11}  {:>6} ({})",
+        name,
+        m.pairs,
+        m.reacting_agents,
+        fmt(m.min_ade),
+        fmt(m.min_fde),
+        fmt(m.reaction_error_m),
+        fmt(m.no_reaction_error_m),
+        fmt(m.order_accuracy),
+        m.order_pairs
+    );
+}
+
+/// `eval --counterfactuals DIR`.
+fn run_counterfactuals(
+    dir: &Path,
+    args: &EvalArgs,
+    model: &model::SceneTransformer,
+    config: &model::ModelConfig,
+    formulation: model::nn::loss::LossFormulation,
+    device: &burn::tensor::Device,
+) -> anyhow::Result<()> {
+    let set = training::SceneSet::load_dirs(&[dir.to_path_buf()])?;
+    let scenes = (0..set.len()).map(|i| set.get(i)).collect::<Result<Vec<_>, _>>()?;
+    let pairs = pair_up(&scenes).with_context(|| format!("{}", dir.display()))?;
+    let options = EvalOptions { task: EvalTask::CmpOthers, batch_size: 8, ..EvalOptions::default() };
+    let report = evaluate_counterfactuals(model, config, formulation, &pairs, &options, device)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "counterfactual": report }))?);
+        return Ok(());
+    }
+    println!(
+        "{} ({:?} loss) on the counterfactuals of {}: {} pairs, scored over {} s",
+        args.weights.display(),
+        formulation,
+        dir.display(),
+        report.model.pairs,
+        report.model.horizon_s
+    );
+    println!(
+        "  (reacting agents: their true future moves > 2 m; reaction error: predicted change of the most likely future against the true change)"
+    );
+    println!(
+        "  {:<16} {:>5} {:>8}  {:>7}  {:>7}  {:>8}  {:>11}  {:>6}",
+        "", "pairs", "reacting", "minADE", "minFDE", "reaction", "no reaction", "order (pairs)"
+    );
+    print_counterfactual("model", &report.model);
+    print_counterfactual("constant velocity", &report.constant_velocity);
+    for (name, m) in &report.by_intervention {
+        print_counterfactual(&format!("  {name}"), m);
     }
     Ok(())
 }

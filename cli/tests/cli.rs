@@ -137,6 +137,41 @@ fn generate_writes_counterfactuals_beside_their_scenes() {
 }
 
 #[test]
+fn eval_scores_counterfactuals_and_finding_5() {
+    let dir = temp_dir("cf-eval");
+    let (ok, _, err) = run(bin()
+        .args(["generate", "--seed", "11", "--count", "2", "--split", "test", "--counterfactuals", "2", "--out"])
+        .arg(&dir));
+    assert!(ok, "{err}");
+    let weights = Path::new(env!("CARGO_MANIFEST_DIR")).join("../static/models/joint.stw");
+    let (ok, out, err) =
+        run(bin().arg("eval").arg("--weights").arg(&weights).arg("--counterfactuals").arg(&dir).arg("--json"));
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).expect("JSON");
+    let cf = &v["counterfactual"];
+    assert_eq!(cf["pairs"], 4, "{v}");
+    for key in ["reacting_agents", "min_ade", "min_fde", "reaction_error_m", "no_reaction_error_m", "order_accuracy"] {
+        assert!(cf.get(key).is_some(), "no counterfactual.{key}: {v}");
+    }
+    assert!(cf["reacting_agents"].as_u64().unwrap() > 0, "{v}");
+    let cv = &cf["constant_velocity"];
+    assert_eq!(cv["reaction_error_m"], cv["no_reaction_error_m"], "constant velocity cannot react: {v}");
+    assert!(cf["by_intervention"].as_object().is_some_and(|m| !m.is_empty()), "{v}");
+    // Finding 5 as numbers on ordinary scenes.
+    let (ok, out, err) = run(bin().arg("eval").arg("--weights").arg(&weights).args(["--synthetic", "2", "--json"]));
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).expect("JSON");
+    assert!(v["findings"]["cmp_others_min_ade"].as_f64().is_some(), "{v}");
+    assert!(v["findings"]["mp_others_min_ade"].as_f64().is_some(), "{v}");
+    // A directory with no counterfactuals says how to make them.
+    let plain = temp_dir("cf-eval-plain");
+    let (ok, _, err) = run(bin().args(["generate", "--seed", "11", "--count", "1", "--out"]).arg(&plain));
+    assert!(ok, "{err}");
+    let (ok, _, err) = run(bin().arg("eval").arg("--weights").arg(&weights).arg("--counterfactuals").arg(&plain));
+    assert!(!ok && err.contains("generate --counterfactuals"), "{err}");
+}
+
+#[test]
 fn generate_without_output_or_stats_says_so() {
     let (ok, _, err) = run(bin().args(["generate", "--count", "1"]));
     assert!(!ok);

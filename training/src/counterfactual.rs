@@ -1,0 +1,367 @@
+//! Measuring counterfactual predictions against counterfactual truth.
+//!
+//! A *pair* is a factual synthetic scene and its counterfactual re-run
+//! ([`data::synthetic::counterfactual`]): the same past, one agent's future changed by an
+//! intervention, the others' futures the simulator's reaction. The model is conditioned (CMP) on
+//! the intervened agent's future in each scene — the imposed one, then the factual one — and
+//! the other agents' predictions are compared with the re-run:
+//!
+//! * **reacting agents**: agents whose true future moves by more than
+//!   [`REACTION_THRESHOLD_M`] at some future step valid in both scenes;
+//! * `min_ade` / `min_fde`: theirs against the re-run futures (every future of the
+//!   counterfactual prediction, the best one; over the whole future, 8 s on WOMD timing);
+//! * `reaction_error_m`: the mean, over their future steps valid in both scenes, of the distance
+//!   between the predicted change (the most likely counterfactual future minus the most likely
+//!   factual one) and the true change; `no_reaction_error_m`: the same for a model whose
+//!   predicted change is zero (the mean true change);
+//! * `order_accuracy`: for pairs whose interacting pair includes the intervened agent and whose
+//!   order at the conflict is decided after the current step, the share where the predicted
+//!   order matches the re-run's — the conflict point is the re-run's
+//!   ([`stats::pair_outcome`]), the intervened agent reaches it along its imposed future, the
+//!   partner along its most likely predicted future (never reaching it: it comes second).
+//!
+//! The most likely future is the model's own view: the joint argmax for a joint model, each
+//! agent's argmax for a marginal one. The constant-velocity baseline is scored the same way (it
+//! cannot react: its reaction error equals the no-reaction error).
+
+use crate::evaluate::{EvalOptions, Prediction, predict_with_masks};
+use burn::module::Module;
+use burn::tensor::Device;
+use data::synthetic::counterfactual::REACTION_THRESHOLD_M;
+use data::synthetic::stats;
+use model::input::masks::TaskMask;
+use model::nn::loss::LossFormulation;
+use model::output::baseline::constant_velocity;
+use model::output::forecast::{AgentTruth, Forecast};
+use model::predict::PredictError;
+use model::{ModelConfig, SceneTransformer};
+use scene::Scene;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// A factual scene and one of its counterfactual re-runs.
+#[derive(Debug, Clone)]
+pub struct CounterfactualPair {
+    pub factual: Scene,
+    pub counterfactual: Scene,
+    /// The intervention's name (`metadata.extra["intervention"]`).
+    pub intervention: String,
+    /// The intervened agent's index in each scene.
+    pub factual_agent: usize,
+    pub counterfactual_agent: usize,
+}
+
+/// Scenes that do not make pairs.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PairError {
+    #[error("counterfactual {scene} names its factual scene {of}, which is not among the scenes given")]
+    MissingFactual { scene: String, of: String },
+    #[error("counterfactual {scene}: its intervened agent {agent:?} is missing from it or from its factual scene")]
+    MissingAgent { scene: String, agent: String },
+    #[error("counterfactual {scene}: metadata {key:?} is missing")]
+    Metadata { scene: String, key: &'static str },
+    #[error("no counterfactual scenes among the {0} scenes given (write them with `generate --counterfactuals K`)")]
+    None(usize),
+}
+
+/// Pairs every counterfactual among `scenes` with its factual scene (also among them), in the
+/// order the counterfactuals come.
+pub fn pair_up(scenes: &[Scene]) -> Result<Vec<CounterfactualPair>, PairError> {
+    let mut out = Vec::new();
+    for cf in scenes {
+        let extra = &cf.metadata.extra;
+        let Some(of) = extra.get("counterfactual_of") else { continue };
+        let meta = |key: &'static str| {
+            extra.get(key).cloned().ok_or_else(|| PairError::Metadata { scene: cf.id.clone(), key })
+        };
+        let agent_id = meta("intervened_agent")?;
+        let intervention = meta("intervention")?;
+        let factual = scenes
+            .iter()
+            .find(|s| &s.id == of)
+            .ok_or_else(|| PairError::MissingFactual { scene: cf.id.clone(), of: of.clone() })?;
+        let find = |s: &Scene| s.agents.iter().position(|a| a.id == agent_id);
+        let (Some(factual_agent), Some(counterfactual_agent)) = (find(factual), find(cf)) else {
+            return Err(PairError::MissingAgent { scene: cf.id.clone(), agent: agent_id });
+        };
+        out.push(CounterfactualPair {
+            factual: factual.clone(),
+            counterfactual: cf.clone(),
+            intervention,
+            factual_agent,
+            counterfactual_agent,
+        });
+    }
+    if out.is_empty() {
+        return Err(PairError::None(scenes.len()));
+    }
+    Ok(out)
+}
+
+/// The figures of one predictor on a set of pairs (see the module docs).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct CounterfactualMetrics {
+    pub pairs: usize,
+    pub reacting_agents: usize,
+    /// Length of the future scored, seconds.
+    pub horizon_s: f64,
+    pub min_ade: Option<f64>,
+    pub min_fde: Option<f64>,
+    pub reaction_error_m: Option<f64>,
+    pub no_reaction_error_m: Option<f64>,
+    pub order_accuracy: Option<f64>,
+    /// Pairs whose order at the conflict was scored.
+    pub order_pairs: usize,
+}
+
+#[derive(Debug, Clone, Default)]
+struct Sums {
+    pairs: usize,
+    reacting: usize,
+    horizon_s: f64,
+    ade: (f64, usize),
+    fde: (f64, usize),
+    reaction: (f64, f64, usize),
+    order: (usize, usize),
+}
+
+impl Sums {
+    fn report(&self) -> CounterfactualMetrics {
+        let mean = |(s, n): (f64, usize)| (n > 0).then(|| s / n as f64);
+        CounterfactualMetrics {
+            pairs: self.pairs,
+            reacting_agents: self.reacting,
+            horizon_s: self.horizon_s,
+            min_ade: mean(self.ade),
+            min_fde: mean(self.fde),
+            reaction_error_m: mean((self.reaction.0, self.reaction.2)),
+            no_reaction_error_m: mean((self.reaction.1, self.reaction.2)),
+            order_accuracy: (self.order.1 > 0).then(|| self.order.0 as f64 / self.order.1 as f64),
+            order_pairs: self.order.1,
+        }
+    }
+}
+
+/// The counterfactual report of a model beside constant velocity, pooled and by intervention.
+#[derive(Debug, Clone, Serialize)]
+pub struct CounterfactualReport {
+    #[serde(flatten)]
+    pub model: CounterfactualMetrics,
+    pub constant_velocity: CounterfactualMetrics,
+    pub by_intervention: BTreeMap<String, CounterfactualMetrics>,
+}
+
+fn xy(p: [f32; 3]) -> [f64; 2] {
+    [p[0] as f64, p[1] as f64]
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+/// What one predictor said in both scenes of a pair: the forecasts in its own view.
+struct Said<'a> {
+    factual: &'a Forecast,
+    counterfactual: &'a Forecast,
+}
+
+/// Adds one pair's figures for one predictor to `sums`.
+fn add_pair(
+    sums: &mut Sums,
+    pair: &CounterfactualPair,
+    said: &Said,
+    truths: (&[AgentTruth], &[AgentTruth]),
+    p: &Prediction,
+) {
+    let (f_truths, cf_truths) = truths;
+    let (factual, cf) = (&pair.factual, &pair.counterfactual);
+    sums.pairs += 1;
+    let future = cf.timing.num_steps - cf.timing.current_step - 1;
+    sums.horizon_s = (future as f64 * cf.timing.dt as f64 * 1000.0).round() / 1000.0;
+    let f_best = said.factual.best_futures();
+    let cf_best = said.counterfactual.best_futures();
+    for t_cf in cf_truths {
+        let id = &cf.agents[t_cf.agent].id;
+        let Some(t_f) = f_truths.iter().find(|t| &factual.agents[t.agent].id == id) else { continue };
+        let both: Vec<usize> =
+            (0..t_cf.valid.len().min(t_f.valid.len())).filter(|&k| t_cf.valid[k] && t_f.valid[k]).collect();
+        let shift = both.iter().map(|&k| dist(xy(t_cf.positions[k]), xy(t_f.positions[k]))).fold(0.0, f64::max);
+        if shift <= REACTION_THRESHOLD_M {
+            continue;
+        }
+        sums.reacting += 1;
+        let find = |f: &Forecast, a: usize| f.agents.iter().position(|x| x.agent == a);
+        let (Some(i_cf), Some(i_f)) = (find(said.counterfactual, t_cf.agent), find(said.factual, t_f.agent)) else {
+            continue;
+        };
+        let a_cf = &said.counterfactual.agents[i_cf];
+        let a_f = &said.factual.agents[i_f];
+        // minADE / minFDE against the re-run.
+        let valid: Vec<usize> = (0..t_cf.valid.len()).filter(|&k| t_cf.valid[k]).collect();
+        if !valid.is_empty() {
+            let ade = a_cf
+                .positions
+                .iter()
+                .map(|fut| {
+                    valid.iter().map(|&k| dist(xy(fut[k]), xy(t_cf.positions[k]))).sum::<f64>() / valid.len() as f64
+                })
+                .fold(f64::INFINITY, f64::min);
+            sums.ade.0 += ade;
+            sums.ade.1 += 1;
+        }
+        let last = t_cf.valid.len() - 1;
+        if t_cf.valid[last] {
+            let fde = a_cf
+                .positions
+                .iter()
+                .map(|fut| dist(xy(fut[last]), xy(t_cf.positions[last])))
+                .fold(f64::INFINITY, f64::min);
+            sums.fde.0 += fde;
+            sums.fde.1 += 1;
+        }
+        // The predicted change of the most likely future against the true change.
+        let (p_cf, p_f) = (&a_cf.positions[cf_best[i_cf]], &a_f.positions[f_best[i_f]]);
+        for &k in &both {
+            let predicted = [p_cf[k][0] as f64 - p_f[k][0] as f64, p_cf[k][1] as f64 - p_f[k][1] as f64];
+            let truth = [
+                t_cf.positions[k][0] as f64 - t_f.positions[k][0] as f64,
+                t_cf.positions[k][1] as f64 - t_f.positions[k][1] as f64,
+            ];
+            sums.reaction.0 += dist(predicted, truth);
+            sums.reaction.1 += dist([0.0, 0.0], truth);
+            sums.reaction.2 += 1;
+        }
+    }
+    // Who passes the conflict first.
+    let Some([a, b]) = cf.interacting_pair else { return };
+    let me = pair.counterfactual_agent;
+    let partner = if a == me {
+        b
+    } else if b == me {
+        a
+    } else {
+        return;
+    };
+    let c = cf.timing.current_step;
+    let Some(outcome) = stats::pair_outcome(cf, me, partner).filter(|o| o.second_step > c) else { return };
+    let Some(i) = said.counterfactual.agents.iter().position(|x| x.agent == partner) else { return };
+    // The re-run with the partner's future replaced by its most likely predicted one.
+    let mut predicted = cf.clone();
+    let frame = &p.features.frame;
+    let track = &mut predicted.agents[partner].track;
+    for (k, q) in said.counterfactual.agents[i].positions[cf_best[i]].iter().enumerate() {
+        let t = c + 1 + k;
+        if t < track.len() {
+            let [x, y] = frame.to_world(*q);
+            (track.x[t], track.y[t], track.valid[t]) = (x, y, true);
+        }
+    }
+    // Never meeting the intervened agent: the partner did not reach the conflict first.
+    let me_first = stats::pair_outcome(&predicted, me, partner).is_none_or(|o| o.first == me);
+    sums.order.1 += 1;
+    if me_first == (outcome.first == me) {
+        sums.order.0 += 1;
+    }
+}
+
+/// Sums the counterfactual figures of a model (trained with `formulation`) and of constant
+/// velocity, pair by pair.
+#[derive(Debug, Clone)]
+pub struct CounterfactualScorer {
+    formulation: LossFormulation,
+    model: Sums,
+    baseline: Sums,
+    by_intervention: BTreeMap<String, Sums>,
+}
+
+impl CounterfactualScorer {
+    pub fn new(formulation: LossFormulation) -> Self {
+        CounterfactualScorer {
+            formulation,
+            model: Sums::default(),
+            baseline: Sums::default(),
+            by_intervention: BTreeMap::new(),
+        }
+    }
+
+    /// Adds a pair with the model's predictions on its factual and counterfactual scene (each
+    /// made on the prepared scene, conditioned on the intervened agent's future, as
+    /// [`evaluate_counterfactuals`] makes them; a test may hand-make them).
+    pub fn add(&mut self, pair: &CounterfactualPair, factual: &Prediction, counterfactual: &Prediction) {
+        let view = |p: &Prediction| match self.formulation {
+            LossFormulation::Joint => p.joint.clone(),
+            LossFormulation::Marginal => p.marginal.clone(),
+        };
+        let (vf, vcf) = (view(factual), view(counterfactual));
+        let said = Said { factual: &vf, counterfactual: &vcf };
+        let truths = (factual.truths.as_slice(), counterfactual.truths.as_slice());
+        add_pair(&mut self.model, pair, &said, truths, counterfactual);
+        add_pair(
+            self.by_intervention.entry(pair.intervention.clone()).or_default(),
+            pair,
+            &said,
+            truths,
+            counterfactual,
+        );
+        let scored = |p: &Prediction| p.truths.iter().map(|t| t.agent).collect::<Vec<_>>();
+        let cv_f = constant_velocity(&pair.factual, &factual.features.frame, &scored(factual));
+        let cv_cf = constant_velocity(&pair.counterfactual, &counterfactual.features.frame, &scored(counterfactual));
+        let said = Said { factual: &cv_f, counterfactual: &cv_cf };
+        add_pair(&mut self.baseline, pair, &said, truths, counterfactual);
+    }
+
+    pub fn finish(self) -> CounterfactualReport {
+        CounterfactualReport {
+            model: self.model.report(),
+            constant_velocity: self.baseline.report(),
+            by_intervention: self.by_intervention.into_iter().map(|(k, v)| (k, v.report())).collect(),
+        }
+    }
+}
+
+/// The masks and scored agents of one scene of a pair: CMP on the intervened agent, the other
+/// agents to predict scored.
+fn task(scene: &Scene, agent: usize) -> (TaskMask, Vec<usize>) {
+    (TaskMask::conditional(scene, &[agent]), scene.to_predict.iter().copied().filter(|&a| a != agent).collect())
+}
+
+/// Runs `model` on every pair (both scenes prepared for the model, conditioned on the
+/// intervened agent's future) and scores them.
+pub fn evaluate_counterfactuals(
+    model: &SceneTransformer,
+    config: &ModelConfig,
+    formulation: LossFormulation,
+    pairs: &[CounterfactualPair],
+    options: &EvalOptions,
+    device: &Device,
+) -> Result<CounterfactualReport, PredictError> {
+    let model = model.valid();
+    let mut scorer = CounterfactualScorer::new(formulation);
+    let chunk = options.batch_size.max(2) / 2;
+    for group in pairs.chunks(chunk.max(1)) {
+        let prepared: Vec<CounterfactualPair> = group
+            .iter()
+            .map(|p| CounterfactualPair {
+                factual: config.prepare(&p.factual),
+                counterfactual: config.prepare(&p.counterfactual),
+                ..p.clone()
+            })
+            .collect();
+        let mut scenes = Vec::new();
+        let mut masks = Vec::new();
+        let mut scored = Vec::new();
+        for p in &prepared {
+            for (scene, agent) in [(&p.factual, p.factual_agent), (&p.counterfactual, p.counterfactual_agent)] {
+                let (mask, agents) = task(scene, agent);
+                scenes.push(scene.clone());
+                masks.push(mask);
+                scored.push(agents);
+            }
+        }
+        let predictions = predict_with_masks(&model, config, &scenes, &masks, &scored, options, device)?;
+        for (p, two) in prepared.iter().zip(predictions.chunks(2)) {
+            scorer.add(p, &two[0], &two[1]);
+        }
+    }
+    Ok(scorer.finish())
+}

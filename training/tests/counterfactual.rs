@@ -1,0 +1,133 @@
+//! `eval --counterfactuals` on hand-made predictions ([`CounterfactualScorer`]): a "model" that
+//! predicts the re-run exactly, one that ignores the intervention, and constant velocity, on
+//! factual synthetic scenes and their re-runs with the AV stopped or yielding.
+
+use data::synthetic::counterfactual::{Intervention, counterfactual};
+use data::synthetic::{GeneratorConfig, Split, generate};
+use model::input::features::{FeatureConfig, scene_features};
+use model::input::masks::TaskMask;
+use model::nn::loss::LossFormulation;
+use model::output::forecast::{AgentForecast, AgentTruth, Forecast};
+use scene::Scene;
+use training::counterfactual::{CounterfactualPair, CounterfactualScorer, PairError, pair_up};
+use training::evaluate::Prediction;
+
+/// Factual scenes with re-runs of the AV stopping, yielding and going first (where they apply).
+fn scenes() -> Vec<Scene> {
+    let mut out = Vec::new();
+    for index in 0..6 {
+        let factual = generate(&GeneratorConfig::default(), 9, Split::Test, index);
+        let av = factual.av.unwrap();
+        for intervention in [Intervention::Stop, Intervention::Yield, Intervention::GoFirst] {
+            if let Ok(cf) = counterfactual(&factual, av, &intervention) {
+                out.push(cf.scene);
+            }
+        }
+        out.push(factual);
+    }
+    out
+}
+
+/// One future per scored agent, the positions of `truth_of(agent)` (its truth in `scene`'s
+/// frame), probability 1, in both views.
+fn predict_as(scene: &Scene, agent: usize, truth_of: &dyn Fn(usize) -> AgentTruth) -> Prediction {
+    let mask = TaskMask::conditional(scene, &[agent]);
+    let features = scene_features(scene, &mask, &FeatureConfig::new(8)).expect("features");
+    let scored: Vec<usize> = scene.to_predict.iter().copied().filter(|&a| a != agent).collect();
+    let truths: Vec<AgentTruth> = scored.iter().map(|&a| AgentTruth::from_scene(scene, a, &features.frame)).collect();
+    let agents: Vec<AgentForecast> = scored
+        .iter()
+        .map(|&a| {
+            let t = truth_of(a);
+            let steps = t.positions.len();
+            AgentForecast {
+                agent: a,
+                positions: vec![t.positions.clone()],
+                headings: vec![t.headings.clone()],
+                scales: vec![vec![[1.0, 1.0]; steps]],
+                probabilities: vec![1.0],
+            }
+        })
+        .collect();
+    Prediction {
+        scene_id: scene.id.clone(),
+        joint: Forecast { agents: agents.clone(), joint: Some(vec![1.0]) },
+        marginal: Forecast { agents, joint: None },
+        features,
+        truths,
+    }
+}
+
+fn truth(scene: &Scene, a: usize) -> AgentTruth {
+    let mask = TaskMask::conditional(scene, &[scene.av.unwrap()]);
+    let frame = scene_features(scene, &mask, &FeatureConfig::new(8)).unwrap().frame;
+    AgentTruth::from_scene(scene, a, &frame)
+}
+
+/// Agent `a` of `to` in `from` (matched by id).
+fn same(from: &Scene, to: &Scene, a: usize) -> usize {
+    to.agents.iter().position(|x| x.id == from.agents[a].id).unwrap()
+}
+
+fn score(pairs: &[CounterfactualPair], ignores: bool) -> training::counterfactual::CounterfactualReport {
+    let mut scorer = CounterfactualScorer::new(LossFormulation::Joint);
+    for p in pairs {
+        let (f, cf) = (&p.factual, &p.counterfactual);
+        let factual = predict_as(f, p.factual_agent, &|a| truth(f, a));
+        let counterfactual = if ignores {
+            // Its counterfactual futures are its factual ones.
+            predict_as(cf, p.counterfactual_agent, &|a| truth(f, same(cf, f, a)))
+        } else {
+            predict_as(cf, p.counterfactual_agent, &|a| truth(cf, a))
+        };
+        scorer.add(p, &factual, &counterfactual);
+    }
+    scorer.finish()
+}
+
+#[test]
+fn a_model_that_predicts_the_rerun_scores_perfectly() {
+    let pairs = pair_up(&scenes()).unwrap();
+    assert!(pairs.len() >= 10, "{} pairs", pairs.len());
+    let r = score(&pairs, false);
+    assert!(r.model.reacting_agents >= 5, "{:?}", r.model);
+    assert_eq!(r.model.min_ade, Some(0.0));
+    assert_eq!(r.model.min_fde, Some(0.0));
+    assert!(r.model.reaction_error_m.unwrap() < 1e-5, "{:?}", r.model);
+    assert!(r.model.no_reaction_error_m.unwrap() > 1.0, "{:?}", r.model);
+    assert!(r.model.order_pairs >= 3, "{:?}", r.model);
+    assert_eq!(r.model.order_accuracy, Some(1.0));
+    assert_eq!(r.model.horizon_s, 8.0);
+    // Constant velocity cannot react: its reaction error is the no-reaction error.
+    let cv = &r.constant_velocity;
+    assert_eq!(cv.reacting_agents, r.model.reacting_agents);
+    assert!((cv.reaction_error_m.unwrap() - cv.no_reaction_error_m.unwrap()).abs() < 1e-9, "{cv:?}");
+    assert!(cv.min_ade.unwrap() > 0.5);
+    let stops = &r.by_intervention["stop"];
+    assert!(stops.pairs >= 5 && stops.reacting_agents >= 1, "{stops:?}");
+}
+
+#[test]
+fn a_model_that_ignores_the_intervention_scores_like_no_reaction() {
+    let pairs = pair_up(&scenes()).unwrap();
+    let r = score(&pairs, true);
+    let (e, none) = (r.model.reaction_error_m.unwrap(), r.model.no_reaction_error_m.unwrap());
+    assert!((e - none).abs() < 1e-6, "{e} vs {none}");
+    assert!(r.model.min_ade.unwrap() > 0.5, "{:?}", r.model);
+    // Whoever went first in the factual future is predicted to go first again: wrong where the
+    // intervention changed the order.
+    assert!(r.model.order_accuracy.unwrap() < 1.0, "{:?}", r.model);
+}
+
+#[test]
+fn scenes_without_their_factual_scene_are_refused() {
+    let all = scenes();
+    let only_cf: Vec<Scene> =
+        all.iter().filter(|s| s.metadata.extra.contains_key("counterfactual_of")).cloned().collect();
+    let e = pair_up(&only_cf).unwrap_err();
+    assert!(matches!(e, PairError::MissingFactual { .. }), "{e}");
+    let only_factual: Vec<Scene> =
+        all.into_iter().filter(|s| !s.metadata.extra.contains_key("counterfactual_of")).collect();
+    let e = pair_up(&only_factual).unwrap_err();
+    assert!(e.to_string().contains("generate --counterfactuals"), "{e}");
+}

@@ -268,6 +268,17 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         );
         print_tables(&title, &report.model, &report.constant_velocity);
         print_agent_counts(&report);
+        let o = &report.offroad_rate;
+        println!(
+            "  off-road rate of the vehicles' most likely future: {} (recorded {}, cv {}; {} points, drivable area from outlines in {} scenes, lanes in {}, unknown in {})",
+            fmt(o.model),
+            fmt(o.recorded),
+            fmt(o.constant_velocity),
+            o.points,
+            o.scenes_with_outlines,
+            o.scenes_with_lanes,
+            o.scenes_without_map
+        );
         if let Some((cmp, mp)) = finding5 {
             println!(
                 "  the other agents' minADE with the AV's future shown (CMP) {} against {} without (MP)",

@@ -149,6 +149,11 @@ fn windows_and_the_time_split_are_as_expected() {
         let map = read_map(&dir.join(format!("maps/{location}.osm"))).unwrap();
         let lanes = s.road_graph.polylines.iter().filter(|p| p.kind == PolylineKind::LaneSurfaceStreet).count();
         assert_eq!(lanes, map.lanelets.len());
+        // Each lanelet's outline, the drivable area, under its id negated.
+        let outlines: Vec<_> = s.road_graph.polylines.iter().filter(|p| p.kind == PolylineKind::DrivableArea).collect();
+        assert_eq!(outlines.len(), lanes);
+        assert!(outlines.iter().all(|o| o.points.len() >= 4
+            && s.road_graph.polylines.iter().any(|p| p.id == -o.id && p.kind == PolylineKind::LaneSurfaceStreet)));
         let crosswalks = s.road_graph.polylines.iter().filter(|p| p.kind == PolylineKind::Crosswalk).count();
         assert!(crosswalks > 0);
         if location == "DR_USA_Intersection_EP0" {

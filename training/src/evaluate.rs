@@ -19,9 +19,10 @@ use model::nn::loss::LossFormulation;
 use model::output::baseline::constant_velocity;
 use model::output::forecast::{AGGREGATION_RADIUS, AgentTruth, Forecast};
 use model::output::metrics::{Horizon, MetricsAccumulator, MetricsReport, MissCriterion, POOLED, pair_forecast};
+use model::output::offroad::{Definition, DrivableArea, OffroadCount};
 use model::predict::PredictError;
 use model::{ModelConfig, SceneTransformer};
-use scene::Scene;
+use scene::{AgentKind, Scene};
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -157,6 +158,79 @@ pub struct EvalReport {
     /// minADE at the longest horizon by the number of agents in the scene.
     #[serde(rename = "byAgentCount")]
     pub by_agent_count: Vec<AgentCountRow>,
+    /// Road compliance of the scored vehicles ([`model::output::offroad`]).
+    pub offroad_rate: OffroadReport,
+}
+
+/// The share of vehicle centres off the road ([`model::output::offroad`]) at the future steps
+/// where the recorded future is valid, of the scored vehicles: the model's most likely future
+/// (its own view), the recorded future, constant velocity.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct OffroadReport {
+    pub model: Option<f64>,
+    pub recorded: Option<f64>,
+    #[serde(rename = "constantVelocity")]
+    pub constant_velocity: Option<f64>,
+    /// Vehicle centres counted (per predictor).
+    pub points: usize,
+    /// Scenes whose drivable area is known from outlines, from lane centre lines, or not at all
+    /// (their points are not counted).
+    pub scenes_with_outlines: usize,
+    pub scenes_with_lanes: usize,
+    pub scenes_without_map: usize,
+}
+
+#[derive(Debug, Clone, Default)]
+struct OffroadSums {
+    model: OffroadCount,
+    recorded: OffroadCount,
+    cv: OffroadCount,
+    outlines: usize,
+    lanes: usize,
+    none: usize,
+}
+
+impl OffroadSums {
+    /// Adds the scored vehicles of one scene: `own` is the model's view, `cv` constant velocity.
+    fn add(&mut self, scene: &Scene, p: &Prediction, own: &Forecast, cv: &Forecast) {
+        let area = DrivableArea::of(scene);
+        match area.definition() {
+            Some(Definition::Outlines) => self.outlines += 1,
+            Some(Definition::LaneDistance) => self.lanes += 1,
+            None => {
+                self.none += 1;
+                return;
+            }
+        }
+        let frame = &p.features.frame;
+        let best = own.best_futures();
+        for truth in p.truths.iter().filter(|t| t.kind == AgentKind::Vehicle) {
+            let pick = |f: &Forecast, best: Option<&[usize]>| {
+                let i = f.agents.iter().position(|a| a.agent == truth.agent)?;
+                Some(f.agents[i].positions[best.map_or(0, |b| b[i])].clone())
+            };
+            let (Some(model), Some(baseline)) = (pick(own, Some(&best)), pick(cv, None)) else { continue };
+            for k in (0..truth.valid.len()).filter(|&k| truth.valid[k]) {
+                self.recorded.add(&area, frame.to_world(truth.positions[k]));
+                if let (Some(m), Some(c)) = (model.get(k), baseline.get(k)) {
+                    self.model.add(&area, frame.to_world(*m));
+                    self.cv.add(&area, frame.to_world(*c));
+                }
+            }
+        }
+    }
+
+    fn report(&self) -> OffroadReport {
+        OffroadReport {
+            model: self.model.rate(),
+            recorded: self.recorded.rate(),
+            constant_velocity: self.cv.rate(),
+            points: self.model.points,
+            scenes_with_outlines: self.outlines,
+            scenes_with_lanes: self.lanes,
+            scenes_without_map: self.none,
+        }
+    }
 }
 
 /// Width of the agent-count bins of [`EvalReport::by_agent_count`].
@@ -211,6 +285,7 @@ pub struct Scorer {
     last_horizon: Vec<Horizon>,
     /// Per agent-count bin: scenes, the model's and the baseline's marginal sums at the longest horizon.
     bins: BTreeMap<usize, (usize, MetricsAccumulator, MetricsAccumulator)>,
+    offroad: OffroadSums,
     scenes: usize,
 }
 
@@ -234,6 +309,7 @@ impl Scorer {
             baseline: MetricsAccumulator::new(horizons, options.criterion),
             last_horizon,
             bins: BTreeMap::new(),
+            offroad: OffroadSums::default(),
             scenes: 0,
         }
     }
@@ -258,6 +334,7 @@ impl Scorer {
         self.model.add_overlap(&own, &p.truths);
         let scored: Vec<usize> = p.truths.iter().map(|t| t.agent).collect();
         let cv = constant_velocity(scene, &p.features.frame, &scored);
+        self.offroad.add(scene, p, &own, &cv);
         self.baseline.add_marginal(&cv, &p.truths);
         self.baseline.add_joint(&cv, &p.truths);
         self.baseline.add_overlap(&cv, &p.truths);
@@ -311,6 +388,7 @@ impl Scorer {
             model: self.model.report(),
             constant_velocity: self.baseline.report(),
             by_agent_count,
+            offroad_rate: self.offroad.report(),
         }
     }
 }

@@ -5,7 +5,10 @@
 //! velocity and the hidden indicator; a hidden or padded agent-step has every input zeroed except
 //! its time embedding and the indicator, so the model cannot tell missing data from a query.
 //! Static polylines longer than [`MAX_POLYLINE_POINTS`] are split; every point gets x, y, z
-//! embeddings and a one-hot polyline kind. Every traffic signal gets one feature per step.
+//! embeddings and a one-hot polyline kind. Drivable-area outlines are left out: WOMD, the paper's
+//! data, has none, and where a source has them (lanelet outlines, Argoverse 2's areas) they
+//! repeat the lanes' geometry as closed outlines; they serve the off-road metric
+//! ([`crate::output::offroad`]) and the drawing. Every traffic signal gets one feature per step.
 //!
 //! Padding (absent input) is distinct from the task's hidden mask. An agent with no visible step
 //! after masking (and no goal) is padded; so is a signal with no visible state.
@@ -296,8 +299,13 @@ pub fn scene_features(scene: &Scene, mask: &TaskMask, config: &FeatureConfig) ->
     // Static road graph: polylines split into pieces of at most MAX_POLYLINE_POINTS points.
     let fs = 3 * e + STATIC_EXTRA_FEATURES;
     let p_len = MAX_POLYLINE_POINTS;
-    let pieces: Vec<(PolylineKind, &[[f64; 3]])> =
-        scene.road_graph.polylines.iter().flat_map(|pl| pl.points.chunks(p_len).map(move |c| (pl.kind, c))).collect();
+    let pieces: Vec<(PolylineKind, &[[f64; 3]])> = scene
+        .road_graph
+        .polylines
+        .iter()
+        .filter(|pl| pl.kind != PolylineKind::DrivableArea)
+        .flat_map(|pl| pl.points.chunks(p_len).map(move |c| (pl.kind, c)))
+        .collect();
     let mut static_points = vec![0.0f32; pieces.len() * p_len * fs];
     let mut static_point_mask = vec![false; pieces.len() * p_len];
     for (g, (kind, points)) in pieces.iter().enumerate() {

@@ -1,5 +1,6 @@
-//! The road graph of a lanelet2 map: lanelet centre lines, painted lines, edges, stop lines,
-//! crosswalks and stop signs as polylines, and the regulatory elements as text.
+//! The road graph of a lanelet2 map: lanelet centre lines and outlines (the drivable area, under
+//! the lanelet's id negated), painted lines, edges, stop lines, crosswalks and stop signs as
+//! polylines, and the regulatory elements as text.
 
 use super::SOURCE;
 use super::osm::{LaneletMap, way_points};
@@ -107,6 +108,10 @@ pub fn road_graph(map: &LaneletMap, notes: &mut Notes) -> Result<(RoadGraph, Str
             }
         };
         push(&mut polylines, Polyline { id: l.id, kind, points: centre_line(&l.left, &right) })?;
+        // Its outline, the drivable area (the off-road metric's), under the negated id.
+        let mut outline = l.left.clone();
+        outline.extend(right.iter().rev());
+        push(&mut polylines, Polyline { id: -l.id, kind: PolylineKind::DrivableArea, points: outline })?;
     }
     for w in &osm.ways {
         let ty = w.tags.get("type").map(String::as_str).unwrap_or("");

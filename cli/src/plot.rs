@@ -260,6 +260,7 @@ mod tests {
             model: metrics(1.0),
             constant_velocity: metrics(1.5),
             by_agent_count: vec![bin(1, 2.0), bin(5, 3.0)],
+            offroad_rate: Default::default(),
         }
     }
 

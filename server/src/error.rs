@@ -37,6 +37,8 @@ pub enum AppError {
     HeadersTooLarge(String),
     #[error("range not satisfiable: {reason}")]
     RangeNotSatisfiable { reason: String, length: usize },
+    #[error("cannot re-run: {0}")]
+    Unprocessable(String),
     #[error("the request took longer than {0} ms")]
     Timeout(u128),
     #[error("internal error")]
@@ -53,6 +55,7 @@ impl AppError {
             | AppError::FileNotFound(_) => StatusCode::NOT_FOUND,
             AppError::AppNotBuilt(_) | AppError::Timeout(_) => StatusCode::SERVICE_UNAVAILABLE,
             AppError::BadPath(_) | AppError::BadQuery(_) => StatusCode::BAD_REQUEST,
+            AppError::Unprocessable(_) => StatusCode::UNPROCESSABLE_ENTITY,
             AppError::OutsideRoot(_) => StatusCode::FORBIDDEN,
             AppError::MethodNotAllowed(_) => StatusCode::METHOD_NOT_ALLOWED,
             AppError::BodyTooLarge(..) => StatusCode::PAYLOAD_TOO_LARGE,

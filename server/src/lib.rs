@@ -8,6 +8,9 @@
 //!   start-up with their reasons;
 //! - `GET /api/scenes/{id}[?v=<sha256>]` — one scene, binary (`application/vnd.scene-transformer.scene`)
 //!   or JSON by `Accept`, with a strong `ETag`, 304 and byte ranges;
+//! - `GET /api/scenes/{id}/counterfactual?agent=&path=x,y;…` (or `&intervention=stop`, …) — the
+//!   simulator's re-run of a synthetic scene with the agent's future imposed or its behaviour
+//!   changed: every agent's re-run future and how far it moved ([`counterfactual`]);
 //! - `GET /api/models` — every served model's card, size, content hash and weights URL, and the
 //!   model files rejected at start-up;
 //! - `GET /api/models/{id}` — one model's entry;
@@ -23,6 +26,7 @@
 //! enforces the [`Limits`].
 
 pub mod config;
+mod counterfactual;
 mod error;
 pub mod http_cache;
 pub mod limits;
@@ -74,6 +78,7 @@ pub fn router_with_limits(state: AppState, static_dir: &Path, limits: &Limits) -
         .route("/health", get(routes::health_get))
         .route("/scenes", get(routes::scenes_list))
         .route("/scenes/{id}", get(routes::scene_get))
+        .route("/scenes/{id}/counterfactual", get(counterfactual::counterfactual_get))
         .route("/models", get(routes::models_list))
         .route("/models/{id}", get(routes::model_get))
         .route("/models/{id}/weights", get(routes::model_weights_get))

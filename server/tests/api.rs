@@ -193,6 +193,47 @@ async fn unknown_ids_and_routes_are_json_404s() {
 }
 
 #[tokio::test]
+async fn the_simulator_reruns_a_what_if_and_refuses_bad_ones_with_the_reason() {
+    let s = start(no_app()).await;
+    let id = "synthetic-signalised-0";
+    let scene = s.state.scenes.get(id).unwrap().scene.clone();
+    let av = &scene.agents[scene.av.unwrap()];
+    let c = scene.timing.current_step;
+    let future = scene.timing.num_steps - c - 1;
+    // The AV stands where it is: the vehicles behind it stop too.
+    let here = format!("{:.2},{:.2}", av.track.x[c], av.track.y[c]);
+    let path = vec![here.as_str(); future].join(";");
+    let body = json(format!("{}/api/scenes/{id}/counterfactual?agent={}&path={path}", s.url, av.id)).await;
+    assert_eq!(body["agent"], av.id.as_str());
+    assert_eq!(body["intervention"], "path");
+    let agents = body["agents"].as_array().unwrap();
+    assert_eq!(agents[0]["id"], av.id.as_str(), "the intervened agent first");
+    assert_eq!(agents[0]["future"].as_array().unwrap().len(), future);
+    let moved: Vec<&serde_json::Value> =
+        agents[1..].iter().filter(|a| a["max_shift_m"].as_f64().unwrap() > 5.0).collect();
+    assert!(!moved.is_empty(), "somebody reacts to the AV stopping: {body}");
+    assert!(moved.iter().any(|a| a["end_speed"].as_f64().unwrap() < 0.5), "a follower stops: {body}");
+    // A behavioural intervention by name, the AV by default.
+    let body = json(format!("{}/api/scenes/{id}/counterfactual?intervention=slower", s.url)).await;
+    assert_eq!(body["intervention"], "slower");
+    // Bad requests: 400 with the reason; an unknown scene: 404.
+    for (query, says) in [
+        ("path=1,2;3,4".to_string(), "expected 80"),
+        (format!("path={}", vec!["1,x"; future].join(";")), "point 0"),
+        ("intervention=teleport".to_string(), "go-first"),
+        ("agent=nobody&intervention=stop".to_string(), "no agent \"nobody\""),
+        ("".to_string(), "exactly one of"),
+    ] {
+        let r = reqwest::get(format!("{}/api/scenes/{id}/counterfactual?{query}", s.url)).await.unwrap();
+        assert_eq!(r.status(), 400, "{query}");
+        let body: serde_json::Value = r.json().await.unwrap();
+        assert!(body["error"].as_str().unwrap().contains(says), "{query}: {body}");
+    }
+    let r = reqwest::get(format!("{}/api/scenes/nope/counterfactual?intervention=stop", s.url)).await.unwrap();
+    assert_eq!(r.status(), 404);
+}
+
+#[tokio::test]
 async fn serves_the_app_with_spa_fallback_and_never_a_file_outside_it() {
     let root = temp_dir("app");
     let app = root.join("dist");

@@ -1,0 +1,165 @@
+//! `GET /api/scenes/{id}/counterfactual`: the simulator's answer to a what-if on a synthetic
+//! scene ([`data::synthetic::counterfactual`]). The query names the intervened agent and either
+//! an imposed path (`path=x,y;x,y;…`, world metres, one point per step after the current one)
+//! or a behavioural intervention (`intervention=stop`, …); the answer is every agent's re-run
+//! future (seen at the current step), how far it moved from the recorded one, and the collisions
+//! the intervened agent is part of. A re-run is a few milliseconds of simulation; the route is
+//! read-only like every other and under the same limits.
+
+use crate::AppState;
+use crate::error::AppError;
+use crate::routes::{ApiPath, ApiQuery};
+use axum::Json;
+use axum::extract::State;
+use axum::http::{HeaderValue, header};
+use axum::response::{IntoResponse, Response};
+use data::synthetic::counterfactual::{Collision, Counterfactual, CounterfactualError, Intervention, counterfactual};
+use scene::Scene;
+use serde::{Deserialize, Serialize};
+
+/// `?agent=&path=` or `?agent=&intervention=`.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CounterfactualQuery {
+    /// The intervened agent's id (default: the scene's AV).
+    pub agent: Option<String>,
+    /// Imposed positions `x,y;x,y;…`, one per step after the current one.
+    pub path: Option<String>,
+    /// A behavioural intervention by name (`go-first`, `yield`, `stop`, …).
+    pub intervention: Option<String>,
+}
+
+/// One agent of the re-run.
+#[derive(Debug, Clone, Serialize)]
+pub struct RerunAgent {
+    pub id: String,
+    /// `[x, y]` at each step after the current one, `null` where it is not on the map.
+    pub future: Vec<Option<[f64; 2]>>,
+    /// Largest and mean distance from its recorded future (steps valid in both), metres.
+    pub max_shift_m: f64,
+    pub mean_shift_m: f64,
+    /// Its speed at its last valid step of the re-run, m/s.
+    pub end_speed: f64,
+}
+
+/// The answer.
+#[derive(Debug, Clone, Serialize)]
+pub struct Rerun {
+    pub scene: String,
+    pub agent: String,
+    pub intervention: &'static str,
+    /// For an imposed path: mean distance between the imposed positions and where the
+    /// simulator placed them on the road, metres.
+    pub path_deviation_m: Option<f64>,
+    pub collisions: Vec<Collision>,
+    /// The intervened agent first, then every other agent seen at the current step.
+    pub agents: Vec<RerunAgent>,
+}
+
+fn parse_path(text: &str, expected: usize) -> Result<Vec<[f64; 2]>, AppError> {
+    let points = text
+        .split(';')
+        .enumerate()
+        .map(|(k, pair)| {
+            let mut it = pair.split(',').map(|v| v.trim().parse::<f64>());
+            match (it.next(), it.next(), it.next()) {
+                (Some(Ok(x)), Some(Ok(y)), None) if x.is_finite() && y.is_finite() => Ok([x, y]),
+                _ => Err(AppError::BadQuery(format!("path point {k} is {pair:?}: expected two finite numbers `x,y`"))),
+            }
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    if points.len() != expected {
+        return Err(AppError::BadQuery(format!(
+            "path has {} points, expected {expected} (one per step after the current one)",
+            points.len()
+        )));
+    }
+    Ok(points)
+}
+
+fn rerun(factual: &Scene, cf: &Counterfactual, agent: usize) -> Rerun {
+    let c = factual.timing.current_step;
+    let n = factual.timing.num_steps;
+    let dt = factual.timing.dt as f64;
+    let s = &cf.scene;
+    let mut order = vec![cf.agent];
+    order.extend((0..s.agents.len()).filter(|&i| i != cf.agent && s.agents[i].track.valid[c]));
+    let agents = order
+        .into_iter()
+        .map(|i| {
+            let a = &s.agents[i];
+            let t = &a.track;
+            let future: Vec<Option<[f64; 2]>> = (c + 1..n).map(|k| t.valid[k].then(|| [t.x[k], t.y[k]])).collect();
+            let recorded = factual.agents.iter().find(|f| f.id == a.id).map(|f| &f.track);
+            let shifts: Vec<f64> = recorded
+                .map(|r| {
+                    (c + 1..n)
+                        .filter(|&k| r.valid[k] && t.valid[k])
+                        .map(|k| (r.x[k] - t.x[k]).hypot(r.y[k] - t.y[k]))
+                        .collect()
+                })
+                .unwrap_or_default();
+            let last = (c..n).rev().find(|&k| t.valid[k]).unwrap_or(c);
+            let end_speed = if last > 0 && t.valid[last - 1] {
+                (t.x[last] - t.x[last - 1]).hypot(t.y[last] - t.y[last - 1]) / dt
+            } else {
+                (t.vx[last] as f64).hypot(t.vy[last] as f64)
+            };
+            RerunAgent {
+                id: a.id.clone(),
+                future,
+                max_shift_m: shifts.iter().copied().fold(0.0, f64::max),
+                mean_shift_m: if shifts.is_empty() { 0.0 } else { shifts.iter().sum::<f64>() / shifts.len() as f64 },
+                end_speed,
+            }
+        })
+        .collect();
+    Rerun {
+        scene: factual.id.clone(),
+        agent: factual.agents[agent].id.clone(),
+        intervention: cf.intervention,
+        path_deviation_m: cf.path_deviation_m,
+        collisions: cf.collisions.iter().filter(|c| c.involves_intervened).cloned().collect(),
+        agents,
+    }
+}
+
+/// `GET /api/scenes/{id}/counterfactual`.
+pub async fn counterfactual_get(
+    State(state): State<AppState>,
+    ApiPath(id): ApiPath<String>,
+    ApiQuery(query): ApiQuery<CounterfactualQuery>,
+) -> Result<Response, AppError> {
+    let entry = state.scenes.get(&id).ok_or(AppError::SceneNotFound(id))?;
+    let scene = &entry.scene;
+    let agent = match &query.agent {
+        Some(a) => scene
+            .agents
+            .iter()
+            .position(|x| &x.id == a)
+            .ok_or_else(|| AppError::BadQuery(format!("scene {} has no agent {a:?}", scene.id)))?,
+        None => scene.av.ok_or_else(|| AppError::BadQuery(format!("scene {} names no AV: give agent=", scene.id)))?,
+    };
+    let expected = scene.timing.num_steps - scene.timing.current_step - 1;
+    let intervention = match (&query.path, &query.intervention) {
+        (Some(path), None) => Intervention::Path(parse_path(path, expected)?),
+        (None, Some(name)) => name
+            .parse()
+            .map_err(|e: data::synthetic::counterfactual::ParseInterventionError| AppError::BadQuery(e.to_string()))?,
+        _ => return Err(AppError::BadQuery("give exactly one of path= and intervention=".into())),
+    };
+    let cf = counterfactual(scene, agent, &intervention).map_err(|e| match e {
+        // The scene cannot be re-run, or the what-if does not apply: the request's problem.
+        e @ (CounterfactualError::NotSynthetic(_)
+        | CounterfactualError::NotApplicable { .. }
+        | CounterfactualError::NotVisible { .. }
+        | CounterfactualError::PathLength { .. }
+        | CounterfactualError::AlreadyCounterfactual { .. }
+        | CounterfactualError::NoSuchAgent { .. }) => AppError::BadQuery(e.to_string()),
+        e => AppError::Unprocessable(e.to_string()),
+    })?;
+    let mut response = Json(rerun(scene, &cf, agent)).into_response();
+    // A function of the scene's content and the query: cacheable while the scene is.
+    response.headers_mut().insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
+    Ok(response)
+}

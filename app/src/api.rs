@@ -57,6 +57,24 @@ pub async fn fetch_scene(item: &SceneListItem) -> Result<Scene, ApiError> {
     Scene::from_binary(&bytes).map_err(|e| format!("scene {}: {e}", item.summary.id))
 }
 
+/// `GET /api/scenes/{id}/counterfactual`: the simulator's re-run of synthetic scene `scene_id`
+/// with agent `agent_id` following `path` (world positions, one per scene step after the
+/// current one, sent to the centimetre).
+pub async fn fetch_rerun(
+    scene_id: &str,
+    agent_id: &str,
+    path: &[[f64; 2]],
+) -> Result<crate::analysis::rerun::RerunAnswer, ApiError> {
+    let points: Vec<String> = path.iter().map(|p| format!("{:.2},{:.2}", p[0], p[1])).collect();
+    let url = format!(
+        "/api/scenes/{}/counterfactual?agent={}&path={}",
+        crate::share::encode_component(scene_id),
+        crate::share::encode_component(agent_id),
+        crate::share::encode_component(&points.join(";"))
+    );
+    get_json(&url, "the simulator's re-run").await
+}
+
 /// `GET /api/models`.
 pub async fn list_models() -> Result<Vec<ModelListing>, ApiError> {
     let list: ModelList<CardSummary> = get_json("/api/models", "model list").await?;

@@ -11,7 +11,7 @@
 //! own. [`crate::scheduler`] throttles runs so at most one is in flight and only the latest query
 //! waits.
 
-use crate::perf::span;
+use crate::perf::{now_ms, span};
 use crate::query::{Query, build};
 use crate::worker::{WorkerClient, WorkerState, timed_forward};
 use burn::tensor::Device;
@@ -133,10 +133,6 @@ pub struct PredictionMetrics {
 
 /// Why a prediction failed, in words.
 pub type InferenceError = String;
-
-fn now_ms() -> f64 {
-    web_sys::window().and_then(|w| w.performance()).map_or(0.0, |p| p.now())
-}
 
 /// Lets the browser handle pending input and paint before a blocking step.
 pub async fn yield_now() {

@@ -6,6 +6,8 @@ pub const BACKGROUND: &str = "#14171c";
 pub const AV: &str = "#e8457c";
 pub const PREDICTED_OUTLINE: &str = "#ffffff";
 pub const TRUTH: &str = "#e6e6e6";
+/// The simulator's re-run of the current edit.
+pub const RERUN: &str = "#c77dff";
 pub const CONDITIONED: &str = "#3ee07a";
 pub const REMOVED: &str = "#ff5050";
 pub const OVERLAP: &str = "#ff3030";

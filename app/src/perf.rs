@@ -18,6 +18,11 @@ fn performance() -> Option<web_sys::Performance> {
     web_sys::window().and_then(|w| w.performance())
 }
 
+/// `performance.now()` on the page (0 without a window).
+pub fn now_ms() -> f64 {
+    performance().map_or(0.0, |p| p.now())
+}
+
 /// Whether the page was opened with `?perf=1` (read once).
 pub fn enabled() -> bool {
     static ENABLED: OnceLock<bool> = OnceLock::new();

@@ -6,6 +6,7 @@
 
 use crate::analysis::{Analysis, Round, WeightsState};
 use crate::inference::{Backend, GpuStatus};
+use crate::perf::now_ms;
 use crate::query::Query;
 use leptos::prelude::*;
 use leptos::task::spawn_local;
@@ -32,10 +33,6 @@ pub enum Warmup {
 /// the drag itself stays smooth, and neither a CPU inference on the page's thread nor the redraw
 /// of a round's futures lands on every move.
 pub const DRAG_PAUSE_MS: f64 = 120.0;
-
-fn now_ms() -> f64 {
-    web_sys::window().and_then(|w| w.performance()).map_or(0.0, |p| p.now())
-}
 
 /// Tries WebGPU; the CPU answers first either way (WebGPU takes over after its warm-up).
 pub fn start_webgpu(a: Analysis) {
@@ -112,6 +109,7 @@ pub fn schedule_inference(a: Analysis) {
             a.backend.get(),
             a.weights.get(),
             a.selected_agent.get(),
+            a.show_rerun.get(),
         );
         let _ = inputs;
         a.last_change_ms.set_value(now_ms());
@@ -210,4 +208,5 @@ async fn run_round(a: Analysis) {
     }
     a.round.set(Round { generation: old.generation + 1, scene_id: scene.id.clone(), query, predictions });
     a.busy.set(false);
+    a.refresh_rerun().await;
 }

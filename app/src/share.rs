@@ -47,6 +47,8 @@ pub struct ShareState {
     pub view: Option<SharedView>,
     pub show_truth: bool,
     pub show_uncertainty: bool,
+    /// The simulator's re-run of the current edit is shown (synthetic scenes).
+    pub show_rerun: bool,
 }
 
 impl ShareState {
@@ -157,6 +159,9 @@ impl ShareState {
         }
         if self.show_uncertainty {
             parts.push("uncertainty=1".into());
+        }
+        if self.show_rerun {
+            parts.push("rerun=1".into());
         }
         parts.join("&")
     }
@@ -275,6 +280,11 @@ impl ShareState {
                 "uncertainty" => match value {
                     "0" => state.show_uncertainty = false,
                     "1" => state.show_uncertainty = true,
+                    _ => problems.push(bad("not 0 or 1")),
+                },
+                "rerun" => match value {
+                    "0" => state.show_rerun = false,
+                    "1" => state.show_rerun = true,
                     _ => problems.push(bad("not 0 or 1")),
                 },
                 _ => problems.push(format!("unknown field “{}”", truncate(key))),

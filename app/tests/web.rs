@@ -108,7 +108,9 @@ fn share_link_round_trips_every_field() {
     state.view = Some(SharedView { center_x: -3.25, center_y: 1.0 / 3.0, scale: 7.5 });
     state.show_truth = false;
     state.show_uncertainty = true;
+    state.show_rerun = true;
     let fragment = state.to_fragment();
+    assert!(fragment.contains("rerun=1"), "{fragment}");
     let (back, problems) = ShareState::parse(&format!("#{fragment}"));
     assert!(problems.is_empty(), "{problems:?}");
     assert_eq!(back, state, "every field, every float bit for bit");

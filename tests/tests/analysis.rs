@@ -3,7 +3,8 @@
 //! star is dragged with pointer events and the AV's futures become the goal-conditioned ones; an agent is conditioned
 //! and its recorded future is what is drawn; the joint and the marginal model run side by side
 //! with both overlap figures; a share link restores the same state and predictions in a new
-//! session; a corrupted link says what it could not restore. Screenshots go to `tests/artifacts/`.
+//! session; a corrupted link says what it could not restore; the simulator's re-run of the AV
+//! stopped shows its follower stopping too. Screenshots go to `tests/artifacts/`.
 //!
 //! The model is the committed cross-backend fixture (`app/tests/fixtures/tiny.stw`, random
 //! weights), written to a temporary directory with model cards as a joint and a marginal model;
@@ -369,6 +370,82 @@ async fn the_shipped_joint_model_brings_the_av_to_the_dragged_goal() {
     let hash = js(&client, "return location.hash;").await;
     assert!(hash.as_str().is_some_and(|h| h.contains("edit=")), "the share link keeps the edit: {hash}");
     screenshot(&client, "analysis-waypoint-edited").await;
+    client.close().await.expect("close");
+}
+
+/// The nearest agent behind `av` in its lane at the current step (within 2 m of the line along
+/// its heading), with the AV's position and unit heading.
+fn follower(scene: &scene::Scene, av: usize) -> (usize, [f64; 2], [f64; 2]) {
+    let c = scene.timing.current_step;
+    let t = &scene.agents[av].track;
+    let (p, h) = ([t.x[c], t.y[c]], [(t.heading[c] as f64).cos(), (t.heading[c] as f64).sin()]);
+    let behind = (0..scene.agents.len())
+        .filter(|&i| i != av && scene.agents[i].track.valid[c])
+        .filter_map(|i| {
+            let q = &scene.agents[i].track;
+            let d = [q.x[c] - p[0], q.y[c] - p[1]];
+            let along = d[0] * h[0] + d[1] * h[1];
+            let lateral = (d[0] * h[1] - d[1] * h[0]).abs();
+            (along < 0.0 && lateral < 2.0).then_some((-along, i))
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0));
+    (behind.expect("the AV has a follower").1, p, h)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn stopping_the_av_shows_the_simulators_rerun_in_which_its_follower_stops() {
+    let server = start_server_with_models(&[]).await;
+    let (_driver, client) = start_browser(BrowserOptions { webgpu: false }).await;
+    let (scene, av_id) = open_scene(&client, &server, "synthetic-signalised-0", "joint").await;
+    let first = round_after(&client, 0, "the shipped joint model's first prediction").await;
+    let state = "return document.getElementById('rerun').dataset.state;";
+    assert_eq!(js(&client, state).await, "off");
+    js(&client, "document.getElementById('show-rerun').click(); return true;").await;
+    wait_for(Duration::from_secs(30), "the re-run waiting for an edit", || async {
+        (js(&client, state).await == "idle").then_some(())
+    })
+    .await;
+    // Drag the AV's star onto the AV: it stops where it stands.
+    let av = scene.av.expect("AV");
+    let (follower, here, heading) = follower(&scene, av);
+    let follower_id = scene.agents[follower].id.clone();
+    let from = star(&client).await;
+    let to = to_screen(&client, here).await;
+    drag(&client, from, to).await;
+    let _ = round_after(&client, generation(&first), "the prediction with the AV stopped").await;
+    let summary: Value = wait_for(Duration::from_secs(60), "the simulator's re-run", || async {
+        let v = js(&client, "const r = document.getElementById('rerun'); return [r.dataset.state, r.dataset.summary];")
+            .await;
+        let a = v.as_array()?;
+        (a[0] == "ready").then(|| serde_json::from_str(a[1].as_str()?).ok()).flatten()
+    })
+    .await;
+    assert_eq!(summary["agent"], av_id.as_str(), "{summary}");
+    let row = summary["rows"]
+        .as_array()
+        .expect("rows")
+        .iter()
+        .find(|r| r["id"] == follower_id.as_str())
+        .unwrap_or_else(|| panic!("the follower {follower_id} in {summary}"));
+    let end = point(&row["end"]);
+    let ahead_of_av = (end[0] - here[0]) * heading[0] + (end[1] - here[1]) * heading[1];
+    println!(
+        "re-run {:.0} ms after the release (its request {:.1} ms); follower {follower_id}: moved up to {:.1} m from its recorded future, ends {:.1} m behind the AV at {:.2} m/s; reaction error {} m against {} m without reaction",
+        summary["ms_after_release"].as_f64().unwrap_or(f64::NAN),
+        summary["fetch_ms"].as_f64().unwrap_or(f64::NAN),
+        row["max_shift_m"].as_f64().unwrap_or(f64::NAN),
+        -ahead_of_av,
+        row["end_speed"].as_f64().unwrap_or(f64::NAN),
+        summary["reaction_error_m"],
+        summary["no_reaction_error_m"]
+    );
+    assert!(row["max_shift_m"].as_f64().expect("shift") > 3.0, "the follower reacts: {row}");
+    assert!(row["end_speed"].as_f64().expect("speed") < 0.5, "the follower stops too: {row}");
+    assert!(ahead_of_av < 0.0, "it stops behind the AV: {row}");
+    assert!(summary["reaction_error_m"].as_f64().is_some(), "the reaction error is shown: {summary}");
+    let hash = js(&client, "return location.hash;").await;
+    assert!(hash.as_str().is_some_and(|h| h.contains("rerun=1")), "the share link keeps the toggle: {hash}");
+    screenshot(&client, "analysis-rerun-av-stopped").await;
     client.close().await.expect("close");
 }
 

@@ -4,11 +4,13 @@
 //! signals and call these methods; they hold no logic of their own.
 //!
 //! Split by subject: [`loading`] (scenes, models, weights, share links), [`editing`] (goal stars
-//! and waypoints), [`influence`] (how the last change moved the other agents).
+//! and waypoints), [`influence`] (how the last change moved the other agents), [`rerun`] (the
+//! simulator's answer to the current edit).
 
 mod editing;
 mod influence;
 mod loading;
+pub mod rerun;
 
 pub use influence::influence_between;
 
@@ -72,6 +74,13 @@ pub struct Analysis {
     pub editing: RwSignal<bool>,
     pub show_truth: RwSignal<bool>,
     pub show_uncertainty: RwSignal<bool>,
+    /// Show the simulator's re-run of the current edit (synthetic scenes).
+    pub show_rerun: RwSignal<bool>,
+    pub rerun: RwSignal<rerun::RerunState>,
+    /// The prediction the re-run's reaction error is measured from (cached).
+    pub rerun_base: StoredValue<Option<rerun::BaseRound>, LocalStorage>,
+    /// `performance.now()` when the last drag was released.
+    pub released_ms: StoredValue<f64>,
     pub layout: RwSignal<Layout>,
     pub models: RwSignal<Option<Result<Vec<ModelListing>, String>>>,
     /// Models to run, in order (one, or two to compare).
@@ -121,6 +130,10 @@ impl Analysis {
             editing: RwSignal::new(false),
             show_truth: RwSignal::new(initial.show_truth),
             show_uncertainty: RwSignal::new(initial.show_uncertainty),
+            show_rerun: RwSignal::new(initial.show_rerun),
+            rerun: RwSignal::new(rerun::RerunState::Off),
+            rerun_base: StoredValue::new_local(None),
+            released_ms: StoredValue::new(0.0),
             layout: RwSignal::new(initial.layout),
             models: RwSignal::new(None),
             selected_models: RwSignal::new(Vec::new()),
@@ -198,6 +211,7 @@ impl Analysis {
         self.view.track();
         self.show_truth.track();
         self.show_uncertainty.track();
+        self.show_rerun.track();
     }
 
     /// The share state of everything now.
@@ -220,6 +234,7 @@ impl Analysis {
         });
         s.show_truth = self.show_truth.get_untracked();
         s.show_uncertainty = self.show_uncertainty.get_untracked();
+        s.show_rerun = self.show_rerun.get_untracked();
         s
     }
 
@@ -286,6 +301,7 @@ impl Analysis {
     /// A goal or waypoint drag ended: the inference loop stops waiting for the pointer to rest
     /// and runs the released query at once.
     pub fn end_drag(&self) {
+        self.released_ms.set_value(crate::perf::now_ms());
         self.dragging.set(false);
         if let Some(wake) = self.wake_inference.try_update_value(Option::take).flatten() {
             let _ = wake.call0(&wasm_bindgen::JsValue::NULL);

@@ -3,7 +3,7 @@
 
 use super::{
     AgentPanel, ComparePanel, FuturesPanel, Help, InfluencePanel, Legend, LinkMessages, MapView, ModelPanel,
-    PlotsPanel, ScenePicker, ShareBar, Timeline,
+    PlotsPanel, RerunPanel, ScenePicker, ShareBar, Timeline,
 };
 use crate::analysis::{Analysis, Loaded};
 use crate::scheduler;
@@ -88,6 +88,7 @@ pub fn App() -> impl IntoView {
                 <FuturesPanel />
                 <ComparePanel />
                 <InfluencePanel />
+                <RerunPanel />
                 <PlotsPanel />
             </aside>
             <Help />

@@ -26,7 +26,7 @@ pub fn Legend() -> impl IntoView {
     view! {
         <div class="legend">{rows}</div>
         <div class="muted" style="margin-top:6px">
-            "Futures: one colour per future index (the same colour is one joint future), opacity by score; dotted white: recorded future."
+            "Futures: one colour per future index (the same colour is one joint future), opacity by score; dotted white: recorded future; dotted violet: the simulator's re-run of the current edit."
         </div>
     }
 }

@@ -30,6 +30,7 @@ struct MapFrame {
     influence: Vec<(usize, f64)>,
     stars: Vec<(usize, [f64; 2], bool)>,
     handles: Vec<[f64; 2]>,
+    rerun: Option<Arc<crate::analysis::rerun::RerunView>>,
 }
 
 /// What a pointer drag does.
@@ -139,6 +140,7 @@ pub fn MapView(
             influence: f.influence,
             stars: f.stars,
             handles: f.handles,
+            rerun: f.rerun,
         };
         draw_overlay(&ctx, &f.scene, f.step, &f.view, &overlay);
         set_drawn.set(stats);
@@ -191,6 +193,10 @@ pub fn MapView(
             influence,
             stars,
             handles,
+            rerun: a.rerun.with(|r| match r {
+                crate::analysis::rerun::RerunState::Ready(v) => Some(v.clone()),
+                _ => None,
+            }),
         }));
         if !frame_requested.get_value() {
             frame_requested.set_value(true);

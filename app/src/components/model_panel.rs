@@ -166,6 +166,9 @@ pub fn ModelPanel() -> impl IntoView {
                     on:change=move |_| a.show_truth.update(|v| *v = !*v) />" recorded future"</label>
                 <label><input type="checkbox" id="show-uncertainty" prop:checked=move || a.show_uncertainty.get()
                     on:change=move |_| a.show_uncertainty.update(|v| *v = !*v) />" uncertainty"</label>
+                <label title="What the simulator says the others would have done: the scene re-run with the edited agent on its new future (synthetic scenes)">
+                    <input type="checkbox" id="show-rerun" prop:checked=move || a.show_rerun.get()
+                    on:change=move |_| a.show_rerun.update(|v| *v = !*v) />" simulator's re-run"</label>
             </div>
         </section>
     }

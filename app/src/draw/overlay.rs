@@ -3,6 +3,7 @@
 //! highlights, waypoint handles and goal stars.
 
 use super::MIN_BOX_M;
+use crate::analysis::rerun::{REACTION_THRESHOLD_M, RerunView};
 use crate::inference::ModelPrediction;
 use crate::palette;
 use crate::query::{AgentMode, Query};
@@ -30,6 +31,8 @@ pub struct Overlay<'a> {
     pub stars: Vec<(usize, [f64; 2], bool)>,
     /// Draggable waypoints of an edited future (world).
     pub handles: Vec<[f64; 2]>,
+    /// The simulator's re-run of the current edit, when shown.
+    pub rerun: Option<std::sync::Arc<RerunView>>,
 }
 
 /// Radius of a goal star in CSS pixels (also its hit radius).
@@ -103,6 +106,9 @@ pub fn draw_overlay(
     if overlay.show_truth {
         draw_truth(ctx, scene, view, &overlay.predictions);
     }
+    if let Some(rerun) = &overlay.rerun {
+        draw_rerun(ctx, scene, view, rerun, &overlay.predictions);
+    }
     let futures_span = crate::perf::span("st:draw:futures");
     for (prediction, dashed) in &overlay.predictions {
         draw_prediction(ctx, scene, step, view, overlay, prediction, *dashed);
@@ -170,6 +176,44 @@ fn draw_truth(
     ctx.stroke();
     let _ = ctx.set_line_dash(&js_sys::Array::new());
     ctx.set_line_cap("round");
+}
+
+/// The simulator's re-run: the future of every agent the predictions show and of every agent
+/// that reacts, from its current position, dotted in the re-run colour (one stroke).
+fn draw_rerun(
+    ctx: &CanvasRenderingContext2d,
+    scene: &Scene,
+    view: &ViewTransform,
+    rerun: &RerunView,
+    predictions: &[(&ModelPrediction, bool)],
+) {
+    let _span = crate::perf::span("st:draw:rerun");
+    let c = scene.timing.current_step;
+    let shown: Vec<usize> = predictions.iter().flat_map(|(p, _)| p.forecast.agents.iter().map(|a| a.agent)).collect();
+    let reacting: Vec<&str> =
+        rerun.rows.iter().filter(|r| r.max_shift_m > REACTION_THRESHOLD_M).map(|r| r.id.as_str()).collect();
+    ctx.begin_path();
+    for (a, future) in &rerun.futures {
+        let Some(agent) = scene.agents.get(*a) else { continue };
+        if !shown.contains(a) && !reacting.contains(&agent.id.as_str()) {
+            continue;
+        }
+        let Some(start) = position_at(scene, *a, c) else { continue };
+        let points: Vec<[f64; 2]> = std::iter::once(start).chain(future.iter().flatten().copied()).collect();
+        for (i, p) in points.iter().enumerate() {
+            let (sx, sy) = view.to_screen(p[0], p[1]);
+            if i == 0 {
+                ctx.move_to(sx, sy);
+            } else {
+                ctx.line_to(sx, sy);
+            }
+        }
+    }
+    ctx.set_stroke_style_str(palette::RERUN);
+    ctx.set_line_width(2.0);
+    let _ = ctx.set_line_dash(&js_sys::Array::of2(&1.0.into(), &4.0.into()));
+    ctx.stroke();
+    let _ = ctx.set_line_dash(&js_sys::Array::new());
 }
 
 /// One model's futures of every agent it predicts (conditioned agents are drawn by

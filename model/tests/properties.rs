@@ -116,6 +116,53 @@ fn leakage_check(name: &str, model: &SceneTransformer, d: &Device) {
     assert_eq!(max_diff(a.marginal_logits, b.marginal_logits), 0.0, "{name}");
 }
 
+/// Under an agent cap, agents seen only after the current step must not take a visible agent's
+/// place, and where they will be must not decide which agents are kept: the same scene with their
+/// futures moved far away gives the same outputs.
+#[test]
+fn agents_seen_only_in_the_future_do_not_leak_through_the_agent_cap() {
+    let d = Device::flex();
+    let c = common::TIMING.current_step;
+    // Eight agents seen in the past, the AV and predicted agents among them; three more that
+    // appear only after the current step, right at the AV, while the farthest visible agents are
+    // tens of metres away.
+    let mut base = scene(8, 2, 1, (0.0, 0.0));
+    for (k, agent) in base.agents.iter_mut().enumerate().skip(3) {
+        let track = &mut agent.track;
+        for s in 0..track.len() {
+            track.x[s] += 10.0 * k as f64;
+        }
+    }
+    let mut late = scene(3, 0, 0, (0.0, 0.0)).agents;
+    for (k, agent) in late.iter_mut().enumerate() {
+        agent.id = format!("late{k}");
+        for s in 0..=c {
+            agent.track.valid[s] = false;
+        }
+    }
+    base.agents.extend(late);
+    let mut moved = base.clone();
+    for agent in moved.agents.iter_mut().skip(8) {
+        for s in c + 1..agent.track.len() {
+            agent.track.x[s] += 500.0;
+        }
+    }
+    let mut config = common::tiny();
+    config.input.max_agents = Some(8);
+    let kept = |s: &Scene| {
+        let frame = model::input::frame::scene_frame(s);
+        model::input::features::select_agents(s, &frame, config.input.max_agents)
+    };
+    assert_eq!(kept(&base), (0..8).collect::<Vec<_>>(), "the eight agents seen are kept");
+    assert_eq!(kept(&moved), kept(&base));
+    for (name, net) in property_models(&d) {
+        let run = |s: &Scene| net.forward(mp_batch(&config, std::slice::from_ref(s), &d).expect("features").input);
+        let (a, b) = (run(&base), run(&moved));
+        assert_eq!(max_diff(a.trajectories, b.trajectories), 0.0, "{name}");
+        assert_eq!(max_diff(a.joint_logits, b.joint_logits), 0.0, "{name}");
+    }
+}
+
 fn assert_finite(scenes: &[Scene], what: &str) {
     let d = Device::flex();
     for (name, model) in property_models(&d) {

@@ -1,9 +1,12 @@
 //! The forward pass's outputs stay what they were before the speed work (issue 16: the static
 //! road graph's keys and values projected once per polyline, the decoder's layer T multiplied
 //! once for all futures): the shipped joint model (the small preset) on two default scenes under
-//! MP and CMP, against `model/tests/fixtures/reference_outputs.bin` (little-endian `f32`s), recorded once with the
-//! implementation before those changes (`RECORD_REFERENCE=1 cargo test -p model --test
-//! reference_outputs` writes it). Tolerance 1e-5, relative above 1.
+//! MP and CMP, against `model/tests/fixtures/reference_outputs.bin` (little-endian `f32`s), recorded with the
+//! implementation before those changes (commit 324d6af; `RECORD_REFERENCE=1 cargo test -p model
+//! --test reference_outputs` writes it), and recorded there again with the fix of issue 18's leak
+//! applied (`model/src/input/frame.rs`: agents seen only after the current step no longer rank by
+//! their future positions under the agent cap), which changes which agents these scenes keep.
+//! Tolerance 1e-5, relative above 1.
 
 use burn::tensor::Device;
 use model::artifact::weights;

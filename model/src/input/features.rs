@@ -169,7 +169,8 @@ pub fn sinusoidal_embedding(value: f32, (min, max): (f32, f32), out: &mut [f32])
 }
 
 /// The agents kept: all of them, or with `max_agents`, the AV and predicted agents first, then
-/// the others nearest to the frame origin, in scene order.
+/// the others nearest to the frame origin where they were last seen, in scene order; agents not
+/// seen up to the current step come last (where they will be is the hidden future).
 pub fn select_agents(scene: &Scene, frame: &SceneFrame, max_agents: Option<usize>) -> Vec<usize> {
     let n = scene.agents.len();
     let Some(max) = max_agents.filter(|&m| m < n) else { return (0..n).collect() };

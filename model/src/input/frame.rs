@@ -47,12 +47,13 @@ impl SceneFrame {
     }
 }
 
-/// The agent's valid step nearest to the current one (preferring the past).
+/// Where the agent was last seen: its last valid step at or before the current one. An agent
+/// seen only after the current step has none — its future is what is predicted, so nothing
+/// about the input (the frame, which agents are kept) may depend on it.
 pub(crate) fn reference_step(scene: &Scene, a: usize) -> Option<usize> {
     let track = &scene.agents.get(a)?.track;
     let c = scene.timing.current_step;
-    let valid = |s: usize| track.valid.get(s).copied().unwrap_or(false);
-    (0..=c).rev().find(|&s| valid(s)).or_else(|| (c + 1..track.len()).find(|&s| valid(s)))
+    (0..=c.min(track.len().saturating_sub(1))).rev().find(|&s| track.valid.get(s).copied().unwrap_or(false))
 }
 
 /// World position of agent `a` at step `s`, where the track has one.
@@ -61,11 +62,17 @@ pub(crate) fn world_position(scene: &Scene, a: usize, s: usize) -> Option<[f64; 
     Some([*t.x.get(s)?, *t.y.get(s)?, *t.z.get(s)?])
 }
 
-/// The scene frame: the agent of interest ([`Scene::agent_of_interest`]) at its valid step
-/// nearest the current one (preferring the past).
+/// The scene frame: the agent of interest ([`Scene::agent_of_interest`]) where it was last seen
+/// ([`reference_step`]); if it was never seen up to the current step, the first agent that was;
+/// the world's axes if none was.
 pub fn scene_frame(scene: &Scene) -> SceneFrame {
-    let a = scene.agent_of_interest();
-    let step = reference_step(scene, a);
+    let seen = std::iter::once(scene.agent_of_interest())
+        .chain(0..scene.agents.len())
+        .find_map(|a| reference_step(scene, a).map(|s| (a, s)));
+    let (a, step) = match seen {
+        Some((a, s)) => (a, Some(s)),
+        None => (0, None),
+    };
     let origin = step.and_then(|s| world_position(scene, a, s)).unwrap_or([0.0; 3]);
     let heading = step.and_then(|s| scene.agents[a].track.heading.get(s).copied()).unwrap_or(0.0) as f64;
     SceneFrame { origin, heading }

@@ -60,11 +60,7 @@ pub async fn fetch_scene(item: &SceneListItem) -> Result<Scene, ApiError> {
 /// `GET /api/scenes/{id}/counterfactual`: the simulator's re-run of synthetic scene `scene_id`
 /// with agent `agent_id` following `path` (world positions, one per scene step after the
 /// current one, sent to the centimetre).
-pub async fn fetch_rerun(
-    scene_id: &str,
-    agent_id: &str,
-    path: &[[f64; 2]],
-) -> Result<crate::analysis::rerun::RerunAnswer, ApiError> {
+pub async fn fetch_rerun(scene_id: &str, agent_id: &str, path: &[[f64; 2]]) -> Result<scene::listing::Rerun, ApiError> {
     let points: Vec<String> = path.iter().map(|p| format!("{:.2},{:.2}", p[0], p[1])).collect();
     let url = format!(
         "/api/scenes/{}/counterfactual?agent={}&path={}",

@@ -1,5 +1,6 @@
-//! The server's listings as both ends read them: `GET /api/scenes` and `GET /api/models`, and the
-//! media types of the bodies they point to. Defined once here; the server serialises these types,
+//! The server's listings as both ends read them: `GET /api/scenes` and `GET /api/models`, the
+//! media types of the bodies they point to, and the simulator's re-run
+//! (`GET /api/scenes/{id}/counterfactual`). Defined once here; the server serialises these types,
 //! the app deserialises them.
 //!
 //! The model listing is generic over the card `C` it carries flattened: the server sends the
@@ -80,6 +81,43 @@ pub struct ModelList<C> {
     pub models: Vec<ModelListItem<C>>,
     /// Model files and directories rejected at start-up, and why.
     pub rejected: Vec<Rejected>,
+}
+
+/// One agent of a re-run (`GET /api/scenes/{id}/counterfactual`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RerunAgent {
+    pub id: String,
+    /// World `[x, y]` at each step after the current one, `None` where it is not on the map.
+    pub future: Vec<Option<[f64; 2]>>,
+    /// Largest and mean distance from its recorded future (steps valid in both), metres.
+    pub max_shift_m: f64,
+    pub mean_shift_m: f64,
+    /// Its speed at its last valid step of the re-run, m/s.
+    pub end_speed: f64,
+}
+
+/// Two agents' boxes overlapping at one step of a re-run, one of them the intervened agent.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RerunCollision {
+    pub step: usize,
+    pub agents: [String; 2],
+}
+
+/// `GET /api/scenes/{id}/counterfactual`: the simulator's re-run of a synthetic scene with one
+/// agent's future imposed or its behaviour changed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Rerun {
+    pub scene: String,
+    /// The intervened agent.
+    pub agent: String,
+    pub intervention: String,
+    /// For an imposed path: mean distance between the imposed positions and where the
+    /// simulator placed them on the road, metres.
+    pub path_deviation_m: Option<f64>,
+    /// Collisions the intervened agent is part of.
+    pub collisions: Vec<RerunCollision>,
+    /// The intervened agent first, then every other agent seen at the current step.
+    pub agents: Vec<RerunAgent>,
 }
 
 /// The content-addressed URL of a scene body: `/api/scenes/{id}?v={sha256}`, the id

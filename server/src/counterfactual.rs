@@ -13,9 +13,10 @@ use axum::Json;
 use axum::extract::State;
 use axum::http::{HeaderValue, header};
 use axum::response::{IntoResponse, Response};
-use data::synthetic::counterfactual::{Collision, Counterfactual, CounterfactualError, Intervention, counterfactual};
+use data::synthetic::counterfactual::{Counterfactual, CounterfactualError, Intervention, counterfactual};
 use scene::Scene;
-use serde::{Deserialize, Serialize};
+use scene::listing::{Rerun, RerunAgent, RerunCollision};
+use serde::Deserialize;
 
 /// `?agent=&path=` or `?agent=&intervention=`.
 #[derive(Debug, Default, Deserialize)]
@@ -27,33 +28,6 @@ pub struct CounterfactualQuery {
     pub path: Option<String>,
     /// A behavioural intervention by name (`go-first`, `yield`, `stop`, …).
     pub intervention: Option<String>,
-}
-
-/// One agent of the re-run.
-#[derive(Debug, Clone, Serialize)]
-pub struct RerunAgent {
-    pub id: String,
-    /// `[x, y]` at each step after the current one, `null` where it is not on the map.
-    pub future: Vec<Option<[f64; 2]>>,
-    /// Largest and mean distance from its recorded future (steps valid in both), metres.
-    pub max_shift_m: f64,
-    pub mean_shift_m: f64,
-    /// Its speed at its last valid step of the re-run, m/s.
-    pub end_speed: f64,
-}
-
-/// The answer.
-#[derive(Debug, Clone, Serialize)]
-pub struct Rerun {
-    pub scene: String,
-    pub agent: String,
-    pub intervention: &'static str,
-    /// For an imposed path: mean distance between the imposed positions and where the
-    /// simulator placed them on the road, metres.
-    pub path_deviation_m: Option<f64>,
-    pub collisions: Vec<Collision>,
-    /// The intervened agent first, then every other agent seen at the current step.
-    pub agents: Vec<RerunAgent>,
 }
 
 fn parse_path(text: &str, expected: usize) -> Result<Vec<[f64; 2]>, AppError> {
@@ -117,9 +91,14 @@ fn rerun(factual: &Scene, cf: &Counterfactual, agent: usize) -> Rerun {
     Rerun {
         scene: factual.id.clone(),
         agent: factual.agents[agent].id.clone(),
-        intervention: cf.intervention,
+        intervention: cf.intervention.to_string(),
         path_deviation_m: cf.path_deviation_m,
-        collisions: cf.collisions.iter().filter(|c| c.involves_intervened).cloned().collect(),
+        collisions: cf
+            .collisions
+            .iter()
+            .filter(|c| c.involves_intervened)
+            .map(|c| RerunCollision { step: c.step, agents: c.agents.clone() })
+            .collect(),
         agents,
     }
 }

@@ -13,40 +13,12 @@ use crate::inference::ModelPrediction;
 use crate::query::{AgentMode, Query};
 use leptos::prelude::*;
 use scene::Scene;
-use serde::{Deserialize, Serialize};
+use scene::listing::Rerun;
+use serde::Serialize;
 use std::sync::Arc;
 
 /// An agent whose true future moves by more than this reacts (metres, as in `eval`).
 pub const REACTION_THRESHOLD_M: f64 = 2.0;
-
-/// One agent of the server's re-run.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
-pub struct RerunAgent {
-    pub id: String,
-    /// World `[x, y]` at each scene step after the current one (`None` off the map).
-    pub future: Vec<Option<[f64; 2]>>,
-    pub max_shift_m: f64,
-    pub mean_shift_m: f64,
-    pub end_speed: f64,
-}
-
-/// A collision in the re-run that the intervened agent is part of.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
-pub struct RerunCollision {
-    pub step: usize,
-    pub agents: [String; 2],
-}
-
-/// The server's answer (`GET /api/scenes/{id}/counterfactual`).
-#[derive(Clone, Debug, PartialEq, Deserialize)]
-pub struct RerunAnswer {
-    pub scene: String,
-    pub agent: String,
-    pub intervention: String,
-    pub path_deviation_m: Option<f64>,
-    pub collisions: Vec<RerunCollision>,
-    pub agents: Vec<RerunAgent>,
-}
 
 /// What the page says of one agent of the re-run.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -195,7 +167,7 @@ pub fn base_query(query: &Query, agent: usize) -> Query {
 /// in both `with_edit` and `base`, the reaction error.
 pub fn view_of(
     scene: &Scene,
-    answer: &RerunAnswer,
+    answer: &Rerun,
     with_edit: &ModelPrediction,
     base: Option<&ModelPrediction>,
     imposed: &'static str,

@@ -29,7 +29,7 @@
 use super::assemble::{self, SceneInfo};
 use super::layout::LayoutMap;
 use super::rng::SceneRng;
-use super::simulate::intervene::{Action, Outcome, Override};
+use super::simulate::intervene::{Outcome, Override};
 use super::simulate::{self, SimConfig};
 use super::{GENERATOR_VERSION, GeneratorConfig, Layout, Split, stats};
 use scene::Scene;
@@ -86,19 +86,6 @@ impl Intervention {
             Intervention::Faster => "faster",
             Intervention::Slower => "slower",
             Intervention::Path(_) => "path",
-        }
-    }
-
-    fn action(&self) -> Action {
-        match self {
-            Intervention::GoFirst => Action::GoFirst,
-            Intervention::Yield => Action::Yield,
-            Intervention::Stop => Action::Stop,
-            Intervention::BrakeHard => Action::BrakeHard,
-            Intervention::OtherRoute => Action::OtherRoute,
-            Intervention::Faster => Action::Faster,
-            Intervention::Slower => Action::Slower,
-            Intervention::Path(p) => Action::Path(p.clone()),
         }
     }
 }
@@ -260,7 +247,7 @@ pub fn counterfactual(
         uid: uid(factual, agent).ok_or(metadata_error("agent id"))?,
         partner_uid: partner.and_then(|p| uid(factual, p)),
         step: current,
-        action: intervention.action(),
+        action: intervention.clone(),
     };
 
     let defaults = GeneratorConfig::default();

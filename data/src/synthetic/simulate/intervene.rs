@@ -21,6 +21,7 @@
 //!   its stop.
 
 use super::{SIM_DT, World};
+use crate::synthetic::counterfactual::Intervention;
 use crate::synthetic::geometry::V2;
 use crate::synthetic::idm::braking_distance;
 use crate::synthetic::network::ZoneKind;
@@ -35,20 +36,6 @@ pub(crate) const SLOWER: f64 = 0.55;
 /// Time ahead within which an agent on an imposed path claims the zones it will reach, s.
 const PATH_CLAIM_HORIZON: f64 = 4.0;
 
-/// What the intervened agent does.
-#[derive(Clone, Debug, PartialEq)]
-pub(crate) enum Action {
-    GoFirst,
-    Yield,
-    Stop,
-    BrakeHard,
-    OtherRoute,
-    Faster,
-    Slower,
-    /// World positions at the recorded steps after the intervention's one.
-    Path(Vec<[f64; 2]>),
-}
-
 /// An intervention on one agent of a simulation.
 #[derive(Clone, Debug, PartialEq)]
 pub(crate) struct Override {
@@ -58,7 +45,7 @@ pub(crate) struct Override {
     pub partner_uid: Option<u32>,
     /// Recorded step whose decision is the first one changed.
     pub step: usize,
-    pub action: Action,
+    pub action: Intervention,
 }
 
 /// Where the imposed path of `Path` lies: a route and a route coordinate per recorded step after
@@ -75,7 +62,7 @@ pub(super) struct PlacedPath {
 pub(super) struct Active {
     pub(super) agent: usize,
     pub(super) partner: Option<usize>,
-    pub(super) action: Action,
+    pub(super) action: Intervention,
     /// `Stop`: the stop point (route coordinate of its front).
     stop_at: f64,
     /// `BrakeHard`: still braking, and the speed to brake down to.
@@ -122,7 +109,7 @@ impl World<'_> {
         let a = &self.agents[agent];
         let front = a.s + 0.5 * a.body.length;
         match &ov.action {
-            Action::GoFirst | Action::Yield => {
+            Intervention::GoFirst | Intervention::Yield => {
                 let Some(j) = partner else {
                     return Err("it has no partner at a conflict (it is not one of the interacting pair)".into());
                 };
@@ -136,21 +123,21 @@ impl World<'_> {
                     return Err("its route shares no conflict zone ahead with its partner's".into());
                 }
             }
-            Action::Stop => {
+            Intervention::Stop => {
                 active.stop_at = front + braking_distance(a.v, a.p.b_comf) + 0.5;
             }
-            Action::BrakeHard => {
+            Intervention::BrakeHard => {
                 if a.v < 2.0 {
                     return Err(format!("it moves at {:.1} m/s: too slow to brake hard", a.v));
                 }
                 active.braking = true;
                 active.brake_to = (BRAKE_TO * a.v).max(0.5);
             }
-            Action::Faster | Action::Slower => {
-                let f = if ov.action == Action::Faster { FASTER } else { SLOWER };
+            Intervention::Faster | Intervention::Slower => {
+                let f = if ov.action == Intervention::Faster { FASTER } else { SLOWER };
                 self.agents[agent].p.v_des *= f;
             }
-            Action::OtherRoute => {
+            Intervention::OtherRoute => {
                 if a.lc.is_some() {
                     return Err("it is changing lanes".into());
                 }
@@ -162,7 +149,7 @@ impl World<'_> {
                 a.claims.clear();
                 self.index();
             }
-            Action::Path(points) => {
+            Intervention::Path(points) => {
                 let (route, placed) = self.place_path(agent, points)?;
                 let a = &mut self.agents[agent];
                 a.route = route;
@@ -260,8 +247,8 @@ impl World<'_> {
             return None;
         }
         match act.action {
-            Action::GoFirst => Some(true),
-            Action::Yield => Some(false),
+            Intervention::GoFirst => Some(true),
+            Intervention::Yield => Some(false),
             _ => None,
         }
     }
@@ -269,7 +256,7 @@ impl World<'_> {
     /// The stop point the intervention adds for agent `i`, or infinity.
     pub(super) fn intervention_stop(&self, i: usize) -> f64 {
         match &self.active {
-            Some(act) if act.agent == i && act.action == Action::Stop => act.stop_at,
+            Some(act) if act.agent == i && act.action == Intervention::Stop => act.stop_at,
             _ => f64::INFINITY,
         }
     }

@@ -52,6 +52,18 @@ fn path(ctx: &CanvasRenderingContext2d, view: &ViewTransform, points: impl Itera
     }
 }
 
+/// Adds `points` to the current path as one more subpath (several are stroked at once).
+fn subpath(ctx: &CanvasRenderingContext2d, view: &ViewTransform, points: &[[f64; 2]]) {
+    for (i, p) in points.iter().enumerate() {
+        let (sx, sy) = view.to_screen(p[0], p[1]);
+        if i == 0 {
+            ctx.move_to(sx, sy);
+        } else {
+            ctx.line_to(sx, sy);
+        }
+    }
+}
+
 /// The agent's last valid position at or before step `s`.
 fn position_at(scene: &Scene, a: usize, s: usize) -> Option<[f64; 2]> {
     let t = &scene.agents.get(a)?.track;
@@ -160,14 +172,7 @@ fn draw_truth(
         if pts.len() < 2 {
             continue;
         }
-        for (i, p) in pts.iter().enumerate() {
-            let (sx, sy) = view.to_screen(p[0], p[1]);
-            if i == 0 {
-                ctx.move_to(sx, sy);
-            } else {
-                ctx.line_to(sx, sy);
-            }
-        }
+        subpath(ctx, view, &pts);
     }
     ctx.set_stroke_style_str(palette::TRUTH);
     ctx.set_line_width(1.5);
@@ -200,14 +205,7 @@ fn draw_rerun(
         }
         let Some(start) = position_at(scene, *a, c) else { continue };
         let points: Vec<[f64; 2]> = std::iter::once(start).chain(future.iter().flatten().copied()).collect();
-        for (i, p) in points.iter().enumerate() {
-            let (sx, sy) = view.to_screen(p[0], p[1]);
-            if i == 0 {
-                ctx.move_to(sx, sy);
-            } else {
-                ctx.line_to(sx, sy);
-            }
-        }
+        subpath(ctx, view, &points);
     }
     ctx.set_stroke_style_str(palette::RERUN);
     ctx.set_line_width(2.0);

@@ -152,6 +152,42 @@ fn a_broken_link_restores_what_it_can_and_names_the_rest() {
 const TINY_WEIGHTS: &[u8] = include_bytes!("fixtures/tiny.stw");
 const FIXTURE_OUTPUTS: &str = include_str!("fixtures/expected.json");
 
+#[wasm_bindgen_test]
+fn the_imposed_future_of_a_rerun_is_the_models_path_at_every_scene_step() {
+    use app::analysis::rerun::{base_query, can_rerun, intervened, to_scene_steps};
+    let scene = Scene::from_binary(DEFAULT_SCENE).expect("default scene");
+    let av = scene.av.expect("AV");
+    let c = scene.timing.current_step;
+    let n = scene.timing.num_steps;
+    let t = &scene.agents[av].track;
+    let here = [t.x[c], t.y[c]];
+    // A path at the small preset's steps (every 5th): 10 m east of the AV per kept step.
+    let stride = scene::Stride::new(5, &scene.timing);
+    let steps: Vec<usize> = stride.future_steps(n).collect();
+    let path: Vec<[f64; 2]> = (1..=steps.len()).map(|k| [here[0] + 10.0 * k as f64, here[1]]).collect();
+    let full = to_scene_steps(&scene, av, stride, &path).expect("a path");
+    assert_eq!(full.len(), n - c - 1, "one point per scene step after the current one");
+    // Step c + 2 is 2/5 of the way to the first kept step; a kept step is the path's point.
+    assert!((full[1][0] - (here[0] + 4.0)).abs() < 1e-9, "{:?}", full[1]);
+    assert_eq!(full[steps[0] - c - 1], path[0]);
+    assert_eq!(*full.last().unwrap(), *path.last().unwrap());
+    // Which agent is intervened on, and the query its change is measured from.
+    let mut q = Query::default();
+    assert_eq!(intervened(&scene, &q), None);
+    q.set_goal(av, [1.0, 2.0]);
+    let other = scene.to_predict.iter().copied().find(|&a| a != av).expect("another agent");
+    q.edited.insert(other, vec![[0.0, 0.0]; steps.len()]);
+    assert_eq!(intervened(&scene, &q), Some(av), "the AV first");
+    let base = base_query(&q, av);
+    assert!(!base.goals.contains_key(&av));
+    assert_eq!(base.mode(av), AgentMode::Condition, "its recorded future shown");
+    assert_eq!(base.edited.get(&other), q.edited.get(&other), "the rest of the query kept");
+    assert!(can_rerun(&scene));
+    let mut imported = scene.clone();
+    imported.metadata.extra.remove("generator");
+    assert!(!can_rerun(&imported));
+}
+
 fn tiny_config() -> model::ModelConfig {
     model::artifact::weights::read_header(TINY_WEIGHTS).expect("fixture header").config
 }

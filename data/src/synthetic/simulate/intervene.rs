@@ -12,7 +12,8 @@
 //! * `BrakeHard` — brakes at [`HARD_BRAKE`] until it is down to [`BRAKE_TO`] of its speed (or
 //!   nearly stopped), then drives on;
 //! * `OtherRoute` — takes another exit at the junction ahead (a sibling route that shares its
-//!   lanes up to where it is);
+//!   lanes up to where it is), or where no junction is ahead, changes to the next lane it may
+//!   change to (as a merger must: waiting for an acceptable gap);
 //! * `Faster` / `Slower` — its desired speed scaled by [`FASTER`] / [`SLOWER`];
 //! * `Path` — follows imposed positions, one per recorded step after the current one: they are
 //!   placed on the route (of those it can still take) that fits them best, and the agent is
@@ -68,6 +69,8 @@ pub(super) struct Active {
     /// `BrakeHard`: still braking, and the speed to brake down to.
     braking: bool,
     brake_to: f64,
+    /// `OtherRoute` without a junction ahead: the route of the lane it changes to.
+    lane_change_to: Option<usize>,
     pub(super) path: Option<PlacedPath>,
 }
 
@@ -104,6 +107,7 @@ impl World<'_> {
             stop_at: f64::INFINITY,
             braking: false,
             brake_to: 0.0,
+            lane_change_to: None,
             path: None,
         };
         let a = &self.agents[agent];
@@ -141,13 +145,19 @@ impl World<'_> {
                 if a.lc.is_some() {
                     return Err("it is changing lanes".into());
                 }
-                let route = self.sibling_route(agent).ok_or("no other route branches off ahead of it")?;
-                let a = &mut self.agents[agent];
-                a.route = route;
-                a.stop_s = f64::INFINITY;
-                a.amber = None;
-                a.claims.clear();
-                self.index();
+                if let Some(route) = self.sibling_route(agent) {
+                    let a = &mut self.agents[agent];
+                    a.route = route;
+                    a.stop_s = f64::INFINITY;
+                    a.amber = None;
+                    a.claims.clear();
+                    self.index();
+                } else {
+                    let s = a.s;
+                    let option = self.plan(agent).lane_changes.iter().find(|o| o.to > s && !o.mandatory);
+                    let option = option.ok_or("no other route branches off ahead of it and no lane to change to")?;
+                    active.lane_change_to = Some(option.target);
+                }
             }
             Intervention::Path(points) => {
                 let (route, placed) = self.place_path(agent, points)?;
@@ -251,6 +261,11 @@ impl World<'_> {
             Intervention::Yield => Some(false),
             _ => None,
         }
+    }
+
+    /// The route of the lane agent `i` is made to change to, if an intervention does so.
+    pub(super) fn forced_lane_change(&self, i: usize) -> Option<usize> {
+        self.active.as_ref().filter(|act| act.agent == i).and_then(|act| act.lane_change_to)
     }
 
     /// The stop point the intervention adds for agent `i`, or infinity.

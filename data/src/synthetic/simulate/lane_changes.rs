@@ -38,9 +38,9 @@ impl World<'_> {
             if me.s < opt.from || me.s > opt.to {
                 continue;
             }
-            if !opt.mandatory
-                && (!(self.step + me.uid as usize).is_multiple_of(10) || me.v < 4.0 || me.lc_cooldown > 0.0)
-            {
+            // An intervention makes its agent change to this lane as a merger must.
+            let mandatory = opt.mandatory || self.forced_lane_change(i) == Some(opt.target);
+            if !mandatory && (!(self.step + me.uid as usize).is_multiple_of(10) || me.v < 4.0 || me.lc_cooldown > 0.0) {
                 continue;
             }
             let tgt_s = me.s + opt.delta;
@@ -51,7 +51,7 @@ impl World<'_> {
                 let d0 = (here - there.p).dot(there.t.left());
                 (opt.target, tgt_s, LaneChange { from_route: me.route, delta: opt.delta, d0, s_start: tgt_s, length })
             };
-            if opt.mandatory {
+            if mandatory {
                 let urgency = ((me.s - opt.from) / (opt.to - opt.from)).clamp(0.0, 1.0);
                 // Room left for the lateral move (the taper beyond the lane's end included).
                 let room = plan.len - (me.s + 0.5 * me.body.length) + lane_change::TAPER_ROOM;

@@ -4,7 +4,8 @@
 //! and its recorded future is what is drawn; the joint and the marginal model run side by side
 //! with both overlap figures; a share link restores the same state and predictions in a new
 //! session; a corrupted link says what it could not restore; the simulator's re-run of the AV
-//! stopped shows its follower stopping too. Screenshots go to `tests/artifacts/`.
+//! stopped shows its follower stopping too; a link pasted into the open tab and Back/Forward restore
+//! in place. Screenshots go to `tests/artifacts/`.
 //!
 //! The model is the committed cross-backend fixture (`app/tests/fixtures/tiny.stw`, random
 //! weights), written to a temporary directory with model cards as a joint and a marginal model;
@@ -446,6 +447,63 @@ async fn stopping_the_av_shows_the_simulators_rerun_in_which_its_follower_stops(
     let hash = js(&client, "return location.hash;").await;
     assert!(hash.as_str().is_some_and(|h| h.contains("rerun=1")), "the share link keeps the toggle: {hash}");
     screenshot(&client, "analysis-rerun-av-stopped").await;
+    client.close().await.expect("close");
+}
+
+/// The page's URL fragment.
+async fn hash(client: &Client) -> String {
+    js(client, "return location.hash;").await.as_str().unwrap_or_default().to_string()
+}
+
+/// Waits for a round of `scene_id` whose URL fragment satisfies `fragment`.
+async fn restored(client: &Client, scene_id: &str, what: &str, fragment: impl Fn(&str) -> bool) -> Value {
+    wait_for(Duration::from_secs(120), what, || async {
+        let v = js(
+            client,
+            "const p = document.getElementById('predictions'); return [p ? p.dataset.summary : null, location.hash];",
+        )
+        .await;
+        let a = v.as_array()?;
+        let round: Value = serde_json::from_str(a[0].as_str()?).ok()?;
+        (round["scene"] == scene_id && fragment(a[1].as_str()?)).then_some(round)
+    })
+    .await
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_link_pasted_into_the_open_tab_and_back_and_forward_restore_in_place() {
+    let server = start_server_with_models(&[]).await;
+    let (_driver, client) = start_browser(BrowserOptions { webgpu: false }).await;
+    let _ = open_scene(&client, &server, "synthetic-signalised-0", "joint").await;
+    let first = round_after(&client, 0, "the first prediction").await;
+    // A goal drag is a new exploration step: a history entry of its own.
+    let from = star(&client).await;
+    drag(&client, from, (from.0 + 40.0, from.1 + 25.0)).await;
+    let _ = round_after(&client, generation(&first), "the goal-conditioned prediction").await;
+    let with_goal = wait_for(Duration::from_secs(30), "the goal in the link", || async {
+        let h = hash(&client).await;
+        h.contains("goal=").then_some(h)
+    })
+    .await;
+    // A link to another scene pasted into the address bar changes only the fragment: the page
+    // restores it in place, and names what it cannot restore as a fresh load would.
+    js(&client, "location.hash = '#v=1&scene=synthetic-merge-0&models=joint&zzz=1'; return true;").await;
+    let _ = restored(&client, "synthetic-merge-0", "the pasted link's scene", |_| true).await;
+    let problems = wait_for(Duration::from_secs(30), "the pasted link's problem", || async {
+        let t = js(&client, "const e = document.getElementById('link-error'); return e ? e.textContent : null;").await;
+        t.as_str().map(str::to_string)
+    })
+    .await;
+    assert!(problems.contains("zzz"), "{problems}");
+    // Back: the signalised scene with the goal; back again: before the goal; forward: the goal.
+    js(&client, "history.back(); return true;").await;
+    let _ = restored(&client, "synthetic-signalised-0", "Back to the goal", |h| h.contains("goal=")).await;
+    assert_eq!(hash(&client).await, with_goal, "Back restores the link of that step");
+    js(&client, "history.back(); return true;").await;
+    let _ = restored(&client, "synthetic-signalised-0", "Back to before the goal", |h| !h.contains("goal=")).await;
+    js(&client, "history.forward(); return true;").await;
+    let _ = restored(&client, "synthetic-signalised-0", "Forward to the goal", |h| h.contains("goal=")).await;
+    screenshot(&client, "analysis-link-history").await;
     client.close().await.expect("close");
 }
 

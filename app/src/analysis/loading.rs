@@ -70,6 +70,59 @@ impl Analysis {
         }
     }
 
+    /// A link navigated to in the open page — pasted into the address bar, or reached by Back or
+    /// Forward: its state restored in place, with the same messages for what it cannot restore
+    /// as on a fresh load. The page's own state is left alone.
+    pub fn restore_link(&self, fragment: &str) {
+        let (link, mut problems) = ShareState::parse(fragment);
+        if self.scene_untracked().is_some() && link == self.share_state() {
+            return;
+        }
+        // What the URL now says is no new exploration step: do not push it again.
+        self.history_key.set_value(Some(super::history_key(&link)));
+        if let Some(Ok(models)) = self.models.get_untracked() {
+            let (known, unknown): (Vec<String>, Vec<String>) =
+                link.models.iter().cloned().partition(|m| models.iter().any(|x| &x.card.id == m));
+            if !unknown.is_empty() {
+                problems.push(format!("models: the server has no model {}; left out", unknown.join(", ")));
+            }
+            if !known.is_empty() && known != self.selected_models.get_untracked() {
+                self.selected_models.set(known);
+            }
+        }
+        self.layout.set(link.layout);
+        self.show_truth.set(link.show_truth);
+        self.show_uncertainty.set(link.show_uncertainty);
+        self.show_rerun.set(link.show_rerun);
+        self.selected_future.set(link.selected_future);
+        let current = self.scene_untracked();
+        let wanted = link.scene.clone().or_else(|| current.as_ref().map(|s| s.id.clone()));
+        match (wanted, current) {
+            (Some(id), Some(scene)) if scene.id == id => {
+                self.link_problems.set(problems);
+                self.open_scene(scene, Some(link));
+            }
+            (Some(id), current) => {
+                let item = self.scenes.with_untracked(|l| {
+                    l.as_ref().and_then(|l| l.as_ref().ok()?.iter().find(|s| s.summary.id == id).cloned())
+                });
+                match item {
+                    Some(item) => {
+                        self.link_problems.set(problems);
+                        self.pending_link.set_value(Some(link));
+                        self.select_scene(item);
+                    }
+                    None => {
+                        let kept = current.map_or_else(|| "nothing".to_string(), |s| s.id.clone());
+                        problems.push(format!("scene: the server has no scene “{id}”; kept {kept}"));
+                        self.link_problems.set(problems);
+                    }
+                }
+            }
+            (None, _) => self.link_problems.set(problems),
+        }
+    }
+
     /// Shows a scene the user opened from disk.
     pub fn open_file(&self, scene: Scene) {
         self.selected_scene.set(Some(scene.id.clone()));

@@ -27,6 +27,20 @@ use scene::{Scene, Stride};
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
+/// What makes one exploration step of a link: the scene, the models and the query (not the view,
+/// the time step or the selection).
+pub fn history_key(state: &ShareState) -> String {
+    let step = ShareState {
+        scene: state.scene.clone(),
+        models: state.models.clone(),
+        modes: state.modes.clone(),
+        goals: state.goals.clone(),
+        edited: state.edited.clone(),
+        ..ShareState::new()
+    };
+    step.to_fragment()
+}
+
 /// State of the scene being viewed.
 #[derive(Clone, Debug)]
 pub enum Loaded {
@@ -81,6 +95,10 @@ pub struct Analysis {
     pub rerun_base: StoredValue<Option<rerun::BaseRound>, LocalStorage>,
     /// `performance.now()` when the last drag was released.
     pub released_ms: StoredValue<f64>,
+    /// The exploration step the browser's history entry holds ([`history_key`]): a new one is
+    /// pushed when it changes (Back and Forward step through them), otherwise the entry is
+    /// replaced.
+    pub history_key: StoredValue<Option<String>>,
     pub layout: RwSignal<Layout>,
     pub models: RwSignal<Option<Result<Vec<ModelListing>, String>>>,
     /// Models to run, in order (one, or two to compare).
@@ -134,6 +152,7 @@ impl Analysis {
             rerun: RwSignal::new(rerun::RerunState::Off),
             rerun_base: StoredValue::new_local(None),
             released_ms: StoredValue::new(0.0),
+            history_key: StoredValue::new(None),
             layout: RwSignal::new(initial.layout),
             models: RwSignal::new(None),
             selected_models: RwSignal::new(Vec::new()),
@@ -212,6 +231,8 @@ impl Analysis {
         self.show_truth.track();
         self.show_uncertainty.track();
         self.show_rerun.track();
+        // A drag ends: its result becomes a history entry.
+        self.dragging.track();
     }
 
     /// The share state of everything now.
@@ -238,17 +259,32 @@ impl Analysis {
         s
     }
 
-    /// Writes the share state into the page's URL (without a history entry), once a scene is
-    /// shown.
+    /// Writes the share state into the page's URL once a scene is shown: a new history entry for
+    /// a new exploration step, else in place.
     pub fn write_url(&self) {
         if self.scene_untracked().is_none() {
             return;
         }
-        let fragment = self.share_state().to_fragment();
+        let state = self.share_state();
+        let fragment = state.to_fragment();
+        let key = history_key(&state);
+        // A new exploration step (another scene, models or query) once no drag is moving it
+        // gets its own history entry; everything else (view, step, selection, a drag in
+        // progress) replaces the current one.
+        let push =
+            !self.dragging.get_untracked() && self.history_key.with_value(|k| k.as_ref().is_some_and(|k| *k != key));
+        if !self.dragging.get_untracked() {
+            self.history_key.set_value(Some(key));
+        }
         if let Some(w) = web_sys::window()
             && let Ok(history) = w.history()
         {
-            let _ = history.replace_state_with_url(&wasm_bindgen::JsValue::NULL, "", Some(&format!("#{fragment}")));
+            let url = format!("#{fragment}");
+            let _ = if push {
+                history.push_state_with_url(&wasm_bindgen::JsValue::NULL, "", Some(&url))
+            } else {
+                history.replace_state_with_url(&wasm_bindgen::JsValue::NULL, "", Some(&url))
+            };
         }
     }
 

@@ -45,6 +45,10 @@ pub fn App() -> impl IntoView {
         a.write_url();
     });
 
+    // A link pasted into the address bar, or Back and Forward: restored in place.
+    let popstate = window_event_listener(leptos::ev::popstate, move |_| a.restore_link(&location_hash()));
+    on_cleanup(move || popstate.remove());
+
     let handle = window_event_listener(leptos::ev::keydown, move |ev| {
         if !from_text_field(&ev) && a.key(&ev.key()) {
             ev.prevent_default();

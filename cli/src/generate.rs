@@ -80,8 +80,8 @@ pub fn run(args: GenerateArgs) -> anyhow::Result<()> {
         bar.set_message("counterfactuals");
         for scene in &scenes {
             let selection = counterfactual::select(scene, k).with_context(|| format!("scene {}", scene.id))?;
-            cf_stats.add(scene, &selection);
-            counterfactual_scenes.extend(selection.chosen.into_iter().map(|cf| cf.scene));
+            cf_stats.add(&selection);
+            counterfactual_scenes.extend(selection.chosen.into_iter().map(|c| c.counterfactual.scene));
             bar.inc(1);
         }
     }

@@ -13,7 +13,7 @@ use axum::Json;
 use axum::extract::State;
 use axum::http::{HeaderValue, header};
 use axum::response::{IntoResponse, Response};
-use data::synthetic::counterfactual::{Counterfactual, CounterfactualError, Intervention, counterfactual};
+use data::synthetic::counterfactual::{Counterfactual, CounterfactualError, Intervention, counterfactual, reactions};
 use scene::Scene;
 use scene::listing::{Rerun, RerunAgent, RerunCollision};
 use serde::Deserialize;
@@ -30,9 +30,9 @@ pub struct CounterfactualQuery {
     pub intervention: Option<String>,
 }
 
-fn parse_path(text: &str, expected: usize) -> Result<Vec<[f64; 2]>, AppError> {
-    let points = text
-        .split(';')
+/// `x,y;x,y;…` as world positions (the simulator checks their number).
+fn parse_path(text: &str) -> Result<Vec<[f64; 2]>, AppError> {
+    text.split(';')
         .enumerate()
         .map(|(k, pair)| {
             let mut it = pair.split(',').map(|v| v.trim().parse::<f64>());
@@ -41,21 +41,17 @@ fn parse_path(text: &str, expected: usize) -> Result<Vec<[f64; 2]>, AppError> {
                 _ => Err(AppError::BadQuery(format!("path point {k} is {pair:?}: expected two finite numbers `x,y`"))),
             }
         })
-        .collect::<Result<Vec<_>, _>>()?;
-    if points.len() != expected {
-        return Err(AppError::BadQuery(format!(
-            "path has {} points, expected {expected} (one per step after the current one)",
-            points.len()
-        )));
-    }
-    Ok(points)
+        .collect()
 }
 
+/// The answer: the intervened agent first, then every other agent seen at the current step,
+/// with its shift from the recorded future ([`reactions`]) and its end speed.
 fn rerun(factual: &Scene, cf: &Counterfactual, agent: usize) -> Rerun {
     let c = factual.timing.current_step;
     let n = factual.timing.num_steps;
     let dt = factual.timing.dt as f64;
     let s = &cf.scene;
+    let moved = reactions(factual, s, agent);
     let mut order = vec![cf.agent];
     order.extend((0..s.agents.len()).filter(|&i| i != cf.agent && s.agents[i].track.valid[c]));
     let agents = order
@@ -63,27 +59,18 @@ fn rerun(factual: &Scene, cf: &Counterfactual, agent: usize) -> Rerun {
         .map(|i| {
             let a = &s.agents[i];
             let t = &a.track;
-            let future: Vec<Option<[f64; 2]>> = (c + 1..n).map(|k| t.valid[k].then(|| [t.x[k], t.y[k]])).collect();
-            let recorded = factual.agents.iter().find(|f| f.id == a.id).map(|f| &f.track);
-            let shifts: Vec<f64> = recorded
-                .map(|r| {
-                    (c + 1..n)
-                        .filter(|&k| r.valid[k] && t.valid[k])
-                        .map(|k| (r.x[k] - t.x[k]).hypot(r.y[k] - t.y[k]))
-                        .collect()
-                })
-                .unwrap_or_default();
             let last = (c..n).rev().find(|&k| t.valid[k]).unwrap_or(c);
             let end_speed = if last > 0 && t.valid[last - 1] {
                 (t.x[last] - t.x[last - 1]).hypot(t.y[last] - t.y[last - 1]) / dt
             } else {
                 (t.vx[last] as f64).hypot(t.vy[last] as f64)
             };
+            let shift = moved.iter().find(|r| r.agent == a.id);
             RerunAgent {
                 id: a.id.clone(),
-                future,
-                max_shift_m: shifts.iter().copied().fold(0.0, f64::max),
-                mean_shift_m: if shifts.is_empty() { 0.0 } else { shifts.iter().sum::<f64>() / shifts.len() as f64 },
+                future: (c + 1..n).map(|k| t.valid[k].then(|| [t.x[k], t.y[k]])).collect(),
+                max_shift_m: shift.map_or(0.0, |r| r.max_shift_m),
+                mean_shift_m: shift.map_or(0.0, |r| r.mean_shift_m),
                 end_speed,
             }
         })
@@ -119,15 +106,19 @@ pub async fn counterfactual_get(
             .ok_or_else(|| AppError::BadQuery(format!("scene {} has no agent {a:?}", scene.id)))?,
         None => scene.av.ok_or_else(|| AppError::BadQuery(format!("scene {} names no AV: give agent=", scene.id)))?,
     };
-    let expected = scene.timing.num_steps - scene.timing.current_step - 1;
     let intervention = match (&query.path, &query.intervention) {
-        (Some(path), None) => Intervention::Path(parse_path(path, expected)?),
+        (Some(path), None) => Intervention::Path(parse_path(path)?),
         (None, Some(name)) => name
             .parse()
             .map_err(|e: data::synthetic::counterfactual::ParseInterventionError| AppError::BadQuery(e.to_string()))?,
         _ => return Err(AppError::BadQuery("give exactly one of path= and intervention=".into())),
     };
-    let cf = counterfactual(scene, agent, &intervention).map_err(|e| match e {
+    // Milliseconds of simulation: off the async workers.
+    let task = {
+        let entry = entry.clone();
+        tokio::task::spawn_blocking(move || counterfactual(&entry.scene, agent, &intervention))
+    };
+    let cf = task.await.map_err(|_| AppError::Internal)?.map_err(|e| match e {
         // The scene cannot be re-run, or the what-if does not apply: the request's problem.
         e @ (CounterfactualError::NotSynthetic(_)
         | CounterfactualError::NotApplicable { .. }
@@ -137,8 +128,8 @@ pub async fn counterfactual_get(
         | CounterfactualError::NoSuchAgent { .. }) => AppError::BadQuery(e.to_string()),
         e => AppError::Unprocessable(e.to_string()),
     })?;
-    let mut response = Json(rerun(scene, &cf, agent)).into_response();
-    // A function of the scene's content and the query: cacheable while the scene is.
-    response.headers_mut().insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
+    let mut response = Json(rerun(&entry.scene, &cf, agent)).into_response();
+    // Recomputed on every request (milliseconds); it has no validator to revalidate with.
+    response.headers_mut().insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
     Ok(response)
 }

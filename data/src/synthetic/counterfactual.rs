@@ -152,9 +152,10 @@ pub struct Collision {
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Reaction {
     pub agent: String,
-    /// Largest distance between its factual and counterfactual positions at the future steps
-    /// valid in both, metres.
+    /// Largest and mean distance between its factual and counterfactual positions at the
+    /// future steps valid in both, metres (0 without such steps).
     pub max_shift_m: f64,
+    pub mean_shift_m: f64,
 }
 
 /// A counterfactual re-run.
@@ -354,25 +355,31 @@ pub fn reactions(factual: &Scene, counterfactual: &Scene, intervened: usize) -> 
         .filter_map(|a| {
             let b = counterfactual.agents.iter().find(|b| b.id == a.id)?;
             let (ta, tb) = (&a.track, &b.track);
-            let shift = (c + 1..n)
+            let shifts: Vec<f64> = (c + 1..n)
                 .filter(|&t| ta.valid[t] && tb.valid[t])
                 .map(|t| (ta.x[t] - tb.x[t]).hypot(ta.y[t] - tb.y[t]))
-                .fold(0.0, f64::max);
-            Some(Reaction { agent: a.id.clone(), max_shift_m: shift })
+                .collect();
+            Some(Reaction {
+                agent: a.id.clone(),
+                max_shift_m: shifts.iter().copied().fold(0.0, f64::max),
+                mean_shift_m: if shifts.is_empty() { 0.0 } else { shifts.iter().sum::<f64>() / shifts.len() as f64 },
+            })
         })
         .collect()
+}
+
+/// A counterfactual [`select`] kept, with the largest shift of another agent (metres).
+#[derive(Clone, Debug)]
+pub struct Chosen {
+    pub counterfactual: Counterfactual,
+    pub max_shift_m: f64,
 }
 
 /// What [`select`] tried for one scene.
 #[derive(Clone, Debug, Default)]
 pub struct Selection {
     /// The chosen counterfactuals, most reaction first.
-    pub chosen: Vec<Counterfactual>,
-    /// Interventions tried, and those that applied.
-    pub tried: usize,
-    pub applied: usize,
-    /// Of those that applied: how many made at least one other agent react.
-    pub reacting: usize,
+    pub chosen: Vec<Chosen>,
     /// Left out because agents other than the intervened one collided (the simulator failing
     /// to avoid a collision): `(intervention, first collision)`.
     pub rejected: Vec<(&'static str, Collision)>,
@@ -389,9 +396,8 @@ pub struct Selection {
 pub fn select(factual: &Scene, k: usize) -> Result<Selection, CounterfactualError> {
     let av = factual.av.ok_or(CounterfactualError::Metadata { scene: factual.id.clone(), key: "av" })?;
     let mut out = Selection::default();
-    let mut candidates: Vec<(f64, Counterfactual)> = Vec::new();
+    let mut candidates: Vec<Chosen> = Vec::new();
     for intervention in Intervention::BEHAVIOURS {
-        out.tried += 1;
         let cf = match counterfactual(factual, av, &intervention) {
             Ok(cf) => cf,
             Err(CounterfactualError::NotApplicable { why, .. }) => {
@@ -400,20 +406,18 @@ pub fn select(factual: &Scene, k: usize) -> Result<Selection, CounterfactualErro
             }
             Err(e) => return Err(e),
         };
-        out.applied += 1;
         let shift = reactions(factual, &cf.scene, av).iter().map(|r| r.max_shift_m).fold(0.0, f64::max);
         out.applied_shifts.push((intervention.name(), shift, cf.collisions.iter().any(|c| c.involves_intervened)));
-        if shift > REACTION_THRESHOLD_M {
-            out.reacting += 1;
-        }
         if let Some(c) = cf.collisions.iter().find(|c| !c.involves_intervened) {
             out.rejected.push((intervention.name(), c.clone()));
             continue;
         }
-        candidates.push((shift, cf));
+        candidates.push(Chosen { counterfactual: cf, max_shift_m: shift });
     }
-    candidates.sort_by(|a, b| b.0.total_cmp(&a.0));
-    out.chosen = candidates.into_iter().take(k).map(|(_, cf)| cf).collect();
+    // Stable: ties keep the order of `BEHAVIOURS`.
+    candidates.sort_by(|a, b| b.max_shift_m.total_cmp(&a.max_shift_m));
+    candidates.truncate(k);
+    out.chosen = candidates;
     Ok(out)
 }
 
@@ -453,13 +457,13 @@ pub struct CounterfactualStats {
 }
 
 impl CounterfactualStats {
-    /// Counts one scene's [`select`] (and every counterfactual it ran, through `all`).
-    pub fn add(&mut self, factual: &Scene, selection: &Selection) {
+    /// Counts one scene's [`select`]: the chosen counterfactuals, and every intervention it
+    /// tried.
+    pub fn add(&mut self, selection: &Selection) {
         self.factual_scenes += 1;
-        let av = factual.av.unwrap_or(0);
-        for cf in &selection.chosen {
+        for Chosen { counterfactual: cf, max_shift_m } in &selection.chosen {
             self.counterfactuals += 1;
-            if reactions(factual, &cf.scene, av).iter().any(|r| r.max_shift_m > REACTION_THRESHOLD_M) {
+            if *max_shift_m > REACTION_THRESHOLD_M {
                 self.reacting += 1;
             }
             if cf.collisions.iter().any(|c| c.involves_intervened) {
@@ -606,14 +610,24 @@ mod tests {
     fn selection_prefers_reactions() {
         let s = scene(2);
         let sel = select(&s, 3).unwrap();
-        assert_eq!(sel.tried, Intervention::BEHAVIOURS.len());
-        assert_eq!(sel.applied + sel.not_applicable.len(), sel.tried);
+        assert_eq!(sel.applied_shifts.len() + sel.not_applicable.len(), Intervention::BEHAVIOURS.len());
         assert!(sel.chosen.len() <= 3);
         let shift = |cf: &Counterfactual| {
             reactions(&s, &cf.scene, s.av.unwrap()).iter().map(|r| r.max_shift_m).fold(0.0, f64::max)
         };
+        for c in &sel.chosen {
+            assert_eq!(c.max_shift_m, shift(&c.counterfactual));
+        }
         for w in sel.chosen.windows(2) {
-            assert!(shift(&w[0]) >= shift(&w[1]));
+            assert!(w[0].max_shift_m >= w[1].max_shift_m);
+        }
+        // Every other applied intervention reacts no more than the last one kept.
+        let kept: Vec<&str> = sel.chosen.iter().map(|c| c.counterfactual.intervention).collect();
+        if sel.chosen.len() == 3 {
+            let least = sel.chosen[2].max_shift_m;
+            let rejected: Vec<&str> = sel.rejected.iter().map(|(n, _)| *n).collect();
+            let others = sel.applied_shifts.iter().filter(|(n, ..)| !kept.contains(n) && !rejected.contains(n));
+            assert!(others.clone().all(|(_, m, _)| *m <= least), "{:?}", others.collect::<Vec<_>>());
         }
     }
 }

@@ -95,8 +95,8 @@ impl World<'_> {
     pub(super) fn begin_intervention(&mut self, ov: &Override) -> Result<Active, Outcome> {
         let find = |uid: u32| self.agents.iter().position(|a| a.uid == uid && a.alive);
         let agent = find(ov.uid).ok_or(Outcome::AgentMissing)?;
-        self.begin_on(ov, agent, find(ov.partner_uid.unwrap_or(0)).filter(|_| ov.partner_uid.is_some()))
-            .map_err(Outcome::NotApplicable)
+        let partner = ov.partner_uid.and_then(find);
+        self.begin_on(ov, agent, partner).map_err(Outcome::NotApplicable)
     }
 
     fn begin_on(&mut self, ov: &Override, agent: usize, partner: Option<usize>) -> Result<Active, String> {

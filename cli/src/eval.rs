@@ -13,7 +13,7 @@ use model::artifact::weights;
 use model::output::metrics::{MetricsReport, MissCriterion, POOLED, TYPE_MEAN};
 use std::path::{Path, PathBuf};
 use training::counterfactual::{CounterfactualMetrics, evaluate_counterfactuals, pair_up};
-use training::evaluate::{EvalOptions, EvalReport, EvalTask, evaluate};
+use training::evaluate::{EvalOptions, EvalReport, EvalTask, evaluate, evaluate_views};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Task {
@@ -238,18 +238,20 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         aggregate: args.aggregate,
         batch_size: 8,
     };
-    let report: EvalReport = evaluate(&model, &config, formulation, &set, &options, &device)?;
-    // Finding 5 as numbers: the other agents' minADE at the longest horizon with the AV's
-    // future shown (CMP) and without it (MP), on the same scenes.
-    let others = |task: EvalTask| -> anyhow::Result<Option<f64>> {
-        let r = evaluate(&model, &config, formulation, &set, &EvalOptions { task, ..options.clone() }, &device)?;
-        let h = r.model.marginal.iter().map(|row| row.horizon.clone()).next_back().unwrap_or_default();
-        Ok(r.model.marginal_row(&h, POOLED).and_then(|row| row.min_ade))
-    };
-    let finding5 = if options.task == EvalTask::Mp {
-        Some((others(EvalTask::CmpOthers)?, others(EvalTask::MpOthers)?))
+    // With motion prediction, finding 5 as numbers: the other agents' minADE at the longest
+    // horizon with the AV's future shown (CMP) and without it (MP, the same forward pass).
+    let (report, finding5) = if options.task == EvalTask::Mp {
+        let tasks = [EvalTask::Mp, EvalTask::CmpOthers, EvalTask::MpOthers];
+        let mut r = evaluate_views(&model, &config, formulation, &set, &options, &tasks, &device)?.into_iter();
+        let (mp, cmp, mp_others) = (r.next().expect("3 reports"), r.next().expect("3"), r.next().expect("3"));
+        let others = |r: &EvalReport| {
+            let h = r.model.marginal.iter().map(|row| row.horizon.clone()).next_back().unwrap_or_default();
+            r.model.marginal_row(&h, POOLED).and_then(|row| row.min_ade)
+        };
+        let finding5 = (others(&cmp), others(&mp_others));
+        (mp, Some(finding5))
     } else {
-        None
+        (evaluate(&model, &config, formulation, &set, &options, &device)?, None)
     };
     if args.json {
         let mut value = serde_json::to_value(&report)?;

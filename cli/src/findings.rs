@@ -10,7 +10,7 @@ use model::{ModelConfig, SceneTransformer};
 use serde::Serialize;
 use std::path::Path;
 use training::SceneSet;
-use training::evaluate::{EvalOptions, EvalTask, evaluate};
+use training::evaluate::{EvalOptions, EvalTask, evaluate_views};
 
 #[derive(Serialize)]
 pub struct Finding {
@@ -38,6 +38,19 @@ pub fn load(path: &Path, device: &Device) -> anyhow::Result<Loaded> {
     Ok(Loaded { config, model, loss: card.loss })
 }
 
+/// The model's tables under each of `tasks` (the motion-prediction views share a forward pass).
+fn reports(
+    m: &Loaded,
+    set: &SceneSet,
+    tasks: &[EvalTask],
+    criterion: MissCriterion,
+    device: &Device,
+) -> anyhow::Result<Vec<MetricsReport>> {
+    let options = EvalOptions { task: tasks[0], criterion, ..EvalOptions::default() };
+    let all = evaluate_views(&m.model, &m.config, m.loss, set, &options, tasks, device)?;
+    Ok(all.into_iter().map(|r| r.model).collect())
+}
+
 fn report(
     m: &Loaded,
     set: &SceneSet,
@@ -45,8 +58,7 @@ fn report(
     criterion: MissCriterion,
     device: &Device,
 ) -> anyhow::Result<MetricsReport> {
-    let options = EvalOptions { task, criterion, ..EvalOptions::default() };
-    Ok(evaluate(&m.model, &m.config, m.loss, set, &options, device)?.model)
+    Ok(reports(m, set, &[task], criterion, device)?.remove(0))
 }
 
 fn last_horizon(r: &MetricsReport) -> String {
@@ -62,7 +74,10 @@ pub fn findings(
     criterion: MissCriterion,
     device: &Device,
 ) -> anyhow::Result<Vec<Finding>> {
-    let j = report(joint, set, EvalTask::Mp, criterion, device)?;
+    let tasks = [EvalTask::Mp, EvalTask::GcpAv, EvalTask::MpAv, EvalTask::CmpOthers, EvalTask::MpOthers];
+    let [j, gcp, mp_av, cmp, mp_others]: [MetricsReport; 5] = reports(joint, set, &tasks, criterion, device)?
+        .try_into()
+        .map_err(|_| anyhow::anyhow!("one report per task"))?;
     let m = report(marginal, set, EvalTask::Mp, criterion, device)?;
     let h = last_horizon(&j);
     let jr = j.joint_row(&h).ok_or_else(|| anyhow::anyhow!("no joint row at {h}"))?;
@@ -93,11 +108,7 @@ pub fn findings(
     push(2, claim2, format!("MR@{h}"), mm.miss_rate, jm.miss_rate);
     push(3, "joint overlaps less than marginal", "overlapRate".into(), j.overlap.rate, m.overlap.rate);
     let minade = |r: &MetricsReport| r.marginal_row(&h, "all").and_then(|row| row.min_ade);
-    let gcp = report(joint, set, EvalTask::GcpAv, criterion, device)?;
-    let mp_av = report(joint, set, EvalTask::MpAv, criterion, device)?;
     push(4, "GCP lowers the AV's minADE (joint model)", format!("minADE@{h} AV"), minade(&gcp), minade(&mp_av));
-    let cmp = report(joint, set, EvalTask::CmpOthers, criterion, device)?;
-    let mp_others = report(joint, set, EvalTask::MpOthers, criterion, device)?;
     push(
         5,
         "CMP lowers the other agents' minADE (joint model)",

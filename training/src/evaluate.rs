@@ -59,6 +59,12 @@ impl EvalTask {
         }
     }
 
+    /// Whether the task's mask is plain motion prediction (its views differ only in the agents
+    /// scored, so one forward pass serves them all: [`evaluate_views`]).
+    pub fn is_motion_prediction(self) -> bool {
+        matches!(self, EvalTask::Mp | EvalTask::MpAv | EvalTask::MpOthers)
+    }
+
     /// The scene agents scored.
     pub fn scored(self, scene: &Scene) -> Vec<usize> {
         let av = scene.agent_of_interest();
@@ -105,6 +111,24 @@ pub struct Prediction {
     /// Per-agent futures with the marginal scores.
     pub marginal: Forecast,
     pub truths: Vec<AgentTruth>,
+}
+
+impl Prediction {
+    /// The same prediction scored on the agents `keep` accepts only (the futures and scores of
+    /// the others are left out; joint scores are the scene's, unchanged).
+    pub fn restricted(&self, keep: impl Fn(usize) -> bool) -> Prediction {
+        let only = |f: &Forecast| Forecast {
+            agents: f.agents.iter().filter(|a| keep(a.agent)).cloned().collect(),
+            joint: f.joint.clone(),
+        };
+        Prediction {
+            scene_id: self.scene_id.clone(),
+            features: self.features.clone(),
+            joint: only(&self.joint),
+            marginal: only(&self.marginal),
+            truths: self.truths.iter().filter(|t| keep(t.agent)).cloned().collect(),
+        }
+    }
 }
 
 /// Runs `model` on `scenes` (already prepared for the model: [`ModelConfig::prepare`]) under
@@ -420,18 +444,67 @@ pub fn evaluate(
     options: &EvalOptions,
     device: &Device,
 ) -> Result<EvalReport, SampleError> {
+    let mut reports = evaluate_views(model, config, formulation, set, options, &[options.task], device)?;
+    Ok(reports.remove(0))
+}
+
+/// Evaluates `set` once per mask and scores it in every view of `tasks`: the motion-prediction
+/// views ([`EvalTask::is_motion_prediction`]: Mp, MpAv, MpOthers) share one forward pass on the
+/// union of their scored agents; any other task gets its own. One report per task, in order.
+pub fn evaluate_views(
+    model: &SceneTransformer,
+    config: &ModelConfig,
+    formulation: LossFormulation,
+    set: &SceneSet,
+    options: &EvalOptions,
+    tasks: &[EvalTask],
+    device: &Device,
+) -> Result<Vec<EvalReport>, SampleError> {
     let model = model.valid();
     let first = config.prepare(&set.get(0)?);
-    let mut scorer = Scorer::new(formulation, config.num_futures, horizons_for(options, &first), options);
+    let horizons = horizons_for(options, &first);
+    let mut scorers: Vec<Scorer> = tasks
+        .iter()
+        .map(|&task| {
+            Scorer::new(formulation, config.num_futures, horizons.clone(), &EvalOptions { task, ..options.clone() })
+        })
+        .collect();
+    // The passes: one for the motion-prediction views together, one per other task.
+    let mut passes: Vec<Vec<usize>> = Vec::new();
+    let mp: Vec<usize> = (0..tasks.len()).filter(|&k| tasks[k].is_motion_prediction()).collect();
+    if !mp.is_empty() {
+        passes.push(mp);
+    }
+    passes.extend((0..tasks.len()).filter(|&k| !tasks[k].is_motion_prediction()).map(|k| vec![k]));
     let chunk = options.batch_size.max(1) * 4;
     for start in (0..set.len()).step_by(chunk) {
         let scenes = (start..(start + chunk).min(set.len()))
             .map(|i| set.get(i).map(|s| config.prepare(&s)))
             .collect::<Result<Vec<_>, _>>()?;
-        let predictions = predict(&model, config, &scenes, options, device)?;
-        for (scene, p) in scenes.iter().zip(&predictions) {
-            scorer.add(scene, p);
+        for pass in &passes {
+            let task = tasks[pass[0]];
+            let masks: Vec<TaskMask> = scenes.iter().map(|s| task.mask(s)).collect();
+            let scored: Vec<Vec<usize>> = scenes
+                .iter()
+                .map(|s| {
+                    let mut all: Vec<usize> = pass.iter().flat_map(|&k| tasks[k].scored(s)).collect();
+                    all.sort_unstable();
+                    all.dedup();
+                    all
+                })
+                .collect();
+            let predictions = predict_with_masks(&model, config, &scenes, &masks, &scored, options, device)?;
+            for (scene, p) in scenes.iter().zip(&predictions) {
+                if let [k] = pass[..] {
+                    scorers[k].add(scene, p);
+                    continue;
+                }
+                for &k in pass {
+                    let view = tasks[k].scored(scene);
+                    scorers[k].add(scene, &p.restricted(|a| view.contains(&a)));
+                }
+            }
         }
     }
-    Ok(scorer.finish())
+    Ok(scorers.into_iter().map(Scorer::finish).collect())
 }

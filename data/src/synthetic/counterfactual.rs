@@ -4,7 +4,8 @@
 //!
 //! A synthetic scene records how it was made (seed, split, index, attempt, layout, warm-up), so
 //! [`counterfactual`] re-runs exactly its simulation: the same draws, the same agents, the same
-//! past (checked: a scene that does not re-run to its recorded past is refused), and from the
+//! past (checked: a scene whose re-run past differs from the recorded one in any position or
+//! validity, bit for bit, is refused), and from the
 //! current step on the intervention ([`Intervention`]). The result is a scene with the same past
 //! and map whose future is the simulator's answer to the what-if, collision-checked like a
 //! factual scene: collisions the intervened agent is part of are reported
@@ -571,7 +572,7 @@ mod tests {
     }
 
     #[test]
-    fn a_stopped_av_stops_its_follower() {
+    fn stopping_the_av_makes_another_agent_react_in_most_scenes() {
         // Somebody reacts to the AV stopping in most scenes.
         let reacting = (0..6)
             .filter(|&i| {

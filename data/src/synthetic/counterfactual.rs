@@ -5,8 +5,8 @@
 //! A synthetic scene records how it was made (seed, split, index, attempt, layout, warm-up), so
 //! [`counterfactual`] re-runs exactly its simulation: the same draws, the same agents, the same
 //! past (checked: a scene whose re-run past differs from the recorded one in any position or
-//! validity, bit for bit, is refused), and from the
-//! current step on the intervention ([`Intervention`]). The result is a scene with the same past
+//! validity, bit for bit, is refused), and from the current step on the intervention
+//! ([`Intervention`]). The result is a scene with the same past
 //! and map whose future is the simulator's answer to the what-if, collision-checked like a
 //! factual scene: collisions the intervened agent is part of are reported
 //! ([`Counterfactual::collisions`]), not hidden.

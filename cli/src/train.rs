@@ -93,6 +93,12 @@ pub struct TrainArgs {
     /// Label smoothing of the classification target.
     #[arg(long, default_value_t = 0.0)]
     label_smoothing: f64,
+    /// Counterfactual pairs per batch: a factual scene and one of its re-runs side by side, both
+    /// conditioned (CMP) on the intervened agent, with the same rotation and dropout; the rest of
+    /// the batch comes from the factual scenes only. Needs --train directories written by
+    /// `generate --counterfactuals K`.
+    #[arg(long, default_value_t = 0, value_name = "P")]
+    counterfactual_pairs: usize,
     /// Seed of initialisation, data order, masks and augmentation.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -198,6 +204,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .with_decay_final_fraction(args.decay_final_fraction)
         .with_shards(args.shards)
         .with_label_smoothing(args.label_smoothing)
+        .with_counterfactual_pairs(args.counterfactual_pairs)
         .with_seed(args.seed)
         .with_validate_every(args.validate_every)
         .with_checkpoint_every(args.checkpoint_every);
@@ -252,7 +259,10 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             parameters: weights::read_header(&bytes)?.parameters,
             training: TrainingSummary {
                 data: train_set.describe(),
-                tasks: args.tasks.as_str().to_string(),
+                tasks: match args.counterfactual_pairs {
+                    0 => args.tasks.as_str().to_string(),
+                    p => format!("{}, {p} counterfactual pairs (CMP) per batch", args.tasks.as_str()),
+                },
                 steps: outcome.steps,
                 batch_size: args.batch_size,
                 seed: args.seed,

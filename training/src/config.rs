@@ -106,6 +106,14 @@ pub struct TrainingConfig {
     /// shard. Default: 1 (the whole batch on one thread).
     #[config(default = 1)]
     pub shards: usize,
+    /// Counterfactual pairs per batch (`crate::sampler`): a factual scene of the training set and
+    /// one of its counterfactual re-runs (`generate --counterfactuals K`), both under CMP on the
+    /// intervened agent, with the same rotation and dropout, so that the two samples differ only
+    /// in that agent's future and the others' reactions. The rest of the batch is drawn from the
+    /// factual scenes only (a re-run's future is only true given its intervention). Default: 0
+    /// (every scene of the set drawn alike).
+    #[config(default = 0)]
+    pub counterfactual_pairs: usize,
 }
 
 impl TrainingConfig {
@@ -121,6 +129,7 @@ impl TrainingConfig {
         given.entry("decay_from_step").or_insert(defaults.decay_from_step.into());
         given.entry("decay_final_fraction").or_insert(defaults.decay_final_fraction.into());
         given.entry("shards").or_insert(defaults.shards.into());
+        given.entry("counterfactual_pairs").or_insert(defaults.counterfactual_pairs.into());
     }
 
     /// Warm-up steps for a training set of `train_scenes` scenes: 0.1 epoch by default, at least 1.
@@ -163,6 +172,14 @@ impl TrainingConfig {
             return Err(format!(
                 "the decay starts at step {} but the run ends at {}",
                 self.decay_from_step, self.steps
+            ));
+        }
+        if 2 * self.counterfactual_pairs > self.batch_size {
+            return Err(format!(
+                "{} counterfactual pairs are {} scenes, more than the batch of {}",
+                self.counterfactual_pairs,
+                2 * self.counterfactual_pairs,
+                self.batch_size
             ));
         }
         if self.grad_clip_norm <= 0.0 {

@@ -37,7 +37,7 @@ use model::predict::PredictError;
 use model::{ModelConfig, SceneTransformer};
 use scene::Scene;
 use serde::Serialize;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 
 /// A factual scene and one of its counterfactual re-runs.
 #[derive(Debug, Clone)]
@@ -64,11 +64,31 @@ pub enum PairError {
     None(usize),
 }
 
-/// Pairs every counterfactual among `scenes` with its factual scene (also among them), in the
-/// order the counterfactuals come.
-pub fn pair_up(scenes: &[Scene]) -> Result<Vec<CounterfactualPair>, PairError> {
+/// Where one pair's scenes are in a list of scenes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PairIndex {
+    /// Index of the factual scene.
+    pub factual: usize,
+    /// Index of the counterfactual scene.
+    pub counterfactual: usize,
+    /// The intervention's name (`metadata.extra["intervention"]`).
+    pub intervention: String,
+    /// The intervened agent's index in each scene.
+    pub factual_agent: usize,
+    pub counterfactual_agent: usize,
+}
+
+/// Whether a scene is a counterfactual re-run (its metadata names its factual scene).
+pub fn is_counterfactual(scene: &Scene) -> bool {
+    scene.metadata.extra.contains_key("counterfactual_of")
+}
+
+/// Every counterfactual among `scenes` with its factual scene (also among them), by index, in the
+/// order the counterfactuals come; none is not an error here.
+pub fn pair_indices(scenes: &[Scene]) -> Result<Vec<PairIndex>, PairError> {
+    let by_id: HashMap<&str, usize> = scenes.iter().enumerate().map(|(i, s)| (s.id.as_str(), i)).collect();
     let mut out = Vec::new();
-    for cf in scenes {
+    for (counterfactual, cf) in scenes.iter().enumerate() {
         let extra = &cf.metadata.extra;
         let Some(of) = extra.get("counterfactual_of") else { continue };
         let meta = |key: &'static str| {
@@ -76,26 +96,35 @@ pub fn pair_up(scenes: &[Scene]) -> Result<Vec<CounterfactualPair>, PairError> {
         };
         let agent_id = meta("intervened_agent")?;
         let intervention = meta("intervention")?;
-        let factual = scenes
-            .iter()
-            .find(|s| &s.id == of)
+        let factual = *by_id
+            .get(of.as_str())
             .ok_or_else(|| PairError::MissingFactual { scene: cf.id.clone(), of: of.clone() })?;
         let find = |s: &Scene| s.agents.iter().position(|a| a.id == agent_id);
-        let (Some(factual_agent), Some(counterfactual_agent)) = (find(factual), find(cf)) else {
+        let (Some(factual_agent), Some(counterfactual_agent)) = (find(&scenes[factual]), find(cf)) else {
             return Err(PairError::MissingAgent { scene: cf.id.clone(), agent: agent_id });
         };
-        out.push(CounterfactualPair {
-            factual: factual.clone(),
-            counterfactual: cf.clone(),
-            intervention,
-            factual_agent,
-            counterfactual_agent,
-        });
-    }
-    if out.is_empty() {
-        return Err(PairError::None(scenes.len()));
+        out.push(PairIndex { factual, counterfactual, intervention, factual_agent, counterfactual_agent });
     }
     Ok(out)
+}
+
+/// Pairs every counterfactual among `scenes` with its factual scene (also among them), in the
+/// order the counterfactuals come.
+pub fn pair_up(scenes: &[Scene]) -> Result<Vec<CounterfactualPair>, PairError> {
+    let pairs = pair_indices(scenes)?;
+    if pairs.is_empty() {
+        return Err(PairError::None(scenes.len()));
+    }
+    Ok(pairs
+        .into_iter()
+        .map(|p| CounterfactualPair {
+            factual: scenes[p.factual].clone(),
+            counterfactual: scenes[p.counterfactual].clone(),
+            intervention: p.intervention,
+            factual_agent: p.factual_agent,
+            counterfactual_agent: p.counterfactual_agent,
+        })
+        .collect())
 }
 
 /// The figures of one predictor on a set of pairs (see the module docs).

@@ -7,7 +7,7 @@ use crate::config::TrainingConfig;
 use crate::dataset::SceneSet;
 use crate::evaluate::{EvalOptions, EvalReport, evaluate};
 use crate::optimizer::clip_global_norm;
-use crate::sampler::{SampleError, training_step_features};
+use crate::sampler::{SampleError, Sampler};
 use crate::shards::{StepGradients, step_gradients};
 use burn::module::Module;
 use burn::optim::AdamConfig;
@@ -227,6 +227,7 @@ pub fn train(
         Ok(Some(ValidationRecord { step, metrics: headline_metrics(&report) }))
     };
 
+    let sampler = Sampler::new(config, train_set)?;
     observer.start(start, config.steps);
     let began = Instant::now();
     let mut last_validation = None;
@@ -234,9 +235,10 @@ pub fn train(
     std::thread::scope(|scope| -> Result<(), TrainError> {
         // The next steps' features are built beside the running step (two steps ahead at most).
         let (next, features) = std::sync::mpsc::sync_channel(2);
+        let sampler = &sampler;
         scope.spawn(move || {
             for step in start..config.steps {
-                if next.send(training_step_features(config, train_set, step)).is_err() {
+                if next.send(sampler.step_features(step)).is_err() {
                     break; // training stopped
                 }
             }

@@ -14,6 +14,7 @@ use model::output::metrics::{MetricsReport, MissCriterion, POOLED, TYPE_MEAN};
 use std::path::{Path, PathBuf};
 use training::counterfactual::{CounterfactualMetrics, evaluate_counterfactuals, pair_up};
 use training::evaluate::{EvalOptions, EvalReport, EvalTask, evaluate, evaluate_views};
+use training::goal_path::{GoalPathReport, goal_path_report};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Task {
@@ -248,15 +249,21 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             let h = r.model.marginal.iter().map(|row| row.horizon.clone()).next_back().unwrap_or_default();
             r.model.marginal_row(&h, POOLED).and_then(|row| row.min_ade)
         };
-        let finding5 = (others(&cmp), others(&mp_others));
+        let scenes = (0..set.len()).map(|i| set.get(i)).collect::<Result<Vec<_>, _>>()?;
+        let goal_path = goal_path_report(&model, &config, &scenes, &device)?;
+        let finding5 = (others(&cmp), others(&mp_others), goal_path);
         (mp, Some(finding5))
     } else {
         (evaluate(&model, &config, formulation, &set, &options, &device)?, None)
     };
     if args.json {
         let mut value = serde_json::to_value(&report)?;
-        if let Some((cmp, mp)) = finding5 {
-            value["findings"] = serde_json::json!({ "cmp_others_min_ade": cmp, "mp_others_min_ade": mp });
+        if let Some((cmp, mp, goal_path)) = finding5 {
+            value["findings"] = serde_json::json!({
+                "cmp_others_min_ade": cmp,
+                "mp_others_min_ade": mp,
+                "gcp_av_path_m": goal_path,
+            });
         }
         println!("{}", serde_json::to_string_pretty(&value)?);
     } else {
@@ -281,12 +288,13 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             o.scenes_with_lanes,
             o.scenes_without_map
         );
-        if let Some((cmp, mp)) = finding5 {
+        if let Some((cmp, mp, goal_path)) = finding5 {
             println!(
                 "  the other agents' minADE with the AV's future shown (CMP) {} against {} without (MP)",
                 fmt(cmp),
                 fmt(mp)
             );
+            print_goal_path("true goals", &goal_path);
         }
     }
     if let Some(dir) = &args.plot {
@@ -295,6 +303,16 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+fn print_goal_path(name: &str, r: &GoalPathReport) {
+    println!(
+        "  the AV's most likely path to its {name} (GCP, {} scenes): {} m from its true future, anchors alone {} m ({})",
+        r.scenes,
+        fmt(r.model_m),
+        fmt(r.anchors_alone_m),
+        r.learned_change().map_or("-".into(), |c| format!("{:+.1} %", 100.0 * c))
+    );
 }
 
 fn print_counterfactual(name: &str, m: &CounterfactualMetrics) {
@@ -326,8 +344,13 @@ fn run_counterfactuals(
     let pairs = pair_up(&scenes).with_context(|| format!("{}", dir.display()))?;
     let options = EvalOptions { task: EvalTask::CmpOthers, batch_size: 8, ..EvalOptions::default() };
     let report = evaluate_counterfactuals(model, config, formulation, &pairs, &options, device)?;
+    // Goals on another branch: the re-runs in which the AV took another route.
+    let other_route: Vec<scene::Scene> =
+        pairs.iter().filter(|p| p.intervention == "other-route").map(|p| p.counterfactual.clone()).collect();
+    let goal_path = goal_path_report(model, config, &other_route, device)?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "counterfactual": report }))?);
+        let value = serde_json::json!({ "counterfactual": report, "gcp_other_route_path_m": goal_path });
+        println!("{}", serde_json::to_string_pretty(&value)?);
         return Ok(());
     }
     println!(
@@ -350,5 +373,6 @@ fn run_counterfactuals(
     for (name, m) in &report.by_intervention {
         print_counterfactual(&format!("  {name}"), m);
     }
+    print_goal_path("goal down another route (the other-route re-runs)", &goal_path);
     Ok(())
 }

@@ -1,7 +1,7 @@
 //! Native training and evaluation of the Scene Transformer (`model`): the data a run reads
 //! ([`dataset`]), the batches it builds ([`sampler`]), the optimiser step ([`optimizer`]), the loop
 //! with its log and checkpoints ([`trainer`], [`checkpoint`]) and the metrics tables
-//! ([`evaluate`]). The `scene-transformer` CLI only parses flags, picks the device and shows
+//! ([`evaluate`]; what goal conditioning learned: [`goal_path`]). The `scene-transformer` CLI only parses flags, picks the device and shows
 //! progress.
 
 pub mod checkpoint;
@@ -9,6 +9,7 @@ pub mod config;
 pub mod counterfactual;
 pub mod dataset;
 pub mod evaluate;
+pub mod goal_path;
 pub mod optimizer;
 pub mod sampler;
 pub mod shards;

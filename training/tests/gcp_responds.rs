@@ -15,6 +15,7 @@ use burn::tensor::Device;
 use model::input::masks::{Goal, TaskMask};
 use scene::Scene;
 use training::evaluate::{EvalOptions, predict_with_masks};
+use training::goal_path::goal_path_report;
 
 fn shipped(path: &str) -> Vec<u8> {
     let full = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(path);
@@ -92,4 +93,42 @@ fn moving_the_goal_moves_the_av_toward_it() {
     }
     assert!(!moved.is_empty());
     assert!(moved.iter().all(|&(end, midway)| end > 8.0 && midway > 0.5), "moves along the goal shift: {moved:?}");
+}
+
+/// Property 5 of the learning issue: the path to a goal is learned. On synthetic test scenes
+/// (seed 5, never trained on) and their re-runs with the AV taking another route (another exit
+/// of the junction, or a lane change: a goal on another branch), the AV's most likely path to its
+/// true goal is compared with its true future, for the shipped joint model and for the same model
+/// with its position head zeroed (the anchors alone: a quadratic to the goal). The learned path
+/// must be at least 20 % closer to the true one, on the factual goals and on the other-route
+/// goals. The anchors alone score 1.0 against themselves, so this fails for any weights that
+/// leave the anchors as they are.
+#[test]
+#[ignore = "issue 18: the shipped joint model's path is the anchor's (factual goals +0.2 %); runs once a model that learned it ships"]
+fn the_learned_path_to_a_goal_follows_the_road_better_than_the_anchor() {
+    use data::synthetic::counterfactual::{Intervention, counterfactual};
+    use data::synthetic::{GeneratorConfig, Split, generate};
+    let device = Device::flex();
+    let (config, model) =
+        model::artifact::weights::from_bytes(&shipped("static/models/joint.stw"), &device).expect("weights");
+    let (mut factual, mut other_route) = (Vec::new(), Vec::new());
+    for index in 0..40 {
+        let scene = generate(&GeneratorConfig::default(), 5, Split::Test, index);
+        if let Ok(cf) = counterfactual(&scene, scene.av.expect("an AV"), &Intervention::OtherRoute) {
+            other_route.push(cf.scene);
+        }
+        factual.push(scene);
+    }
+    assert!(other_route.len() >= 5, "{} other-route re-runs", other_route.len());
+    for (name, scenes) in [("factual goals", &factual), ("other-route goals", &other_route)] {
+        let report = goal_path_report(&model, &config, scenes, &device).expect("predict");
+        assert_eq!(report.scenes, scenes.len(), "every scene has an AV with a future");
+        let (learned, anchors) = (report.model_m.expect("scored"), report.anchors_alone_m.expect("scored"));
+        println!(
+            "{name} ({} scenes): the AV's path to its goal is {learned:.3} m from the true one, the anchors alone {anchors:.3} m ({:+.1} %)",
+            scenes.len(),
+            100.0 * (learned / anchors - 1.0)
+        );
+        assert!(learned <= 0.8 * anchors, "{name}: learned {learned:.3} m against the anchors' {anchors:.3} m");
+    }
 }

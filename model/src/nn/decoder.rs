@@ -95,24 +95,34 @@ impl DecoderConfig {
     }
 }
 
+/// Z2's weights and bias with the position outputs (0..3) zeroed and the rest kept.
+fn zero_positions(head: &Linear) -> Linear {
+    let device = head.weight.val().device();
+    let keep: Vec<f32> = (0..TRAJECTORY_OUTPUTS).map(|k| if k < 3 { 0.0 } else { 1.0 }).collect();
+    let keep = Tensor::<1>::from_data(TensorData::new(keep, [TRAJECTORY_OUTPUTS]), &device);
+    let mut head = head.clone();
+    head.weight = Param::from_tensor(head.weight.val().mul(keep.clone().reshape([1, TRAJECTORY_OUTPUTS])).detach());
+    head.bias = head.bias.map(|b| Param::from_tensor(b.val().mul(keep).detach()));
+    head
+}
+
 impl DecoderConfig {
     /// Z2, Glorot-initialised; anchored, its position outputs (weights and bias) start at zero,
     /// so that every future starts on its anchor instead of metres of noise scaled by the gap
     /// (measured: the first 100 steps' regression loss 104 against 651 with Glorot).
     fn trajectory_head(&self, device: &Device) -> Linear {
-        let mut head = LinearConfig::new(self.layer.d_model, TRAJECTORY_OUTPUTS).init(device);
-        if self.anchored {
-            let keep: Vec<f32> = (0..TRAJECTORY_OUTPUTS).map(|k| if k < 3 { 0.0 } else { 1.0 }).collect();
-            let keep = Tensor::<1>::from_data(TensorData::new(keep, [TRAJECTORY_OUTPUTS]), device);
-            let weight = head.weight.val().mul(keep.clone().reshape([1, TRAJECTORY_OUTPUTS]));
-            head.weight = Param::from_tensor(weight.detach());
-            head.bias = head.bias.map(|b| Param::from_tensor(b.val().mul(keep).detach()));
-        }
-        head
+        let head = LinearConfig::new(self.layer.d_model, TRAJECTORY_OUTPUTS).init(device);
+        if self.anchored { zero_positions(&head) } else { head }
     }
 }
 
 impl Decoder {
+    /// The decoder with Z2's position outputs zeroed (see
+    /// [`crate::SceneTransformer::anchors_alone`]).
+    pub fn without_position_outputs(&self) -> Decoder {
+        Decoder { trajectory_head: zero_positions(&self.trajectory_head), ..self.clone() }
+    }
+
     /// An anchored decoder's trajectories: Z2's position outputs read as longitudinal, lateral
     /// and vertical offsets in the frame of future `k`'s anchor heading and scaled by the gap
     /// (seconds to the agent's nearest visible step: a visible step's output is its input, a
@@ -208,6 +218,30 @@ mod tests {
         let shared = Tensor::<5>::from_data(TensorData::new(vec![3.0f32, 2.0, 1.0, 0.0, 1.5], [1, 1, 1, 1, 5]), &d);
         let out = decoder.anchor_trajectories(raw, shared).into_data().try_to_vec::<f32>().expect("f32");
         assert!((out[TRAJECTORY_OUTPUTS] - 4.5).abs() < 1e-5 && (out[0] - 4.5).abs() < 1e-5, "{out:?}");
+    }
+
+    #[test]
+    fn without_its_position_outputs_an_anchored_decoder_predicts_its_anchors() {
+        let d = Device::flex();
+        let decoder = DecoderConfig::new(TransformerLayerConfig::new(8, 2), 2).with_anchored(true).init(&d);
+        // Trained: the position outputs are no longer zero.
+        let mut trained = decoder.clone();
+        let w = trained.trajectory_head.weight.val();
+        trained.trajectory_head.weight =
+            Param::from_tensor(w.clone().add(Tensor::random(w.dims(), Distribution::Normal(0.0, 1.0), &d)));
+        let x = Tensor::<4>::random([1, 3, 4, 8], Distribution::Normal(0.0, 1.0), &d);
+        let anchors = Tensor::<5>::random([1, 2, 2, 3, 5], Distribution::Normal(0.0, 3.0), &d).abs();
+        let positions = |decoder: &Decoder| {
+            let out = decoder.forward(x.clone(), Tensor::ones([1, 3], &d));
+            decoder.anchor_trajectories(out.trajectories, anchors.clone()).slice([0..1, 0..2, 0..2, 0..3, 0..3])
+        };
+        let on_anchors = |t: Tensor<5>| t.sub(anchors.clone().slice([0..1, 0..2, 0..2, 0..3, 0..3])).abs().max();
+        assert!(on_anchors(positions(&trained)).into_scalar::<f32>() > 1e-3);
+        let alone = trained.without_position_outputs();
+        assert!(on_anchors(positions(&alone)).into_scalar::<f32>() < 1e-6);
+        // Scores and the other outputs stay as trained.
+        let scores = |decoder: &Decoder| decoder.forward(x.clone(), Tensor::ones([1, 3], &d)).score_logits;
+        assert!(scores(&trained).sub(scores(&alone)).abs().max().into_scalar::<f32>() < 1e-6);
     }
 
     #[test]

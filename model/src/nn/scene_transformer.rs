@@ -83,6 +83,18 @@ impl SceneTransformer {
         SceneTransformerOutput { trajectories, joint_logits, marginal_logits }
     }
 
+    /// The same model with the position outputs of Z2 (weights and bias) zeroed: an anchored
+    /// model then predicts its anchors exactly (scores, scales and headings as learned), the
+    /// "anchors alone" every learned figure is reported against. Unanchored, its positions are 0.
+    pub fn anchors_alone(&self) -> SceneTransformer {
+        self.clone().with_decoder(self.decoder.without_position_outputs())
+    }
+
+    fn with_decoder(mut self, decoder: Decoder) -> Self {
+        self.decoder = decoder;
+        self
+    }
+
     /// Parameter count of every layer, named as the paper's table names it, in table order
     /// (R and S, which have none, are listed with 0). With flat attention the second layer of
     /// each pair is absent and listed with 0.

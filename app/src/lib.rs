@@ -11,6 +11,7 @@ pub mod analysis;
 pub mod api;
 pub mod components;
 pub mod draw;
+pub mod figure;
 pub mod inference;
 pub mod palette;
 pub mod perf;
@@ -18,6 +19,7 @@ pub mod plots;
 pub mod query;
 pub mod scheduler;
 pub mod share;
+pub mod video;
 pub mod view;
 pub mod worker;
 

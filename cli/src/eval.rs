@@ -317,7 +317,7 @@ fn print_goal_path(name: &str, r: &GoalPathReport) {
 
 fn print_counterfactual(name: &str, m: &CounterfactualMetrics) {
     println!(
-        "  {:<16} {:>5} {:>8}  {:>7}  {:>7}  {:>8}  {:>11}  {:>6} ({})",
+        "  {:<16} {:>5} {:>8}  {:>7}  {:>7}  {:>8}  {:>11}  {:>9}  {:>6} ({})",
         name,
         m.pairs,
         m.reacting_agents,
@@ -325,6 +325,7 @@ fn print_counterfactual(name: &str, m: &CounterfactualMetrics) {
         fmt(m.min_fde),
         fmt(m.reaction_error_m),
         fmt(m.no_reaction_error_m),
+        fmt(m.predicted_change_m),
         fmt(m.order_accuracy),
         m.order_pairs
     );
@@ -362,11 +363,11 @@ fn run_counterfactuals(
         report.model.horizon_s
     );
     println!(
-        "  (reacting agents: their true future moves > 2 m; reaction error: predicted change of the most likely future against the true change)"
+        "  (reacting agents: their true future moves > 2 m; reaction error: predicted change of the most likely future against the true change; predicted: the predicted change's mean length)"
     );
     println!(
-        "  {:<16} {:>5} {:>8}  {:>7}  {:>7}  {:>8}  {:>11}  {:>6}",
-        "", "pairs", "reacting", "minADE", "minFDE", "reaction", "no reaction", "order (pairs)"
+        "  {:<16} {:>5} {:>8}  {:>7}  {:>7}  {:>8}  {:>11}  {:>9}  {:>6}",
+        "", "pairs", "reacting", "minADE", "minFDE", "reaction", "no reaction", "predicted", "order (pairs)"
     );
     print_counterfactual("model", &report.model);
     print_counterfactual("constant velocity", &report.constant_velocity);

@@ -93,6 +93,11 @@ pub struct TrainArgs {
     /// Label smoothing of the classification target.
     #[arg(long, default_value_t = 0.0)]
     label_smoothing: f64,
+    /// Weight of the best-future classification in the loss (the paper: 0.1). It alone decides
+    /// which future is the most likely, so what a conditioned model's most likely future does
+    /// when the conditioning changes rests on it.
+    #[arg(long, default_value_t = 0.1)]
+    classification_weight: f64,
     /// Counterfactual pairs per batch: a factual scene and one of its re-runs side by side, both
     /// conditioned (CMP) on the intervened agent, with the same rotation and dropout; the rest of
     /// the batch comes from the factual scenes only. Needs --train directories written by
@@ -205,6 +210,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .with_shards(args.shards)
         .with_label_smoothing(args.label_smoothing)
         .with_counterfactual_pairs(args.counterfactual_pairs)
+        .with_classification_weight(args.classification_weight)
         .with_seed(args.seed)
         .with_validate_every(args.validate_every)
         .with_checkpoint_every(args.checkpoint_every);

@@ -5,7 +5,8 @@
 //! with both overlap figures; a share link restores the same state and predictions in a new
 //! session; a corrupted link says what it could not restore; the simulator's re-run of the AV
 //! stopped shows its follower stopping too; a link pasted into the open tab and Back/Forward restore
-//! in place. Screenshots go to `tests/artifacts/`.
+//! in place; the view saved as an SVG figure has one path per drawn future, and as a PNG twice the
+//! canvas' size; the timeline recorded as WebM lasts as long as asked. Screenshots go to `tests/artifacts/`.
 //!
 //! The model is the committed cross-backend fixture (`app/tests/fixtures/tiny.stw`, random
 //! weights), written to a temporary directory with model cards as a joint and a marginal model;
@@ -633,5 +634,230 @@ async fn a_corrupted_link_says_what_it_could_not_restore() {
     let first_scene = server.scenes.iter().next().expect("a scene").summary.id.clone();
     assert_eq!(round["scene"], first_scene.as_str());
     screenshot(&client, "analysis-corrupted-link").await;
+    client.close().await.expect("close");
+}
+
+/// The numbers of an SVG path's data, as (x, y) pairs of its points (arc commands give their
+/// radii, rotation and flags too: only `M`/`L` paths are read here).
+fn path_points(d: &str) -> Vec<(f64, f64)> {
+    let numbers: Vec<f64> =
+        d.split(|c: char| c.is_ascii_alphabetic() || c.is_whitespace()).filter_map(|t| t.parse().ok()).collect();
+    numbers.chunks(2).filter(|c| c.len() == 2).map(|c| (c[0], c[1])).collect()
+}
+
+/// The elements of an SVG document: (name, attributes), in document order.
+fn svg_elements(svg: &str) -> Vec<(String, std::collections::BTreeMap<String, String>)> {
+    use quick_xml::events::Event;
+    let mut reader = quick_xml::Reader::from_str(svg);
+    let mut out = Vec::new();
+    loop {
+        match reader.read_event().expect("the exported SVG parses") {
+            Event::Start(e) | Event::Empty(e) => {
+                let name = String::from_utf8_lossy(e.name().as_ref()).to_string();
+                let attributes = e
+                    .attributes()
+                    .map(|a| {
+                        let a = a.expect("attribute");
+                        let value = a.unescape_value().expect("attribute value").to_string();
+                        (String::from_utf8_lossy(a.key.as_ref()).to_string(), value)
+                    })
+                    .collect();
+                out.push((name, attributes));
+            }
+            Event::Eof => break,
+            _ => {}
+        }
+    }
+    out
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_view_exports_as_an_svg_figure_with_one_path_per_future_and_as_a_png() {
+    let server = start_server_with_models(&[]).await;
+    let (_driver, client) = start_browser(BrowserOptions { webgpu: false }).await;
+    let (_, av_id) = open_scene(&client, &server, "synthetic-signalised-0", "joint").await;
+    let round = round_after(&client, 0, "the shipped joint model's first prediction").await;
+    // A link's click records the download (its name and URL) instead of saving a file.
+    js(
+        &client,
+        "window.__downloads = []; HTMLAnchorElement.prototype.click = function () { window.__downloads.push([this.download, this.href]); }; return true;",
+    )
+    .await;
+    js(&client, "document.getElementById('map-export-svg').click(); return true;").await;
+    let state = wait_for(Duration::from_secs(30), "the SVG export", || async {
+        let s = js(&client, "return document.getElementById('map').dataset.export;").await;
+        s.as_str().filter(|s| s.starts_with("svg")).map(str::to_string)
+    })
+    .await;
+    let download = js(&client, "return window.__downloads[0];").await;
+    let name = download[0].as_str().expect("file name").to_string();
+    assert!(name.starts_with("synthetic-signalised-0-step") && name.ends_with("-joint.svg"), "{name}");
+    let svg = client
+        .execute_async(
+            "const done = arguments[arguments.length - 1]; fetch(window.__downloads[0][1]).then(r => r.text()).then(done, e => done('error: ' + e));",
+            vec![],
+        )
+        .await
+        .expect("read the exported SVG");
+    let svg = svg.as_str().expect("SVG text");
+    let elements = svg_elements(svg);
+    assert_eq!(elements.first().map(|e| e.0.as_str()), Some("svg"), "an SVG document");
+    // One path per drawn future: every future of every agent the model predicts.
+    let agents = round["models"][0]["agents"].as_array().expect("agents");
+    let expected: usize = agents.iter().map(|a| a["ends"].as_array().map_or(0, Vec::len)).sum();
+    let futures: Vec<&std::collections::BTreeMap<String, String>> = elements
+        .iter()
+        .filter(|(n, a)| n == "path" && a.get("class").map(String::as_str) == Some("future"))
+        .map(|(_, a)| a)
+        .collect();
+    assert!(expected >= 6, "{round}");
+    assert_eq!(futures.len(), expected, "one path per future ({state})");
+    assert_eq!(state, format!("svg: {expected} futures"));
+    // Each of the AV's futures ends where the page draws its end point.
+    let drawn_ends: Vec<(f64, f64)> = futures.iter().filter_map(|a| path_points(&a["d"]).last().copied()).collect();
+    for end in ends(&round, &av_id) {
+        let (sx, sy) = to_screen(&client, end).await;
+        let nearest = drawn_ends.iter().map(|&(x, y)| (x - sx).hypot(y - sy)).fold(f64::INFINITY, f64::min);
+        assert!(
+            nearest < 0.05,
+            "an AV future ends at ({sx:.2}, {sy:.2}) on the page; nearest in the SVG {nearest:.3} px"
+        );
+    }
+    // The legend gives the joint scores and the scale bar its length.
+    let texts: Vec<&str> = svg.split("<text").skip(1).filter_map(|t| t.split('>').nth(1)?.split('<').next()).collect();
+    assert!(texts.iter().any(|t| t.starts_with("future 0: ")), "{texts:?}");
+    assert!(texts.iter().any(|t| t.contains("joint scores")), "{texts:?}");
+    assert!(texts.iter().any(|t| t.ends_with(" m") && t[..t.len() - 2].parse::<f64>().is_ok()), "{texts:?}");
+    assert!(elements.iter().any(|(n, a)| n == "path" && a.get("class").map(String::as_str) == Some("scale-bar")));
+
+    // PNG: twice the canvas' size.
+    js(&client, "document.getElementById('map-export-png').click(); return true;").await;
+    wait_for(Duration::from_secs(30), "the PNG export", || async {
+        let s = js(&client, "return document.getElementById('map').dataset.export;").await;
+        s.as_str().is_some_and(|s| s.starts_with("png")).then_some(())
+    })
+    .await;
+    let png = js(&client, "return window.__downloads[1];").await;
+    assert!(png[0].as_str().expect("name").ends_with(".png"), "{png}");
+    let data = png[1].as_str().expect("data URL");
+    use base64::Engine;
+    let bytes = base64::engine::general_purpose::STANDARD
+        .decode(data.strip_prefix("data:image/png;base64,").expect("a PNG data URL"))
+        .expect("base64");
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    let be = |k: usize| u32::from_be_bytes(bytes[k..k + 4].try_into().expect("4 bytes")) as f64;
+    let (w, h) = canvas_size(&client).await;
+    assert!((be(16) - 2.0 * w).abs() <= 1.0 && (be(20) - 2.0 * h).abs() <= 1.0, "{}×{} for {w}×{h}", be(16), be(20));
+    std::fs::write(support::artifacts_dir().join("figure-export.svg"), svg).expect("write the SVG");
+    client.close().await.expect("close");
+}
+
+/// An EBML variable-length integer at `bytes[at..]`: its value (marker bit kept for an id, removed
+/// for a size; `None` for a size of all ones: unknown) and its length.
+fn vint(bytes: &[u8], at: usize, keep_marker: bool) -> (Option<u64>, usize) {
+    let first = bytes[at];
+    let len = first.leading_zeros() as usize + 1;
+    assert!(len <= 8, "a valid EBML integer at byte {at}");
+    let mut v = if keep_marker { first as u64 } else { (first as u64) & ((1u64 << (8 - len)) - 1) };
+    for k in 1..len {
+        v = (v << 8) | bytes[at + k] as u64;
+    }
+    let all_ones = !keep_marker && v == (1u64 << (7 * len)) - 1;
+    ((!all_ones).then_some(v), len)
+}
+
+/// A WebM file's doc type and the time of its last frame in seconds (cluster time plus the block's
+/// relative time, in the segment's timecode scale): MediaRecorder writes no duration, so the
+/// blocks say how long the video is.
+fn webm_last_frame(bytes: &[u8]) -> (String, f64, usize) {
+    let (mut at, mut doc_type, mut scale, mut cluster, mut last, mut blocks) = (0, String::new(), 1e6, 0i64, 0i64, 0);
+    while at < bytes.len() {
+        let (id, n) = vint(bytes, at, true);
+        let (size, m) = vint(bytes, at + n, false);
+        let body = at + n + m;
+        let id = id.expect("an element id");
+        let end = size.map(|s| body + s as usize);
+        let uint = |end: usize| bytes[body..end].iter().fold(0u64, |v, b| (v << 8) | *b as u64);
+        match id {
+            // Masters: EBML header, Segment, Info, Cluster, BlockGroup: read their children in place.
+            0x1A45DFA3 | 0x18538067 | 0x1549A966 | 0x1F43B675 | 0xA0 => at = body,
+            0x4282 => {
+                doc_type = String::from_utf8_lossy(&bytes[body..end.expect("sized")]).to_string();
+                at = end.expect("sized");
+            }
+            0x2AD7B1 => {
+                scale = uint(end.expect("sized")) as f64;
+                at = end.expect("sized");
+            }
+            0xE7 => {
+                cluster = uint(end.expect("sized")) as i64;
+                at = end.expect("sized");
+            }
+            0xA3 | 0xA1 => {
+                let (_, t) = vint(bytes, body, false);
+                let relative = i16::from_be_bytes([bytes[body + t], bytes[body + t + 1]]) as i64;
+                last = last.max(cluster + relative);
+                blocks += 1;
+                at = end.expect("sized");
+            }
+            _ => at = end.unwrap_or(bytes.len()),
+        }
+    }
+    (doc_type, last as f64 * scale / 1e9, blocks)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_timeline_records_as_a_webm_video_of_the_length_asked_for() {
+    let server = start_server_with_models(&[]).await;
+    let (_driver, client) = start_browser(BrowserOptions { webgpu: false }).await;
+    open_scene(&client, &server, "synthetic-signalised-0", "joint").await;
+    let _ = round_after(&client, 0, "the shipped joint model's first prediction").await;
+    let step = js(&client, "return document.getElementById('map').dataset.step;").await;
+    js(
+        &client,
+        "window.__downloads = []; HTMLAnchorElement.prototype.click = function () { window.__downloads.push([this.download, this.href]); };
+         for (const [id, v] of [['record-fps', '10'], ['record-seconds', '2']]) {
+           const e = document.getElementById(id); e.value = v; e.dispatchEvent(new Event('change', { bubbles: true }));
+         }
+         document.getElementById('record-webm').click(); return true;",
+    )
+    .await;
+    let summary: Value = wait_for(Duration::from_secs(60), "the recorded video", || async {
+        let v =
+            js(&client, "const r = document.getElementById('record'); return [r.dataset.state, r.dataset.summary];")
+                .await;
+        let a = v.as_array()?;
+        assert!(!a[0].as_str().unwrap_or_default().starts_with("error"), "{a:?}");
+        (a[0] == "done").then(|| serde_json::from_str(a[1].as_str()?).ok()).flatten()
+    })
+    .await;
+    assert_eq!(summary["frames"], 20, "{summary}");
+    let name = js(&client, "return window.__downloads[0][0];").await;
+    assert!(
+        name.as_str().is_some_and(|n| n.starts_with("synthetic-signalised-0-steps") && n.ends_with(".webm")),
+        "{name}"
+    );
+    let encoded = client
+        .execute_async(
+            "const done = arguments[arguments.length - 1];
+             fetch(window.__downloads[0][1]).then(r => r.arrayBuffer()).then(b => {
+               let s = ''; const u = new Uint8Array(b); for (let i = 0; i < u.length; i++) s += String.fromCharCode(u[i]);
+               done(btoa(s));
+             }, e => done('error: ' + e));",
+            vec![],
+        )
+        .await
+        .expect("read the video");
+    use base64::Engine;
+    let bytes = base64::engine::general_purpose::STANDARD.decode(encoded.as_str().expect("base64")).expect("base64");
+    assert_eq!(&bytes[..4], &[0x1A, 0x45, 0xDF, 0xA3], "an EBML header");
+    let (doc_type, last, blocks) = webm_last_frame(&bytes);
+    assert_eq!(doc_type, "webm");
+    // The last frame starts one frame before the end.
+    let duration = last + 0.1;
+    println!("{} bytes, {blocks} frames, {duration:.2} s (asked for 2 s at 10 fps)", bytes.len());
+    assert!((duration - 2.0).abs() <= 0.2, "{duration:.3} s, {blocks} blocks");
+    // The step is back where it was.
+    assert_eq!(js(&client, "return document.getElementById('map').dataset.step;").await, step);
     client.close().await.expect("close");
 }

@@ -13,7 +13,8 @@
 //! * `reaction_error_m`: the mean, over their future steps valid in both scenes, of the distance
 //!   between the predicted change (the most likely counterfactual future minus the most likely
 //!   factual one) and the true change; `no_reaction_error_m`: the same for a model whose
-//!   predicted change is zero (the mean true change);
+//!   predicted change is zero (the mean true change); `predicted_change_m`: the mean length of
+//!   the predicted change (does the model react at all?);
 //! * `order_accuracy`: for pairs whose interacting pair includes the intervened agent and whose
 //!   order at the conflict is decided after the current step, the share where the predicted
 //!   order matches the re-run's — the conflict point is the re-run's
@@ -138,6 +139,8 @@ pub struct CounterfactualMetrics {
     pub min_fde: Option<f64>,
     pub reaction_error_m: Option<f64>,
     pub no_reaction_error_m: Option<f64>,
+    /// The mean length of the predicted change (0 for a predictor that does not react).
+    pub predicted_change_m: Option<f64>,
     pub order_accuracy: Option<f64>,
     /// Pairs whose order at the conflict was scored.
     pub order_pairs: usize,
@@ -150,7 +153,8 @@ struct Sums {
     horizon_s: f64,
     ade: (f64, usize),
     fde: (f64, usize),
-    reaction: (f64, f64, usize),
+    /// Sums of the reaction error, the true change and the predicted change; steps counted.
+    reaction: (f64, f64, f64, usize),
     order: (usize, usize),
 }
 
@@ -163,8 +167,9 @@ impl Sums {
             horizon_s: self.horizon_s,
             min_ade: mean(self.ade),
             min_fde: mean(self.fde),
-            reaction_error_m: mean((self.reaction.0, self.reaction.2)),
-            no_reaction_error_m: mean((self.reaction.1, self.reaction.2)),
+            reaction_error_m: mean((self.reaction.0, self.reaction.3)),
+            no_reaction_error_m: mean((self.reaction.1, self.reaction.3)),
+            predicted_change_m: mean((self.reaction.2, self.reaction.3)),
             order_accuracy: (self.order.1 > 0).then(|| self.order.0 as f64 / self.order.1 as f64),
             order_pairs: self.order.1,
         }
@@ -258,7 +263,8 @@ fn add_pair(
             ];
             sums.reaction.0 += dist(predicted, truth);
             sums.reaction.1 += dist([0.0, 0.0], truth);
-            sums.reaction.2 += 1;
+            sums.reaction.2 += dist([0.0, 0.0], predicted);
+            sums.reaction.3 += 1;
         }
     }
     // Who passes the conflict first.

@@ -95,6 +95,8 @@ fn a_model_that_predicts_the_rerun_scores_perfectly() {
     assert_eq!(r.model.min_fde, Some(0.0));
     assert!(r.model.reaction_error_m.unwrap() < 1e-5, "{:?}", r.model);
     assert!(r.model.no_reaction_error_m.unwrap() > 1.0, "{:?}", r.model);
+    // Its predicted change is the true change.
+    assert!((r.model.predicted_change_m.unwrap() - r.model.no_reaction_error_m.unwrap()).abs() < 1e-5);
     assert!(r.model.order_pairs >= 3, "{:?}", r.model);
     assert_eq!(r.model.order_accuracy, Some(1.0));
     assert_eq!(r.model.horizon_s, 8.0);
@@ -113,6 +115,7 @@ fn a_model_that_ignores_the_intervention_scores_like_no_reaction() {
     let r = score(&pairs, true);
     let (e, none) = (r.model.reaction_error_m.unwrap(), r.model.no_reaction_error_m.unwrap());
     assert!((e - none).abs() < 1e-6, "{e} vs {none}");
+    assert!(r.model.predicted_change_m.unwrap() < 1e-6, "it predicts no change: {:?}", r.model);
     assert!(r.model.min_ade.unwrap() > 0.5, "{:?}", r.model);
     // Whoever went first in the factual future is predicted to go first again: wrong where the
     // intervention changed the order.

@@ -1,10 +1,12 @@
 //! The map: a canvas that draws the scene at the current step with the predictions over it.
 //! Drag a goal star to move a goal, drag a waypoint to edit a future, click an agent to select
 //! it, drag anywhere else to pan, wheel to zoom, double-click (or F) to fit. Its container
-//! reports what was drawn in `data-*` attributes (read by the end-to-end tests).
+//! reports what was drawn in `data-*` attributes (read by the end-to-end tests). Its SVG and PNG
+//! buttons save the view as a figure ([`crate::figure`]).
 
 use crate::analysis::Analysis;
 use crate::draw::{DrawStats, HANDLE_RADIUS, Overlay, RoadLayer, STAR_RADIUS, draw_overlay, draw_scene};
+use crate::figure::{self, Figure};
 use crate::inference::ModelPrediction;
 use crate::view::{ViewTransform, scene_bounds};
 use leptos::html::Canvas;
@@ -14,7 +16,8 @@ use std::sync::Arc;
 use wasm_bindgen::JsCast;
 
 /// Everything one drawing of the map needs, gathered when its inputs change and drawn in the
-/// next animation frame.
+/// next animation frame (and kept after it, for an exported figure).
+#[derive(Clone)]
 struct MapFrame {
     scene: Arc<Scene>,
     step: usize,
@@ -31,6 +34,24 @@ struct MapFrame {
     stars: Vec<(usize, [f64; 2], bool)>,
     handles: Vec<[f64; 2]>,
     rerun: Option<Arc<crate::analysis::rerun::RerunView>>,
+}
+
+impl MapFrame {
+    fn overlay(&self) -> Overlay<'_> {
+        Overlay {
+            predictions: self.predictions.iter().map(|(p, d)| (p, *d)).collect(),
+            query: &self.query,
+            selected_agent: self.selected_agent,
+            selected_future: self.selected_future,
+            show_truth: self.show_truth,
+            show_uncertainty: self.show_uncertainty,
+            overlapping: self.overlapping.clone(),
+            influence: self.influence.clone(),
+            stars: self.stars.clone(),
+            handles: self.handles.clone(),
+            rerun: self.rerun.clone(),
+        }
+    }
 }
 
 /// What a pointer drag does.
@@ -70,6 +91,8 @@ pub fn MapView(
     // The road graph under the current scene and view, drawn once (the page's thread only).
     let road_layer = StoredValue::new_local(None::<RoadLayer>);
     let (star_screen, set_star_screen) = signal(String::new());
+    let last_frame = StoredValue::new_local(None::<MapFrame>);
+    let (export_state, set_export_state) = signal(String::new());
 
     let handle = window_event_listener(leptos::ev::resize, move |_| set_resized.update(|n| *n += 1));
     on_cleanup(move || handle.remove());
@@ -129,21 +152,27 @@ pub fn MapView(
         let layer = RoadLayer::get(road_layer.try_update_value(Option::take).flatten(), &f.scene, &f.view, f.ratio);
         let stats = draw_scene(&ctx, &f.scene, f.step, &f.view, f.ratio, layer.as_ref());
         road_layer.set_value(layer);
-        let overlay = Overlay {
-            predictions: f.predictions.iter().map(|(p, d)| (p, *d)).collect(),
-            query: &f.query,
-            selected_agent: f.selected_agent,
-            selected_future: f.selected_future,
-            show_truth: f.show_truth,
-            show_uncertainty: f.show_uncertainty,
-            overlapping: f.overlapping,
-            influence: f.influence,
-            stars: f.stars,
-            handles: f.handles,
-            rerun: f.rerun,
-        };
-        draw_overlay(&ctx, &f.scene, f.step, &f.view, &overlay);
+        draw_overlay(&ctx, &f.scene, f.step, &f.view, &f.overlay());
         set_drawn.set(stats);
+        last_frame.set_value(Some(f));
+    };
+    // The figure of what was drawn last: SVG or PNG, offered as a download.
+    let export = move |format: &'static str| {
+        let result = last_frame.with_value(|f| {
+            let Some(f) = f else { return Err("nothing is drawn yet".to_string()) };
+            let figure = Figure { scene: &f.scene, step: f.step, view: f.view, overlay: f.overlay() };
+            match format {
+                "svg" => {
+                    figure::download_text(&figure::file_name(&figure, "svg"), "image/svg+xml", &figure::svg(&figure))
+                }
+                _ => figure::download(&figure::file_name(&figure, "png"), &figure::png_data_url(&figure)?),
+            }
+            .map(|()| figure::drawn_futures(&figure))
+        });
+        match result {
+            Ok(futures) => set_export_state.set(format!("{format}: {futures} futures")),
+            Err(e) => set_export_state.set(format!("{format} failed: {e}")),
+        }
     };
     Effect::new(move |_| {
         let _span = crate::perf::span("st:effect:map");
@@ -325,6 +354,7 @@ pub fn MapView(
             data-drawn-agents=move || drawn.get().agents.to_string()
             data-drawn-polylines=move || drawn.get().polylines.to_string()
             data-goal-star=move || star_screen.get()
+            data-export=move || export_state.get()
             data-view=move || {
                 a.view.get().map(|tf| format!("{:.4},{:.4},{:.6}", tf.center_x, tf.center_y, tf.scale)).unwrap_or_default()
             }
@@ -350,6 +380,10 @@ pub fn MapView(
                     };
                     format!("{label}{} agents · {} road elements · {} signals", d.agents, d.polylines, d.signals)
                 }}
+            </div>
+            <div class="export" title="Save this view as a figure: the scene, the futures with their scores, a legend and a scale bar">
+                <button id=format!("{map_id}-export-svg") on:click=move |_| export("svg")>"SVG"</button>
+                <button id=format!("{map_id}-export-png") on:click=move |_| export("png")>"PNG"</button>
             </div>
         </div>
     }

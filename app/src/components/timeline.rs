@@ -1,8 +1,64 @@
-//! Timeline: scrub and play the observed and future steps (space plays, arrows step).
+//! Timeline: scrub and play the observed and future steps (space plays, arrows step), and record
+//! the play as a WebM video ([`crate::video`]) at a frame rate and length the user picks.
 
 use crate::analysis::Analysis;
+use crate::video::{self, Recorder};
 use leptos::prelude::*;
+use std::cell::Cell;
+use std::rc::Rc;
 use std::time::Duration;
+
+/// Records the maps while the time step goes through `steps`, one per frame at `fps`, then puts
+/// the step back and offers the video as `name`; `report` hears the state.
+fn record_video(
+    a: Analysis,
+    steps: Vec<usize>,
+    fps: f64,
+    name: String,
+    report: impl Fn(String, Option<String>) + Copy + 'static,
+) -> Result<(), String> {
+    let restore = a.step.get_untracked();
+    let frames = steps.len();
+    let seconds = frames as f64 / fps;
+    let recorder = Rc::new(Recorder::start(fps, move |result| {
+        let outcome = result.and_then(|blob| {
+            let bytes = blob.size();
+            crate::figure::download_blob(&name, &blob).map(|()| bytes)
+        });
+        match outcome {
+            Ok(bytes) => report(
+                "done".into(),
+                Some(format!("{{\"frames\":{frames},\"fps\":{fps},\"seconds\":{seconds},\"bytes\":{bytes}}}")),
+            ),
+            Err(e) => report(format!("error: {e}"), None),
+        }
+    })?);
+    report("recording".into(), None);
+    let next = Rc::new(Cell::new(0usize));
+    let handle: Rc<Cell<Option<IntervalHandle>>> = Rc::default();
+    let tick = {
+        let (handle, recorder) = (handle.clone(), recorder.clone());
+        move || {
+            let k = next.get();
+            next.set(k + 1);
+            if k >= steps.len() {
+                if let Some(h) = handle.take() {
+                    h.clear();
+                }
+                recorder.stop();
+                a.step.set(restore);
+                return;
+            }
+            a.step.set(steps[k]);
+            // The maps draw the step in the next animation frame; copy it in the one after.
+            let recorder = recorder.clone();
+            request_animation_frame(move || request_animation_frame(move || recorder.copy_frame()));
+        }
+    };
+    let interval = set_interval_with_handle(tick, Duration::from_secs_f64(1.0 / fps)).map_err(|e| format!("{e:?}"))?;
+    handle.set(Some(interval));
+    Ok(())
+}
 
 #[component]
 pub fn Timeline() -> impl IntoView {
@@ -39,6 +95,38 @@ pub fn Timeline() -> impl IntoView {
         }
     };
 
+    // Recording: frame rate, length, state (read by the end-to-end tests) and what it made.
+    let (fps, set_fps) = signal(10.0f64);
+    let (seconds, set_seconds) = signal(4.0f64);
+    let (record_state, set_record_state) = signal(String::from("idle"));
+    let (record_summary, set_record_summary) = signal(String::new());
+    let report = move |state: String, summary: Option<String>| {
+        set_record_state.set(state);
+        if let Some(s) = summary {
+            set_record_summary.set(s);
+        }
+    };
+    let record = move |_| {
+        let (Some(t), Some(scene)) = (timing(), a.scene_untracked()) else { return };
+        let (fps, seconds) = (fps.get_untracked(), seconds.get_untracked());
+        let frames = match video::frames_for(fps, seconds) {
+            Ok(n) => n,
+            Err(e) => return report(format!("error: {e}"), None),
+        };
+        let last = t.num_steps.saturating_sub(1);
+        let from = a.step.get_untracked();
+        let from = if from >= last { t.current_step.min(last) } else { from };
+        a.playing.set(false);
+        let name = format!(
+            "{}-steps{from}-{last}.webm",
+            scene.id.replace(|c: char| !c.is_ascii_alphanumeric() && c != '-', "_")
+        );
+        if let Err(e) = record_video(a, video::frame_steps(from, last, frames), fps, name, report) {
+            report(format!("error: {e}"), None);
+        }
+    };
+    let number = |ev: &leptos::ev::Event| event_target_value(ev).parse::<f64>().unwrap_or(f64::NAN);
+
     view! {
         <div class="timeline">
             <button id="play" on:click=toggle disabled=move || a.scene().is_none()>
@@ -65,6 +153,26 @@ pub fn Timeline() -> impl IntoView {
                         let phase = if s > t.current_step { "future" } else { "observed" };
                         format!("step {s}/{} · t = {rel:+.1} s · {phase}", t.num_steps - 1)
                     }
+                }}
+            </span>
+            <span
+                id="record"
+                class="record"
+                title="Record the timeline from this step to the last as a WebM video of every map (side by side when two are shown)"
+                data-state=move || record_state.get()
+                data-summary=move || record_summary.get()
+            >
+                <input id="record-fps" type="number" min="1" max=video::MAX_FPS.to_string() step="1"
+                    prop:value=move || fps.get().to_string() on:change=move |ev| set_fps.set(number(&ev)) />
+                " fps "
+                <input id="record-seconds" type="number" min="0.5" max=video::MAX_SECONDS.to_string() step="0.5"
+                    prop:value=move || seconds.get().to_string() on:change=move |ev| set_seconds.set(number(&ev)) />
+                " s "
+                <button id="record-webm" on:click=record
+                    disabled=move || a.scene().is_none() || record_state.get() == "recording">"WebM"</button>
+                {move || {
+                    let s = record_state.get();
+                    (s.starts_with("error") || s == "recording").then(|| view! { <span class="record-state">{s}</span> })
                 }}
             </span>
         </div>

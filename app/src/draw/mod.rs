@@ -1,10 +1,13 @@
 //! Drawing a scene at one step on a 2D canvas: road graph by kind, signals, agents as oriented
 //! boxes coloured by kind with a one-second trail, the AV and the agents to predict marked; and
-//! over it ([`overlay`]) the predictions, ground truth, goals, masks and highlights.
+//! over it ([`overlay`]) the predictions, ground truth, goals, masks and highlights; on the page's
+//! canvas or, for an exported figure, into SVG ([`painter`]).
 
 mod overlay;
+mod painter;
 
 pub use overlay::{HANDLE_RADIUS, Overlay, STAR_RADIUS, draw_overlay};
+pub use painter::{Painter, SvgPainter};
 
 use crate::palette;
 use crate::view::ViewTransform;
@@ -74,7 +77,7 @@ impl RoadLayer {
 
 /// Draws the road graph of `scene` (polylines by kind, crosswalks and areas filled); returns
 /// how many polylines it drew.
-pub fn draw_road(ctx: &CanvasRenderingContext2d, scene: &Scene, view: &ViewTransform) -> usize {
+pub fn draw_road(ctx: &dyn Painter, scene: &Scene, view: &ViewTransform) -> usize {
     let _span = crate::perf::span("st:draw:road");
     ctx.set_line_cap("round");
     ctx.set_line_join("round");
@@ -96,7 +99,7 @@ pub fn draw_road(ctx: &CanvasRenderingContext2d, scene: &Scene, view: &ViewTrans
         }
         if poly.kind.is_polygon() {
             ctx.close_path();
-            ctx.set_fill_style_str("rgba(120, 130, 150, 0.18)");
+            ctx.set_fill_style("rgba(120, 130, 150, 0.18)");
             ctx.fill();
         }
         let width_m = match family {
@@ -107,25 +110,25 @@ pub fn draw_road(ctx: &CanvasRenderingContext2d, scene: &Scene, view: &ViewTrans
             PolylineFamily::Area => 0.1,
         };
         ctx.set_line_width((width_m * view.scale).max(1.0));
-        ctx.set_stroke_style_str(color);
+        ctx.set_stroke_style(color);
         let dashed = family == PolylineFamily::Lane;
         if dashed {
-            let _ = ctx.set_line_dash(&js_sys::Array::of2(&(2.0 * view.scale).into(), &(2.0 * view.scale).into()));
+            ctx.set_line_dash(&[2.0 * view.scale, 2.0 * view.scale]);
         }
         ctx.stroke();
         if dashed {
-            let _ = ctx.set_line_dash(&js_sys::Array::new());
+            ctx.set_line_dash(&[]);
         }
         polylines += 1;
     }
     polylines
 }
 
-/// Draws `scene` at `step` onto `ctx`, whose canvas is `view.width` × `view.height` CSS pixels
+/// Draws `scene` at `step` onto `ctx` (a canvas, or an SVG figure), whose canvas is `view.width` × `view.height` CSS pixels
 /// times `pixel_ratio` device pixels: the road graph (from `road` when given, a layer made by
 /// [`RoadLayer::get`] for this scene and view), signals and agents.
 pub fn draw_scene(
-    ctx: &CanvasRenderingContext2d,
+    ctx: &dyn Painter,
     scene: &Scene,
     step: usize,
     view: &ViewTransform,
@@ -133,17 +136,12 @@ pub fn draw_scene(
     road: Option<&RoadLayer>,
 ) -> DrawStats {
     let mut stats = DrawStats::default();
-    let _ = ctx.set_transform(pixel_ratio, 0.0, 0.0, pixel_ratio, 0.0, 0.0);
-    ctx.set_fill_style_str(palette::BACKGROUND);
+    ctx.set_transform(pixel_ratio, 0.0, 0.0, pixel_ratio, 0.0, 0.0);
+    ctx.set_fill_style(palette::BACKGROUND);
     ctx.fill_rect(0.0, 0.0, view.width, view.height);
     match road {
-        Some(layer) => {
-            let _ = ctx.set_transform(1.0, 0.0, 0.0, 1.0, 0.0, 0.0);
-            let _ = ctx.draw_image_with_html_canvas_element(&layer.canvas, 0.0, 0.0);
-            let _ = ctx.set_transform(pixel_ratio, 0.0, 0.0, pixel_ratio, 0.0, 0.0);
-            stats.polylines = layer.polylines;
-        }
-        None => stats.polylines = draw_road(ctx, scene, view),
+        Some(layer) if ctx.draw_layer(&layer.canvas) => stats.polylines = layer.polylines,
+        _ => stats.polylines = draw_road(ctx, scene, view),
     }
     ctx.set_line_cap("round");
     ctx.set_line_join("round");
@@ -153,8 +151,8 @@ pub fn draw_scene(
         let state = signal.states.get(step).copied().flatten();
         let (sx, sy) = view.to_screen(signal.stop_point[0], signal.stop_point[1]);
         ctx.begin_path();
-        let _ = ctx.arc(sx, sy, (0.8 * view.scale).max(3.0), 0.0, std::f64::consts::TAU);
-        ctx.set_fill_style_str(palette::signal(state));
+        ctx.arc(sx, sy, (0.8 * view.scale).max(3.0), 0.0, std::f64::consts::TAU);
+        ctx.set_fill_style(palette::signal(state));
         ctx.fill();
         stats.signals += 1;
     }
@@ -183,7 +181,7 @@ pub fn draw_scene(
                 started = true;
             }
         }
-        ctx.set_stroke_style_str(color);
+        ctx.set_stroke_style(color);
         ctx.set_global_alpha(0.5);
         ctx.set_line_width(2.0);
         ctx.stroke();
@@ -194,15 +192,15 @@ pub fn draw_scene(
         let wid = (agent.width as f64).max(MIN_BOX_M);
         let (l, w) = (len * view.scale, wid * view.scale);
         ctx.save();
-        let _ = ctx.translate(sx, sy);
-        let _ = ctx.rotate(-(tr.heading[step] as f64));
-        ctx.set_fill_style_str(color);
+        ctx.translate(sx, sy);
+        ctx.rotate(-(tr.heading[step] as f64));
+        ctx.set_fill_style(color);
         ctx.fill_rect(-0.5 * l, -0.5 * w, l, w);
         // Nose mark: the heading at a glance.
-        ctx.set_fill_style_str("rgba(0, 0, 0, 0.45)");
+        ctx.set_fill_style("rgba(0, 0, 0, 0.45)");
         ctx.fill_rect(0.25 * l, -0.5 * w, 0.25 * l, w);
         if scene.to_predict.contains(&i) || is_av {
-            ctx.set_stroke_style_str(palette::PREDICTED_OUTLINE);
+            ctx.set_stroke_style(palette::PREDICTED_OUTLINE);
             ctx.set_line_width(if is_av { 2.5 } else { 1.5 });
             ctx.stroke_rect(-0.5 * l - 1.5, -0.5 * w - 1.5, l + 3.0, w + 3.0);
         }

@@ -3,6 +3,7 @@
 //! highlights, waypoint handles and goal stars.
 
 use super::MIN_BOX_M;
+use super::Painter;
 use crate::analysis::rerun::{REACTION_THRESHOLD_M, RerunView};
 use crate::inference::ModelPrediction;
 use crate::palette;
@@ -11,7 +12,6 @@ use crate::view::ViewTransform;
 use model::input::frame::SceneFrame;
 use model::output::forecast::AgentForecast;
 use scene::Scene;
-use web_sys::CanvasRenderingContext2d;
 
 /// What is drawn over the scene: predictions, ground truth, goals, masks and highlights.
 pub struct Overlay<'a> {
@@ -40,7 +40,7 @@ pub const STAR_RADIUS: f64 = 11.0;
 /// Radius of a waypoint handle in CSS pixels.
 pub const HANDLE_RADIUS: f64 = 6.0;
 
-fn path(ctx: &CanvasRenderingContext2d, view: &ViewTransform, points: impl Iterator<Item = [f64; 2]>) {
+fn path(ctx: &dyn Painter, view: &ViewTransform, points: impl Iterator<Item = [f64; 2]>) {
     ctx.begin_path();
     for (i, p) in points.enumerate() {
         let (sx, sy) = view.to_screen(p[0], p[1]);
@@ -53,7 +53,7 @@ fn path(ctx: &CanvasRenderingContext2d, view: &ViewTransform, points: impl Itera
 }
 
 /// Adds `points` to the current path as one more subpath (several are stroked at once).
-fn subpath(ctx: &CanvasRenderingContext2d, view: &ViewTransform, points: &[[f64; 2]]) {
+fn subpath(ctx: &dyn Painter, view: &ViewTransform, points: &[[f64; 2]]) {
     for (i, p) in points.iter().enumerate() {
         let (sx, sy) = view.to_screen(p[0], p[1]);
         if i == 0 {
@@ -70,7 +70,7 @@ fn position_at(scene: &Scene, a: usize, s: usize) -> Option<[f64; 2]> {
     (0..=s.min(t.len().saturating_sub(1))).rev().find(|&k| t.valid[k]).map(|k| [t.x[k], t.y[k]])
 }
 
-fn star(ctx: &CanvasRenderingContext2d, sx: f64, sy: f64, r: f64) {
+fn star(ctx: &dyn Painter, sx: f64, sy: f64, r: f64) {
     ctx.begin_path();
     for i in 0..10 {
         let rad = if i % 2 == 0 { r } else { 0.45 * r };
@@ -85,7 +85,7 @@ fn star(ctx: &CanvasRenderingContext2d, sx: f64, sy: f64, r: f64) {
     ctx.close_path();
 }
 
-fn box_outline(ctx: &CanvasRenderingContext2d, scene: &Scene, a: usize, step: usize, view: &ViewTransform, pad: f64) {
+fn box_outline(ctx: &dyn Painter, scene: &Scene, a: usize, step: usize, view: &ViewTransform, pad: f64) {
     let agent = &scene.agents[a];
     let tr = &agent.track;
     if !tr.valid.get(step).copied().unwrap_or(false) {
@@ -95,8 +95,8 @@ fn box_outline(ctx: &CanvasRenderingContext2d, scene: &Scene, a: usize, step: us
     let l = (agent.length as f64).max(MIN_BOX_M) * view.scale + 2.0 * pad;
     let w = (agent.width as f64).max(MIN_BOX_M) * view.scale + 2.0 * pad;
     ctx.save();
-    let _ = ctx.translate(sx, sy);
-    let _ = ctx.rotate(-(tr.heading[step] as f64));
+    ctx.translate(sx, sy);
+    ctx.rotate(-(tr.heading[step] as f64));
     ctx.stroke_rect(-0.5 * l, -0.5 * w, l, w);
     ctx.restore();
 }
@@ -104,13 +104,7 @@ fn box_outline(ctx: &CanvasRenderingContext2d, scene: &Scene, a: usize, step: us
 /// Draws `overlay` over a scene drawn by [`draw_scene`] at `step`: influence halos, the
 /// recorded futures, each prediction's futures, the masks and highlights, the waypoint handles
 /// and the goal stars, in that order (later on top).
-pub fn draw_overlay(
-    ctx: &CanvasRenderingContext2d,
-    scene: &Scene,
-    step: usize,
-    view: &ViewTransform,
-    overlay: &Overlay,
-) {
+pub fn draw_overlay(ctx: &dyn Painter, scene: &Scene, step: usize, view: &ViewTransform, overlay: &Overlay) {
     let _span = crate::perf::span("st:draw:overlay");
     ctx.set_line_cap("round");
     ctx.set_line_join("round");
@@ -134,13 +128,7 @@ pub fn draw_overlay(
 }
 
 /// Influence: a halo whose strength is the displacement (saturating at 3 m).
-fn draw_influence(
-    ctx: &CanvasRenderingContext2d,
-    scene: &Scene,
-    step: usize,
-    view: &ViewTransform,
-    influence: &[(usize, f64)],
-) {
+fn draw_influence(ctx: &dyn Painter, scene: &Scene, step: usize, view: &ViewTransform, influence: &[(usize, f64)]) {
     for &(a, d) in influence {
         if a >= scene.agents.len() || d < 0.05 {
             continue;
@@ -149,19 +137,14 @@ fn draw_influence(
         let (sx, sy) = view.to_screen(p[0], p[1]);
         let strength = (d / 3.0).min(1.0);
         ctx.begin_path();
-        let _ = ctx.arc(sx, sy, 8.0 + 14.0 * strength, 0.0, std::f64::consts::TAU);
-        ctx.set_fill_style_str(&format!("rgba(255, 200, 40, {:.3})", 0.15 + 0.45 * strength));
+        ctx.arc(sx, sy, 8.0 + 14.0 * strength, 0.0, std::f64::consts::TAU);
+        ctx.set_fill_style(&format!("rgba(255, 200, 40, {:.3})", 0.15 + 0.45 * strength));
         ctx.fill();
     }
 }
 
 /// The recorded future of the agents the predictions show, as one dashed path (one stroke).
-fn draw_truth(
-    ctx: &CanvasRenderingContext2d,
-    scene: &Scene,
-    view: &ViewTransform,
-    predictions: &[(&ModelPrediction, bool)],
-) {
+fn draw_truth(ctx: &dyn Painter, scene: &Scene, view: &ViewTransform, predictions: &[(&ModelPrediction, bool)]) {
     let _span = crate::perf::span("st:draw:truth");
     let c = scene.timing.current_step;
     let shown: Vec<usize> = predictions.iter().flat_map(|(p, _)| p.forecast.agents.iter().map(|a| a.agent)).collect();
@@ -174,19 +157,21 @@ fn draw_truth(
         }
         subpath(ctx, view, &pts);
     }
-    ctx.set_stroke_style_str(palette::TRUTH);
+    ctx.set_stroke_style(palette::TRUTH);
     ctx.set_line_width(1.5);
     ctx.set_line_cap("butt");
-    let _ = ctx.set_line_dash(&js_sys::Array::of2(&2.0.into(), &4.0.into()));
+    ctx.set_line_dash(&[2.0, 4.0]);
+    ctx.name_next("recorded");
     ctx.stroke();
-    let _ = ctx.set_line_dash(&js_sys::Array::new());
+    ctx.name_next("");
+    ctx.set_line_dash(&[]);
     ctx.set_line_cap("round");
 }
 
 /// The simulator's re-run: the future of every agent the predictions show and of every agent
 /// that reacts, from its current position, dotted in the re-run colour (one stroke).
 fn draw_rerun(
-    ctx: &CanvasRenderingContext2d,
+    ctx: &dyn Painter,
     scene: &Scene,
     view: &ViewTransform,
     rerun: &RerunView,
@@ -207,17 +192,19 @@ fn draw_rerun(
         let points: Vec<[f64; 2]> = std::iter::once(start).chain(future.iter().flatten().copied()).collect();
         subpath(ctx, view, &points);
     }
-    ctx.set_stroke_style_str(palette::RERUN);
+    ctx.set_stroke_style(palette::RERUN);
     ctx.set_line_width(2.0);
-    let _ = ctx.set_line_dash(&js_sys::Array::of2(&1.0.into(), &4.0.into()));
+    ctx.set_line_dash(&[1.0, 4.0]);
+    ctx.name_next("rerun");
     ctx.stroke();
-    let _ = ctx.set_line_dash(&js_sys::Array::new());
+    ctx.name_next("");
+    ctx.set_line_dash(&[]);
 }
 
 /// One model's futures of every agent it predicts (conditioned agents are drawn by
 /// [`draw_masks`]): the paths, the uncertainty of the shown future and its box at `step`.
 fn draw_prediction(
-    ctx: &CanvasRenderingContext2d,
+    ctx: &dyn Painter,
     scene: &Scene,
     step: usize,
     view: &ViewTransform,
@@ -257,7 +244,7 @@ fn draw_prediction(
 /// predicted step.
 #[allow(clippy::too_many_arguments)]
 fn draw_futures(
-    ctx: &CanvasRenderingContext2d,
+    ctx: &dyn Painter,
     view: &ViewTransform,
     frame: &SceneFrame,
     agent: &AgentForecast,
@@ -274,7 +261,7 @@ fn draw_futures(
         let alpha = 0.12 + 0.88 * (agent.probabilities[f] / max_p) as f64;
         let hl = highlighted(f);
         ctx.set_global_alpha(if hl { 1.0 } else { alpha });
-        ctx.set_stroke_style_str(palette::future(f));
+        ctx.set_stroke_style(palette::future(f));
         ctx.set_line_width(if hl {
             4.0
         } else if f == best {
@@ -283,39 +270,36 @@ fn draw_futures(
             1.6
         });
         if dashed {
-            let _ = ctx.set_line_dash(&js_sys::Array::of2(&6.0.into(), &4.0.into()));
+            ctx.set_line_dash(&[6.0, 4.0]);
         }
         path(ctx, view, std::iter::once(start).chain(world.iter().copied()));
+        ctx.name_next("future");
         ctx.stroke();
+        ctx.name_next("future-steps");
         if dashed {
-            let _ = ctx.set_line_dash(&js_sys::Array::new());
+            ctx.set_line_dash(&[]);
         }
         // A dot per predicted step (0.5 s apart for the small preset).
         // One path for all of them: one fill instead of one per dot.
-        ctx.set_fill_style_str(palette::future(f));
+        ctx.set_fill_style(palette::future(f));
         let r = if hl { 2.8 } else { 1.8 };
         ctx.begin_path();
         for p in &world {
             let (sx, sy) = view.to_screen(p[0], p[1]);
             ctx.move_to(sx + r, sy);
-            let _ = ctx.arc(sx, sy, r, 0.0, std::f64::consts::TAU);
+            ctx.arc(sx, sy, r, 0.0, std::f64::consts::TAU);
         }
         ctx.fill();
+        ctx.name_next("");
         ctx.set_global_alpha(1.0);
     }
 }
 
 /// Laplace scales of future `shown` along the predicted heading, one ellipse per step (one path
 /// of closed ellipses: one stroke for the agent).
-fn draw_uncertainty(
-    ctx: &CanvasRenderingContext2d,
-    view: &ViewTransform,
-    frame: &SceneFrame,
-    agent: &AgentForecast,
-    shown: usize,
-) {
+fn draw_uncertainty(ctx: &dyn Painter, view: &ViewTransform, frame: &SceneFrame, agent: &AgentForecast, shown: usize) {
     let _span = crate::perf::span("st:draw:uncertainty");
-    ctx.set_stroke_style_str(palette::future(shown));
+    ctx.set_stroke_style(palette::future(shown));
     ctx.set_line_width(1.0);
     ctx.set_global_alpha(0.6);
     ctx.begin_path();
@@ -327,7 +311,7 @@ fn draw_uncertainty(
         let (rx, ry) = ((bx as f64 * view.scale).max(1.0), (by as f64 * view.scale).max(1.0));
         // Start each ellipse at its own first point (no line from the previous one).
         ctx.move_to(sx + rx * h.cos(), sy - rx * h.sin());
-        let _ = ctx.ellipse(sx, sy, rx, ry, -h, 0.0, std::f64::consts::TAU);
+        ctx.ellipse(sx, sy, rx, ry, -h, 0.0, std::f64::consts::TAU);
     }
     ctx.stroke();
     ctx.set_global_alpha(1.0);
@@ -337,7 +321,7 @@ fn draw_uncertainty(
 /// interpolated between the model's steps from `start`; nothing past the model's horizon.
 #[allow(clippy::too_many_arguments)]
 fn draw_predicted_box(
-    ctx: &CanvasRenderingContext2d,
+    ctx: &dyn Painter,
     scene: &Scene,
     step: usize,
     view: &ViewTransform,
@@ -364,10 +348,10 @@ fn draw_predicted_box(
     let ag = &scene.agents[agent.agent];
     let heading = frame.heading_to_world(agent.headings[shown][(i0.max(0) as usize + 1).min(pts.len() - 1)]);
     ctx.save();
-    let _ = ctx.translate(sx, sy);
-    let _ = ctx.rotate(-heading);
+    ctx.translate(sx, sy);
+    ctx.rotate(-heading);
     let (l, w) = ((ag.length as f64).max(MIN_BOX_M) * view.scale, (ag.width as f64).max(MIN_BOX_M) * view.scale);
-    ctx.set_stroke_style_str(palette::future(shown));
+    ctx.set_stroke_style(palette::future(shown));
     ctx.set_line_width(2.0);
     ctx.stroke_rect(-0.5 * l, -0.5 * w, l, w);
     ctx.restore();
@@ -375,11 +359,11 @@ fn draw_predicted_box(
 
 /// Mask states on the boxes at `step`: conditioned agents outlined with the future they are
 /// shown, removed ones crossed out.
-fn draw_masks(ctx: &CanvasRenderingContext2d, scene: &Scene, step: usize, view: &ViewTransform, query: &Query) {
+fn draw_masks(ctx: &dyn Painter, scene: &Scene, step: usize, view: &ViewTransform, query: &Query) {
     for a in 0..scene.agents.len() {
         match query.mode(a) {
             AgentMode::Condition => {
-                ctx.set_stroke_style_str(palette::CONDITIONED);
+                ctx.set_stroke_style(palette::CONDITIONED);
                 ctx.set_line_width(2.5);
                 box_outline(ctx, scene, a, step, view, 3.0);
                 let pts = crate::query::conditioned_future(scene, query, a);
@@ -390,7 +374,7 @@ fn draw_masks(ctx: &CanvasRenderingContext2d, scene: &Scene, step: usize, view: 
             AgentMode::Remove => {
                 if let Some(p) = position_at(scene, a, step) {
                     let (sx, sy) = view.to_screen(p[0], p[1]);
-                    ctx.set_stroke_style_str(palette::REMOVED);
+                    ctx.set_stroke_style(palette::REMOVED);
                     ctx.set_line_width(2.5);
                     ctx.begin_path();
                     ctx.move_to(sx - 7.0, sy - 7.0);
@@ -407,7 +391,7 @@ fn draw_masks(ctx: &CanvasRenderingContext2d, scene: &Scene, step: usize, view: 
 
 /// Dashed outlines of the agents whose futures overlap, and the selected agent's outline.
 fn draw_highlights(
-    ctx: &CanvasRenderingContext2d,
+    ctx: &dyn Painter,
     scene: &Scene,
     step: usize,
     view: &ViewTransform,
@@ -416,36 +400,36 @@ fn draw_highlights(
 ) {
     for &a in overlapping {
         if a < scene.agents.len() {
-            ctx.set_stroke_style_str(palette::OVERLAP);
+            ctx.set_stroke_style(palette::OVERLAP);
             ctx.set_line_width(2.0);
-            let _ = ctx.set_line_dash(&js_sys::Array::of2(&3.0.into(), &3.0.into()));
+            ctx.set_line_dash(&[3.0, 3.0]);
             box_outline(ctx, scene, a, step, view, 6.0);
-            let _ = ctx.set_line_dash(&js_sys::Array::new());
+            ctx.set_line_dash(&[]);
         }
     }
     if let Some(a) = selected.filter(|&a| a < scene.agents.len()) {
-        ctx.set_stroke_style_str(palette::SELECTED);
+        ctx.set_stroke_style(palette::SELECTED);
         ctx.set_line_width(1.5);
         box_outline(ctx, scene, a, step, view, 9.0);
     }
 }
 
 /// Waypoint handles of the edited future.
-fn draw_handles(ctx: &CanvasRenderingContext2d, view: &ViewTransform, handles: &[[f64; 2]]) {
+fn draw_handles(ctx: &dyn Painter, view: &ViewTransform, handles: &[[f64; 2]]) {
     for p in handles {
         let (sx, sy) = view.to_screen(p[0], p[1]);
         ctx.begin_path();
-        let _ = ctx.arc(sx, sy, HANDLE_RADIUS, 0.0, std::f64::consts::TAU);
-        ctx.set_fill_style_str(palette::CONDITIONED);
+        ctx.arc(sx, sy, HANDLE_RADIUS, 0.0, std::f64::consts::TAU);
+        ctx.set_fill_style(palette::CONDITIONED);
         ctx.fill();
-        ctx.set_stroke_style_str("#000");
+        ctx.set_stroke_style("#000");
         ctx.set_line_width(1.0);
         ctx.stroke();
     }
 }
 
 /// Goal stars, with a line from the agent to its star (faint when the user set no goal).
-fn draw_stars(ctx: &CanvasRenderingContext2d, scene: &Scene, view: &ViewTransform, stars: &[(usize, [f64; 2], bool)]) {
+fn draw_stars(ctx: &dyn Painter, scene: &Scene, view: &ViewTransform, stars: &[(usize, [f64; 2], bool)]) {
     let c = scene.timing.current_step;
     for &(a, p, set) in stars {
         let (sx, sy) = view.to_screen(p[0], p[1]);
@@ -454,19 +438,21 @@ fn draw_stars(ctx: &CanvasRenderingContext2d, scene: &Scene, view: &ViewTransfor
             ctx.begin_path();
             ctx.move_to(qx, qy);
             ctx.line_to(sx, sy);
-            ctx.set_stroke_style_str(palette::STAR);
+            ctx.set_stroke_style(palette::STAR);
             ctx.set_global_alpha(0.35);
             ctx.set_line_width(1.0);
             ctx.stroke();
             ctx.set_global_alpha(1.0);
         }
         star(ctx, sx, sy, STAR_RADIUS);
-        ctx.set_fill_style_str(palette::STAR);
+        ctx.name_next("goal");
+        ctx.set_fill_style(palette::STAR);
         ctx.set_global_alpha(if set { 1.0 } else { 0.65 });
         ctx.fill();
         ctx.set_global_alpha(1.0);
-        ctx.set_stroke_style_str(if set { "#ffffff" } else { "#000000" });
+        ctx.set_stroke_style(if set { "#ffffff" } else { "#000000" });
         ctx.set_line_width(1.5);
         ctx.stroke();
+        ctx.name_next("");
     }
 }

@@ -9,6 +9,7 @@ mod import;
 mod info;
 mod inspect;
 mod plot;
+mod render;
 mod scene_files;
 mod scene_sets;
 mod train;
@@ -36,6 +37,8 @@ enum Command {
     Train(train::TrainArgs),
     /// Marginal and joint metrics of trained weights beside the constant-velocity baseline.
     Eval(eval::EvalArgs),
+    /// Figures (SVG) of a model's prediction for every scene of a directory: futures with scores, recorded futures, goal, legend, scale bar.
+    Render(render::RenderArgs),
     /// Benchmarks (`bench model`: forward latency, FLOPs and GFLOP/s per backend).
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -49,6 +52,7 @@ fn main() -> anyhow::Result<()> {
         Command::Import(args) => import::run(args),
         Command::Train(args) => train::run(args),
         Command::Eval(args) => eval::run(args),
+        Command::Render(args) => render::run(args),
         Command::Bench(command) => bench::run(command),
     }
 }

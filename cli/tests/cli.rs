@@ -289,3 +289,44 @@ fn bench_times_the_forward_pass_and_a_training_step() {
     }
     assert!(report["references"][0]["matmul_gflops"].as_f64().is_some_and(|g| g > 0.0));
 }
+
+#[test]
+fn render_writes_one_figure_per_scene_with_every_future_of_every_predicted_agent() {
+    let out = temp_dir("render");
+    let weights = Path::new(env!("CARGO_MANIFEST_DIR")).join("../static/models/joint.stw");
+    let (ok, _, stderr) = run(bin()
+        .args(["render", "--task", "gcp", "--weights"])
+        .arg(&weights)
+        .arg("--scenes")
+        .arg(static_scenes())
+        .arg("--out")
+        .arg(&out));
+    assert!(ok, "{stderr}");
+    let scenes = std::fs::read_dir(static_scenes())
+        .unwrap()
+        .filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "scene"));
+    for entry in scenes {
+        let scene = Scene::from_bytes(&std::fs::read(entry.unwrap().path()).unwrap()).unwrap();
+        let svg = std::fs::read_to_string(out.join(format!("{}.svg", scene.id))).expect("one SVG per scene");
+        assert!(svg.starts_with("<svg"), "{}", scene.id);
+        // Each of the six futures: one line per predicted agent, and its swatch in the legend.
+        for colour in ["#00D5FF", "#FF7AD9", "#B6F23A", "#FF9D2E", "#A78BFF", "#4DFFC3"] {
+            let drawn = svg.matches(&format!("stroke=\"{colour}\"")).count();
+            assert_eq!(drawn, scene.to_predict.len() + 1, "{}: future {colour}", scene.id);
+        }
+        assert!(
+            svg.contains("joint scores") && svg.contains("future 5: ") && svg.contains(" m\n</text>"),
+            "{}",
+            scene.id
+        );
+    }
+    let (ok, _, stderr) = run(bin()
+        .args(["render", "--goal", "3", "--task", "gcp", "--weights"])
+        .arg(&weights)
+        .arg("--scenes")
+        .arg(static_scenes())
+        .arg("--out")
+        .arg(&out));
+    assert!(!ok && stderr.contains("expected two numbers x,y"), "{stderr}");
+    std::fs::remove_dir_all(&out).ok();
+}

@@ -4,9 +4,8 @@
 //! bar. As SVG ([`svg`]: one `<path class="future">` per drawn future) or PNG ([`png_data_url`],
 //! at twice the view's size).
 
-use crate::draw::{Overlay, Painter, SvgPainter, draw_overlay, draw_scene};
+use crate::draw::{Overlay, Painter, SvgPainter, draw_overlay, draw_scene, offscreen_canvas};
 use crate::palette;
-use crate::query::AgentMode;
 use crate::view::ViewTransform;
 use scene::Scene;
 use wasm_bindgen::JsCast;
@@ -38,19 +37,6 @@ pub fn task_words(scene: &Scene, query: &crate::query::Query) -> String {
         parts.push(format!("without {}", names(removed)));
     }
     if parts.is_empty() { "motion prediction".into() } else { parts.join("; ") }
-}
-
-/// How many futures the figure draws: every future of every agent each shown model predicts,
-/// conditioned agents left out (they are drawn with the future they are shown).
-pub fn drawn_futures(figure: &Figure) -> usize {
-    figure
-        .overlay
-        .predictions
-        .iter()
-        .flat_map(|(p, _)| &p.forecast.agents)
-        .filter(|a| figure.overlay.query.mode(a.agent) != AgentMode::Condition)
-        .map(|a| a.positions.len())
-        .sum()
 }
 
 /// The length a scale bar of about `target_px` pixels shows: 1, 2 or 5 times a power of ten
@@ -171,20 +157,9 @@ pub const PNG_SCALE: f64 = 2.0;
 
 /// The figure as a PNG data URL, [`PNG_SCALE`] times the view's size.
 pub fn png_data_url(figure: &Figure) -> Result<String, String> {
-    let document = web_sys::window().and_then(|w| w.document()).ok_or("no document")?;
-    let canvas = document
-        .create_element("canvas")
-        .ok()
-        .and_then(|c| c.dyn_into::<web_sys::HtmlCanvasElement>().ok())
-        .ok_or("cannot make a canvas")?;
-    canvas.set_width((figure.view.width * PNG_SCALE).round() as u32);
-    canvas.set_height((figure.view.height * PNG_SCALE).round() as u32);
-    let ctx = canvas
-        .get_context("2d")
-        .ok()
-        .flatten()
-        .and_then(|c| c.dyn_into::<web_sys::CanvasRenderingContext2d>().ok())
-        .ok_or("no 2D context")?;
+    let size = |css: f64| (css * PNG_SCALE).round() as u32;
+    let (canvas, ctx) =
+        offscreen_canvas(size(figure.view.width), size(figure.view.height)).ok_or("cannot make a canvas")?;
     draw_figure(&ctx, figure, PNG_SCALE);
     canvas.to_data_url_with_type("image/png").map_err(|e| format!("{e:?}"))
 }
@@ -228,10 +203,12 @@ pub fn download_blob(name: &str, blob: &web_sys::Blob) -> Result<(), String> {
 /// A file name for the figure: scene, step and models, characters a file system takes.
 pub fn file_name(figure: &Figure, extension: &str) -> String {
     let models: Vec<&str> = figure.overlay.predictions.iter().map(|(p, _)| p.model.as_str()).collect();
-    let raw = format!("{}-step{}-{}", figure.scene.id, figure.step, models.join("+"));
-    let safe: String =
-        raw.chars().map(|c| if c.is_ascii_alphanumeric() || "-_+.".contains(c) { c } else { '_' }).collect();
-    format!("{safe}.{extension}")
+    safe_file_name(&format!("{}-step{}-{}.{extension}", figure.scene.id, figure.step, models.join("+")))
+}
+
+/// `raw` with every character a file system may refuse replaced by `_`.
+pub fn safe_file_name(raw: &str) -> String {
+    raw.chars().map(|c| if c.is_ascii_alphanumeric() || "-_+.".contains(c) { c } else { '_' }).collect()
 }
 
 #[cfg(test)]

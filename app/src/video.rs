@@ -3,11 +3,12 @@
 //! whose stream the browser's `MediaRecorder` encodes. The caller moves the time step; a frame
 //! is copied two animation frames after it, once the maps have drawn it.
 
+use crate::draw::offscreen_canvas;
 use std::cell::RefCell;
 use std::rc::Rc;
 use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::Closure;
-use web_sys::{Blob, BlobEvent, HtmlCanvasElement, MediaRecorder};
+use web_sys::{Blob, BlobEvent, CanvasRenderingContext2d, HtmlCanvasElement, MediaRecorder};
 
 /// Frame rates a user can pick, and the longest video.
 pub const MAX_FPS: f64 = 30.0;
@@ -38,6 +39,7 @@ pub fn frames_for(fps: f64, seconds: f64) -> Result<usize, String> {
 pub struct Recorder {
     recorder: MediaRecorder,
     compose: HtmlCanvasElement,
+    ctx: CanvasRenderingContext2d,
     maps: Vec<HtmlCanvasElement>,
     _on_data: Closure<dyn FnMut(BlobEvent)>,
     _on_stop: Closure<dyn FnMut()>,
@@ -60,17 +62,10 @@ impl Recorder {
     /// has been called and the encoder has flushed.
     pub fn start(fps: f64, done: impl FnOnce(Result<Blob, String>) + 'static) -> Result<Recorder, String> {
         let maps = map_canvases()?;
-        let document = web_sys::window().and_then(|w| w.document()).ok_or("no document")?;
-        let compose = document
-            .create_element("canvas")
-            .ok()
-            .and_then(|c| c.dyn_into::<HtmlCanvasElement>().ok())
-            .ok_or("cannot make a canvas")?;
         // Side by side, at the maps' own device pixels; even sizes, as video encoders want.
         let width: u32 = maps.iter().map(|c| c.width()).sum();
         let height = maps.iter().map(|c| c.height()).max().unwrap_or(0);
-        compose.set_width(width + width % 2);
-        compose.set_height(height + height % 2);
+        let (compose, ctx) = offscreen_canvas(width + width % 2, height + height % 2).ok_or("cannot make a canvas")?;
         let stream = compose.capture_stream_with_frame_request_rate(fps).map_err(|e| format!("{e:?}"))?;
         let mime = ["video/webm;codecs=vp9", "video/webm;codecs=vp8", "video/webm"]
             .into_iter()
@@ -99,7 +94,7 @@ impl Recorder {
         });
         recorder.set_ondataavailable(Some(on_data.as_ref().unchecked_ref()));
         recorder.set_onstop(Some(on_stop.as_ref().unchecked_ref()));
-        let this = Recorder { recorder, compose, maps, _on_data: on_data, _on_stop: on_stop };
+        let this = Recorder { recorder, compose, ctx, maps, _on_data: on_data, _on_stop: on_stop };
         this.copy_frame();
         this.recorder.start().map_err(|e| format!("{e:?}"))?;
         Ok(this)
@@ -107,15 +102,7 @@ impl Recorder {
 
     /// Copies the maps as they are drawn now onto the recorded canvas.
     pub fn copy_frame(&self) {
-        let Some(ctx) = self
-            .compose
-            .get_context("2d")
-            .ok()
-            .flatten()
-            .and_then(|c| c.dyn_into::<web_sys::CanvasRenderingContext2d>().ok())
-        else {
-            return;
-        };
+        let ctx = &self.ctx;
         ctx.set_fill_style_str(crate::palette::BACKGROUND);
         ctx.fill_rect(0.0, 0.0, self.compose.width() as f64, self.compose.height() as f64);
         let mut x = 0.0;

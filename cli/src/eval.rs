@@ -239,9 +239,10 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         aggregate: args.aggregate,
         batch_size: 8,
     };
-    // With motion prediction, finding 5 as numbers: the other agents' minADE at the longest
-    // horizon with the AV's future shown (CMP) and without it (MP, the same forward pass).
-    let (report, finding5) = if options.task == EvalTask::Mp {
+    // With motion prediction, finding 5 as numbers (the other agents' minADE at the longest
+    // horizon with the AV's future shown, CMP, and without it, MP: the same forward pass) and the
+    // AV's path to its true goal beside the anchors alone.
+    let (report, findings) = if options.task == EvalTask::Mp {
         let tasks = [EvalTask::Mp, EvalTask::CmpOthers, EvalTask::MpOthers];
         let mut r = evaluate_views(&model, &config, formulation, &set, &options, &tasks, &device)?.into_iter();
         let (mp, cmp, mp_others) = (r.next().expect("3 reports"), r.next().expect("3"), r.next().expect("3"));
@@ -251,14 +252,14 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         };
         let scenes = (0..set.len()).map(|i| set.get(i)).collect::<Result<Vec<_>, _>>()?;
         let goal_path = goal_path_report(&model, &config, &scenes, &device)?;
-        let finding5 = (others(&cmp), others(&mp_others), goal_path);
-        (mp, Some(finding5))
+        let findings = (others(&cmp), others(&mp_others), goal_path);
+        (mp, Some(findings))
     } else {
         (evaluate(&model, &config, formulation, &set, &options, &device)?, None)
     };
     if args.json {
         let mut value = serde_json::to_value(&report)?;
-        if let Some((cmp, mp, goal_path)) = finding5 {
+        if let Some((cmp, mp, goal_path)) = findings {
             value["findings"] = serde_json::json!({
                 "cmp_others_min_ade": cmp,
                 "mp_others_min_ade": mp,
@@ -288,7 +289,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             o.scenes_with_lanes,
             o.scenes_without_map
         );
-        if let Some((cmp, mp, goal_path)) = finding5 {
+        if let Some((cmp, mp, goal_path)) = findings {
             println!(
                 "  the other agents' minADE with the AV's future shown (CMP) {} against {} without (MP)",
                 fmt(cmp),

@@ -1,7 +1,8 @@
 //! `scene-transformer render`: a figure of a model's prediction for every scene of a directory,
 //! natively (plotters' SVG backend), for a paper's appendix: the road graph, the agents at the
 //! current step (the AV marked), every future of every predicted agent (opacity by its score,
-//! the most likely one thicker), the recorded futures dashed, the AV's goal under GCP, a legend
+//! the most likely one thicker), the recorded futures dashed (the AV's too: under CMP, the future
+//! the model is shown), the AV's goal under GCP, a legend
 //! with the scores and a scale bar. One `<scene>.svg` per scene.
 
 use crate::findings::load;
@@ -204,9 +205,10 @@ fn draw(
         let line: Vec<(f64, f64)> = poly.points.iter().map(|p| (p[0], p[1])).collect();
         chart.draw_series(std::iter::once(PathElement::new(line, colour.stroke_width(1))))?;
     }
-    // Recorded futures of the predicted agents, dashed.
-    for f in futures {
-        let t = &scene.agents[f.agent].track;
+    // Recorded futures of the predicted agents and the AV (its shown future under CMP), dashed.
+    let recorded = futures.iter().map(|f| f.agent).chain(scene.av.filter(|av| futures.iter().all(|f| f.agent != *av)));
+    for agent in recorded {
+        let t = &scene.agents[agent].track;
         let line: Vec<(f64, f64)> = (c..t.len()).filter(|&s| t.valid[s]).map(|s| (t.x[s], t.y[s])).collect();
         chart.draw_series(DashedLineSeries::new(line, 4, 4, grey(0xe6).stroke_width(1)))?;
     }

@@ -637,6 +637,35 @@ async fn a_corrupted_link_says_what_it_could_not_restore() {
     client.close().await.expect("close");
 }
 
+/// From now on, a link's click on the page records the download it offers (its file name and
+/// URL) instead of saving a file.
+async fn capture_downloads(client: &Client) {
+    js(
+        client,
+        "window.__downloads = []; HTMLAnchorElement.prototype.click = function () { window.__downloads.push([this.download, this.href]); }; return true;",
+    )
+    .await;
+}
+
+/// The page's download `k` (in the order offered): its file name and its bytes, fetched in the
+/// page from its blob or data URL.
+async fn download(client: &Client, k: usize) -> (String, Vec<u8>) {
+    let v = client
+        .execute_async(
+            "const [k, done] = arguments; const [name, url] = window.__downloads[k];
+             fetch(url).then(r => r.arrayBuffer()).then(b => {
+               let s = ''; const u = new Uint8Array(b); for (let i = 0; i < u.length; i++) s += String.fromCharCode(u[i]);
+               done([name, btoa(s)]);
+             }, e => done([name, 'error: ' + e]));",
+            vec![Value::from(k)],
+        )
+        .await
+        .expect("read the download");
+    use base64::Engine;
+    let bytes = base64::engine::general_purpose::STANDARD.decode(v[1].as_str().expect("base64")).expect("base64");
+    (v[0].as_str().expect("file name").to_string(), bytes)
+}
+
 /// The numbers of an SVG path's data, as (x, y) pairs of its points (arc commands give their
 /// radii, rotation and flags too: only `M`/`L` paths are read here).
 fn path_points(d: &str) -> Vec<(f64, f64)> {
@@ -677,29 +706,17 @@ async fn the_view_exports_as_an_svg_figure_with_one_path_per_future_and_as_a_png
     let (_driver, client) = start_browser(BrowserOptions { webgpu: false }).await;
     let (_, av_id) = open_scene(&client, &server, "synthetic-signalised-0", "joint").await;
     let round = round_after(&client, 0, "the shipped joint model's first prediction").await;
-    // A link's click records the download (its name and URL) instead of saving a file.
-    js(
-        &client,
-        "window.__downloads = []; HTMLAnchorElement.prototype.click = function () { window.__downloads.push([this.download, this.href]); }; return true;",
-    )
-    .await;
+    capture_downloads(&client).await;
     js(&client, "document.getElementById('map-export-svg').click(); return true;").await;
     let state = wait_for(Duration::from_secs(30), "the SVG export", || async {
         let s = js(&client, "return document.getElementById('map').dataset.export;").await;
         s.as_str().filter(|s| s.starts_with("svg")).map(str::to_string)
     })
     .await;
-    let download = js(&client, "return window.__downloads[0];").await;
-    let name = download[0].as_str().expect("file name").to_string();
+    let (name, bytes) = download(&client, 0).await;
     assert!(name.starts_with("synthetic-signalised-0-step") && name.ends_with("-joint.svg"), "{name}");
-    let svg = client
-        .execute_async(
-            "const done = arguments[arguments.length - 1]; fetch(window.__downloads[0][1]).then(r => r.text()).then(done, e => done('error: ' + e));",
-            vec![],
-        )
-        .await
-        .expect("read the exported SVG");
-    let svg = svg.as_str().expect("SVG text");
+    let svg = String::from_utf8(bytes).expect("SVG text");
+    let svg = svg.as_str();
     let elements = svg_elements(svg);
     assert_eq!(elements.first().map(|e| e.0.as_str()), Some("svg"), "an SVG document");
     // One path per drawn future: every future of every agent the model predicts.
@@ -732,18 +749,13 @@ async fn the_view_exports_as_an_svg_figure_with_one_path_per_future_and_as_a_png
 
     // PNG: twice the canvas' size.
     js(&client, "document.getElementById('map-export-png').click(); return true;").await;
-    wait_for(Duration::from_secs(30), "the PNG export", || async {
+    let state = wait_for(Duration::from_secs(30), "the PNG export", || async {
         let s = js(&client, "return document.getElementById('map').dataset.export;").await;
-        s.as_str().is_some_and(|s| s.starts_with("png")).then_some(())
+        s.as_str().filter(|s| s.starts_with("png")).map(str::to_string)
     })
     .await;
-    let png = js(&client, "return window.__downloads[1];").await;
-    assert!(png[0].as_str().expect("name").ends_with(".png"), "{png}");
-    let data = png[1].as_str().expect("data URL");
-    use base64::Engine;
-    let bytes = base64::engine::general_purpose::STANDARD
-        .decode(data.strip_prefix("data:image/png;base64,").expect("a PNG data URL"))
-        .expect("base64");
+    let (name, bytes) = download(&client, 1).await;
+    assert!(name.ends_with(".png"), "{name} ({state})");
     assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
     let be = |k: usize| u32::from_be_bytes(bytes[k..k + 4].try_into().expect("4 bytes")) as f64;
     let (w, h) = canvas_size(&client).await;
@@ -813,10 +825,10 @@ async fn the_timeline_records_as_a_webm_video_of_the_length_asked_for() {
     open_scene(&client, &server, "synthetic-signalised-0", "joint").await;
     let _ = round_after(&client, 0, "the shipped joint model's first prediction").await;
     let step = js(&client, "return document.getElementById('map').dataset.step;").await;
+    capture_downloads(&client).await;
     js(
         &client,
-        "window.__downloads = []; HTMLAnchorElement.prototype.click = function () { window.__downloads.push([this.download, this.href]); };
-         for (const [id, v] of [['record-fps', '10'], ['record-seconds', '2']]) {
+        "for (const [id, v] of [['record-fps', '10'], ['record-seconds', '2']]) {
            const e = document.getElementById(id); e.value = v; e.dispatchEvent(new Event('change', { bubbles: true }));
          }
          document.getElementById('record-webm').click(); return true;",
@@ -832,30 +844,19 @@ async fn the_timeline_records_as_a_webm_video_of_the_length_asked_for() {
     })
     .await;
     assert_eq!(summary["frames"], 20, "{summary}");
-    let name = js(&client, "return window.__downloads[0][0];").await;
-    assert!(
-        name.as_str().is_some_and(|n| n.starts_with("synthetic-signalised-0-steps") && n.ends_with(".webm")),
-        "{name}"
-    );
-    let encoded = client
-        .execute_async(
-            "const done = arguments[arguments.length - 1];
-             fetch(window.__downloads[0][1]).then(r => r.arrayBuffer()).then(b => {
-               let s = ''; const u = new Uint8Array(b); for (let i = 0; i < u.length; i++) s += String.fromCharCode(u[i]);
-               done(btoa(s));
-             }, e => done('error: ' + e));",
-            vec![],
-        )
-        .await
-        .expect("read the video");
-    use base64::Engine;
-    let bytes = base64::engine::general_purpose::STANDARD.decode(encoded.as_str().expect("base64")).expect("base64");
+    let (name, bytes) = download(&client, 0).await;
+    assert!(name.starts_with("synthetic-signalised-0-steps") && name.ends_with(".webm"), "{name}");
     assert_eq!(&bytes[..4], &[0x1A, 0x45, 0xDF, 0xA3], "an EBML header");
     let (doc_type, last, blocks) = webm_last_frame(&bytes);
     assert_eq!(doc_type, "webm");
     // The last frame starts one frame before the end.
     let duration = last + 0.1;
-    println!("{} bytes, {blocks} frames, {duration:.2} s (asked for 2 s at 10 fps)", bytes.len());
+    println!(
+        "{} bytes, {blocks} frames ({} of the 20 steps drawn), {duration:.2} s (asked for 2 s at 10 fps)",
+        bytes.len(),
+        summary["drawn"]
+    );
+    assert!(summary["drawn"].as_u64().is_some_and(|d| (1..=20).contains(&d)), "{summary}");
     assert!((duration - 2.0).abs() <= 0.2, "{duration:.3} s, {blocks} blocks");
     // The step is back where it was.
     assert_eq!(js(&client, "return document.getElementById('map').dataset.step;").await, step);

@@ -161,16 +161,20 @@ pub fn MapView(
         let result = last_frame.with_value(|f| {
             let Some(f) = f else { return Err("nothing is drawn yet".to_string()) };
             let figure = Figure { scene: &f.scene, step: f.step, view: f.view, overlay: f.overlay() };
-            match format {
-                "svg" => {
-                    figure::download_text(&figure::file_name(&figure, "svg"), "image/svg+xml", &figure::svg(&figure))
-                }
-                _ => figure::download(&figure::file_name(&figure, "png"), &figure::png_data_url(&figure)?),
+            let name = figure::file_name(&figure, format);
+            if format == "svg" {
+                // What the file holds, counted in it.
+                let svg = figure::svg(&figure);
+                figure::download_text(&name, "image/svg+xml", &svg)
+                    .map(|()| format!("{} futures", svg.matches("class=\"future\"").count()))
+            } else {
+                let size = |css: f64| (css * figure::PNG_SCALE).round();
+                figure::download(&name, &figure::png_data_url(&figure)?)
+                    .map(|()| format!("{}×{} px", size(f.view.width), size(f.view.height)))
             }
-            .map(|()| figure::drawn_futures(&figure))
         });
         match result {
-            Ok(futures) => set_export_state.set(format!("{format}: {futures} futures")),
+            Ok(what) => set_export_state.set(format!("{format}: {what}")),
             Err(e) => set_export_state.set(format!("{format} failed: {e}")),
         }
     };

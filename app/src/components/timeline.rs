@@ -8,8 +8,8 @@ use std::cell::Cell;
 use std::rc::Rc;
 use std::time::Duration;
 
-/// Records the maps while the time step goes through `steps`, one per frame at `fps`, then puts
-/// the step back and offers the video as `name`; `report` hears the state.
+/// Records the maps while the time step goes through `steps`, one per frame at `fps` by the clock,
+/// then puts the step back and offers the video as `name`; `report` hears the state.
 fn record_video(
     a: Analysis,
     steps: Vec<usize>,
@@ -20,6 +20,9 @@ fn record_video(
     let restore = a.step.get_untracked();
     let frames = steps.len();
     let seconds = frames as f64 / fps;
+    // Frames that showed a new step (fewer than `frames` where the page was too busy for some).
+    let drawn = Rc::new(Cell::new(0usize));
+    let counted = drawn.clone();
     let recorder = Rc::new(Recorder::start(fps, move |result| {
         let outcome = result.and_then(|blob| {
             let bytes = blob.size();
@@ -28,34 +31,49 @@ fn record_video(
         match outcome {
             Ok(bytes) => report(
                 "done".into(),
-                Some(format!("{{\"frames\":{frames},\"fps\":{fps},\"seconds\":{seconds},\"bytes\":{bytes}}}")),
+                Some(
+                    serde_json::json!({ "frames": frames, "drawn": counted.get(), "fps": fps, "seconds": seconds, "bytes": bytes })
+                        .to_string(),
+                ),
             ),
             Err(e) => report(format!("error: {e}"), None),
         }
     })?);
     report("recording".into(), None);
-    let next = Rc::new(Cell::new(0usize));
+    // Frames go by the clock, not by the ticks: a tick the loaded page runs late shows the step
+    // due at that moment (skipping the ones it missed), so the video lasts as long as asked.
+    let started = js_sys::Date::now();
+    let shown = Rc::new(Cell::new(None::<usize>));
     let handle: Rc<Cell<Option<IntervalHandle>>> = Rc::default();
     let tick = {
         let (handle, recorder) = (handle.clone(), recorder.clone());
         move || {
-            let k = next.get();
-            next.set(k + 1);
+            let k = ((js_sys::Date::now() - started) / 1000.0 * fps) as usize;
+            // Every tick copies what the maps show now, so the stream has a frame at every
+            // moment, the last one included, however late the page draws.
+            recorder.copy_frame();
             if k >= steps.len() {
                 if let Some(h) = handle.take() {
                     h.clear();
                 }
-                recorder.stop();
+                // The last copy is encoded within a frame; then the recording ends.
+                let recorder = recorder.clone();
+                set_timeout(move || recorder.stop(), Duration::from_secs_f64(1.0 / fps));
                 a.step.set(restore);
                 return;
             }
+            if shown.replace(Some(k)) == Some(k) {
+                return;
+            }
+            drawn.set(drawn.get() + 1);
             a.step.set(steps[k]);
             // The maps draw the step in the next animation frame; copy it in the one after.
             let recorder = recorder.clone();
             request_animation_frame(move || request_animation_frame(move || recorder.copy_frame()));
         }
     };
-    let interval = set_interval_with_handle(tick, Duration::from_secs_f64(1.0 / fps)).map_err(|e| format!("{e:?}"))?;
+    // Twice a frame, so that each frame's step is shown within half a frame of its time.
+    let interval = set_interval_with_handle(tick, Duration::from_secs_f64(0.5 / fps)).map_err(|e| format!("{e:?}"))?;
     handle.set(Some(interval));
     Ok(())
 }
@@ -117,10 +135,7 @@ pub fn Timeline() -> impl IntoView {
         let from = a.step.get_untracked();
         let from = if from >= last { t.current_step.min(last) } else { from };
         a.playing.set(false);
-        let name = format!(
-            "{}-steps{from}-{last}.webm",
-            scene.id.replace(|c: char| !c.is_ascii_alphanumeric() && c != '-', "_")
-        );
+        let name = crate::figure::safe_file_name(&format!("{}-steps{from}-{last}.webm", scene.id));
         if let Err(e) = record_video(a, video::frame_steps(from, last, frames), fps, name, report) {
             report(format!("error: {e}"), None);
         }

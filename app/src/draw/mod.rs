@@ -60,19 +60,23 @@ impl RoadLayer {
         if let Some(layer) = cached.filter(|l| l.key == key) {
             return Some(layer);
         }
-        let canvas = web_sys::window()?
-            .document()?
-            .create_element("canvas")
-            .ok()?
-            .dyn_into::<web_sys::HtmlCanvasElement>()
-            .ok()?;
-        canvas.set_width((view.width * pixel_ratio).round() as u32);
-        canvas.set_height((view.height * pixel_ratio).round() as u32);
-        let ctx = canvas.get_context("2d").ok()??.dyn_into::<CanvasRenderingContext2d>().ok()?;
+        let size = |css: f64| (css * pixel_ratio).round() as u32;
+        let (canvas, ctx) = offscreen_canvas(size(view.width), size(view.height))?;
         let _ = ctx.set_transform(pixel_ratio, 0.0, 0.0, pixel_ratio, 0.0, 0.0);
         let polylines = draw_road(&ctx, scene, view);
         Some(RoadLayer { key, canvas, polylines })
     }
+}
+
+/// A canvas of `width` × `height` device pixels that is not on the page, with its 2D context
+/// (`None` where the page cannot make one).
+pub fn offscreen_canvas(width: u32, height: u32) -> Option<(web_sys::HtmlCanvasElement, CanvasRenderingContext2d)> {
+    let canvas =
+        web_sys::window()?.document()?.create_element("canvas").ok()?.dyn_into::<web_sys::HtmlCanvasElement>().ok()?;
+    canvas.set_width(width);
+    canvas.set_height(height);
+    let ctx = canvas.get_context("2d").ok()??.dyn_into::<CanvasRenderingContext2d>().ok()?;
+    Some((canvas, ctx))
 }
 
 /// Draws the road graph of `scene` (polylines by kind, crosswalks and areas filled); returns

@@ -260,8 +260,7 @@ impl SvgPainter {
             (x + c * ex - s * ey, y + s * ex + c * ey)
         };
         let (sx, sy) = at(start);
-        let command = if self.recording.borrow().current.is_some() { 'L' } else { 'M' };
-        self.point(command, sx, sy);
+        self.line_to(sx, sy);
         let pieces = (sweep / PI).ceil().max(1.0) as usize;
         let mut r = self.recording.borrow_mut();
         let (scale, turn) = (r.state.scale(), r.state.turn());

@@ -87,12 +87,7 @@ impl SceneTransformer {
     /// model then predicts its anchors exactly (scores, scales and headings as learned), the
     /// "anchors alone" every learned figure is reported against. Unanchored, its positions are 0.
     pub fn anchors_alone(&self) -> SceneTransformer {
-        self.clone().with_decoder(self.decoder.without_position_outputs())
-    }
-
-    fn with_decoder(mut self, decoder: Decoder) -> Self {
-        self.decoder = decoder;
-        self
+        SceneTransformer { encoder: self.encoder.clone(), decoder: self.decoder.without_position_outputs() }
     }
 
     /// Parameter count of every layer, named as the paper's table names it, in table order

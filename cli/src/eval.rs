@@ -13,8 +13,9 @@ use model::artifact::weights;
 use model::output::metrics::{MetricsReport, MissCriterion, POOLED, TYPE_MEAN};
 use std::path::{Path, PathBuf};
 use training::counterfactual::{CounterfactualMetrics, evaluate_counterfactuals, pair_up};
-use training::evaluate::{EvalOptions, EvalReport, EvalTask, evaluate, evaluate_views};
+use training::evaluate::{EvalOptions, EvalReport, EvalTask, ScoredView, evaluate_views_into};
 use training::goal_path::{GoalPathReport, goal_path_report};
+use training::report::ReportWriter;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Task {
@@ -99,6 +100,11 @@ pub struct EvalArgs {
     /// factual future, the other agents' predicted reaction scored against the simulator's re-run.
     #[arg(long, value_name = "DIR", conflicts_with_all = ["findings", "scene_dirs", "synthetic", "plot"])]
     counterfactuals: Option<PathBuf>,
+    /// Also write a browsable report here: one JSON per evaluated scene (its metrics, the task's
+    /// query, the futures) with the scene itself, and an index sorted worst first
+    /// (`server --reports DIR` serves it; the app lists and opens its scenes without inference).
+    #[arg(long, value_name = "DIR", conflicts_with = "findings")]
+    report: Option<PathBuf>,
     /// CPU backend.
     #[arg(long, value_enum, default_value = "flex")]
     backend: Backend,
@@ -242,9 +248,23 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     // With motion prediction, finding 5 as numbers (the other agents' minADE at the longest
     // horizon with the AV's future shown, CMP, and without it, MP: the same forward pass) and the
     // AV's path to its true goal beside the anchors alone.
+    let model_id = card.as_ref().map(|c| c.id.clone()).unwrap_or_else(|| {
+        args.weights.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "model".into())
+    });
+    let mut writer = args
+        .report
+        .as_ref()
+        .map(|dir| ReportWriter::create(dir, &model_id, options.task, formulation, &config, &options))
+        .transpose()?;
+    let mut sink = |view: ScoredView<'_>| {
+        if let Some(w) = writer.as_mut() {
+            w.add(view)
+        }
+    };
     let (report, findings) = if options.task == EvalTask::Mp {
         let tasks = [EvalTask::Mp, EvalTask::CmpOthers, EvalTask::MpOthers];
-        let mut r = evaluate_views(&model, &config, formulation, &set, &options, &tasks, &device)?.into_iter();
+        let mut r =
+            evaluate_views_into(&model, &config, formulation, &set, &options, &tasks, &device, &mut sink)?.into_iter();
         let (mp, cmp, mp_others) = (r.next().expect("3 reports"), r.next().expect("3"), r.next().expect("3"));
         let others = |r: &EvalReport| {
             let h = r.model.marginal.iter().map(|row| row.horizon.clone()).next_back().unwrap_or_default();
@@ -255,8 +275,22 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         let findings = (others(&cmp), others(&mp_others), goal_path);
         (mp, Some(findings))
     } else {
-        (evaluate(&model, &config, formulation, &set, &options, &device)?, None)
+        let tasks = [options.task];
+        let mut r = evaluate_views_into(&model, &config, formulation, &set, &options, &tasks, &device, &mut sink)?;
+        (r.remove(0), None)
     };
+    if let (Some(w), Some(dir)) = (writer, &args.report) {
+        let command =
+            std::env::args().map(|a| if a.contains(' ') { format!("'{a}'") } else { a }).collect::<Vec<_>>().join(" ");
+        let index = w.finish(&command)?;
+        eprintln!(
+            "wrote a report of {} scenes to {} (worst first by minADE@{}: {})",
+            index.scenes.len(),
+            dir.display(),
+            index.horizon,
+            index.scenes.first().map_or_else(|| "none".to_string(), |e| e.scene.clone())
+        );
+    }
     if args.json {
         let mut value = serde_json::to_value(&report)?;
         if let Some((cmp, mp, goal_path)) = findings {

@@ -104,6 +104,15 @@ pub struct TrainArgs {
     /// `generate --counterfactuals K`.
     #[arg(long, default_value_t = 0, value_name = "P")]
     counterfactual_pairs: usize,
+    /// Weight of the pairs' reaction loss: every future's predicted change between the two
+    /// samples of a pair against the others' true change (0: the paper's loss only). Needs
+    /// --counterfactual-pairs.
+    #[arg(long, default_value_t = 0.0, value_name = "W")]
+    reaction_weight: f64,
+    /// Start from these weights (`.stw`, e.g. `static/models/joint.stw`) instead of a fresh
+    /// initialisation: the model is the file's (the preset and its overrides must agree with it).
+    #[arg(long, value_name = "WEIGHTS")]
+    init: Option<PathBuf>,
     /// Seed of initialisation, data order, masks and augmentation.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -162,8 +171,9 @@ impl Observer for Progress {
     fn step(&mut self, r: &StepRecord) {
         self.bar.set_position(r.step as u64);
         self.bar.set_message(format!(
-            "loss {:.2}  lr {:.1e}  |g| {:.1}  {:.1} scenes/s  input {:.0} %",
+            "loss {:.2}{}  lr {:.1e}  |g| {:.1}  {:.1} scenes/s  input {:.0} %",
             r.loss,
+            if r.reaction > 0.0 { format!(" (reaction {:.1})", r.reaction) } else { String::new() },
             r.learning_rate,
             r.grad_norm,
             r.scenes_per_second,
@@ -182,7 +192,13 @@ impl Observer for Progress {
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.shards >= 1, "--shards must be at least 1, not {}", args.shards);
-    let mut model = args.preset.config();
+    let mut model = match &args.init {
+        Some(path) => {
+            let bytes = std::fs::read(path).with_context(|| format!("--init {}", path.display()))?;
+            weights::read_header(&bytes).with_context(|| format!("--init {}", path.display()))?.config
+        }
+        None => args.preset.config(),
+    };
     if let Some(d) = args.d_model {
         model.d_model = d;
         model.embedding_dim = d;
@@ -210,6 +226,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .with_shards(args.shards)
         .with_label_smoothing(args.label_smoothing)
         .with_counterfactual_pairs(args.counterfactual_pairs)
+        .with_reaction_weight(args.reaction_weight)
+        .with_init_weights(args.init.as_ref().map(|p| p.display().to_string()))
         .with_classification_weight(args.classification_weight)
         .with_seed(args.seed)
         .with_validate_every(args.validate_every)
@@ -264,10 +282,17 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             precision: args.precision,
             parameters: weights::read_header(&bytes)?.parameters,
             training: TrainingSummary {
-                data: train_set.describe(),
-                tasks: match args.counterfactual_pairs {
-                    0 => args.tasks.as_str().to_string(),
-                    p => format!("{}, {p} counterfactual pairs (CMP) per batch", args.tasks.as_str()),
+                data: match &args.init {
+                    None => train_set.describe(),
+                    Some(init) => format!("{}, starting from the weights {}", train_set.describe(), init.display()),
+                },
+                tasks: match (args.counterfactual_pairs, args.reaction_weight) {
+                    (0, _) => args.tasks.as_str().to_string(),
+                    (p, w) if w > 0.0 => format!(
+                        "{}, {p} counterfactual pairs (CMP) per batch, reaction loss weight {w}",
+                        args.tasks.as_str()
+                    ),
+                    (p, _) => format!("{}, {p} counterfactual pairs (CMP) per batch", args.tasks.as_str()),
                 },
                 steps: outcome.steps,
                 batch_size: args.batch_size,

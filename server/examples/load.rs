@@ -154,7 +154,11 @@ async fn main() -> anyhow::Result<()> {
             write_model(&dir, &args.preset, args.precision)?;
             let models = ModelStore::load(std::slice::from_ref(&dir));
             anyhow::ensure!(models.rejected().is_empty(), "bench model rejected: {:?}", models.rejected());
-            let state = AppState { scenes: Arc::new(SceneStore::load(&[])), models: Arc::new(models) };
+            let state = AppState {
+                scenes: Arc::new(SceneStore::load(&[])),
+                models: Arc::new(models),
+                reports: Default::default(),
+            };
             if args.keep_models.is_none() {
                 let _ = std::fs::remove_dir_all(&dir);
             }

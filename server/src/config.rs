@@ -24,6 +24,10 @@ pub struct ServerConfig {
     #[arg(long = "models", value_name = "DIR", env = "SCENE_TRANSFORMER_MODELS", value_delimiter = ':')]
     pub models: Vec<PathBuf>,
     /// The built app (Trunk's output directory). `--app` is an alias.
+    /// An evaluation report to serve (`scene-transformer eval --report DIR`): the app lists its
+    /// scenes worst first and opens them with the stored futures; its scenes join the served ones.
+    #[arg(long = "reports", value_name = "DIR", env = "SCENE_TRANSFORMER_REPORTS")]
+    pub reports: Option<PathBuf>,
     #[arg(
         long = "static",
         alias = "app",

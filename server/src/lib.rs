@@ -11,6 +11,9 @@
 //! - `GET /api/scenes/{id}/counterfactual?agent=&path=x,y;…` (or `&intervention=stop`, …) — the
 //!   simulator's re-run of a synthetic scene with the agent's future imposed or its behaviour
 //!   changed: every agent's re-run future and how far it moved ([`counterfactual`]);
+//! - `GET /api/reports` — the evaluation report served with `--reports DIR` (`eval --report`):
+//!   model, task and every scene's figures, worst first; 404 without one ([`reports`]);
+//! - `GET /api/reports/{scene}` — one scene's report: metrics, the task's query, the futures;
 //! - `GET /api/models` — every served model's card, size, content hash and weights URL, and the
 //!   model files rejected at start-up;
 //! - `GET /api/models/{id}` — one model's entry;
@@ -32,6 +35,7 @@ pub mod http_cache;
 pub mod limits;
 mod listen;
 pub mod models;
+pub mod reports;
 mod routes;
 pub mod scenes;
 mod source;
@@ -41,6 +45,7 @@ pub use config::{Limits, LogFormat, ServerConfig};
 pub use error::AppError;
 pub use listen::{serve_until, shutdown_signal};
 pub use models::ModelStore;
+pub use reports::ReportStore;
 pub use routes::{DEFAULT_PAGE, MAX_PAGE};
 pub use scene::listing::{SCENE_MEDIA_TYPE, WEIGHTS_MEDIA_TYPE};
 pub use scenes::SceneStore;
@@ -57,12 +62,14 @@ use std::sync::Arc;
 pub struct AppState {
     pub scenes: Arc<SceneStore>,
     pub models: Arc<ModelStore>,
+    /// The evaluation report of `--reports DIR` (empty without one).
+    pub reports: Arc<ReportStore>,
 }
 
 impl AppState {
     /// Every file and directory rejected while loading, scenes first.
     pub fn rejected(&self) -> Vec<Rejected> {
-        self.scenes.rejected().iter().chain(self.models.rejected()).cloned().collect()
+        self.scenes.rejected().iter().chain(self.models.rejected()).chain(self.reports.rejected()).cloned().collect()
     }
 }
 
@@ -79,6 +86,8 @@ pub fn router_with_limits(state: AppState, static_dir: &Path, limits: &Limits) -
         .route("/scenes", get(routes::scenes_list))
         .route("/scenes/{id}", get(routes::scene_get))
         .route("/scenes/{id}/counterfactual", get(counterfactual::counterfactual_get))
+        .route("/reports", get(routes::reports_index_get))
+        .route("/reports/{id}", get(routes::report_scene_get))
         .route("/models", get(routes::models_list))
         .route("/models/{id}", get(routes::model_get))
         .route("/models/{id}/weights", get(routes::model_weights_get))
@@ -97,6 +106,8 @@ pub fn router_with_limits(state: AppState, static_dir: &Path, limits: &Limits) -
 pub enum StartupError {
     #[error("--strict: {} file(s) or directories rejected:\n{}", .0.len(), list(.0))]
     Rejected(Vec<Rejected>),
+    #[error(transparent)]
+    Report(#[from] reports::ReportLoadError),
 }
 
 fn list(rejected: &[Rejected]) -> String {
@@ -106,9 +117,15 @@ fn list(rejected: &[Rejected]) -> String {
 /// Loads the scenes and models `config` names (embedded defaults included); with `--strict`,
 /// any rejection is an error.
 pub fn load(config: &ServerConfig) -> Result<AppState, StartupError> {
+    let reports = ReportStore::load(config.reports.as_deref())?;
+    let mut scenes = SceneStore::load(&config.scenes);
+    if let Some(dir) = reports.scenes_dir() {
+        scenes.load_dir_beside(dir);
+    }
     let state = AppState {
-        scenes: Arc::new(SceneStore::load(&config.scenes)),
+        scenes: Arc::new(scenes),
         models: Arc::new(ModelStore::load(&config.models)),
+        reports: Arc::new(reports),
     };
     let rejected = state.rejected();
     if config.strict && !rejected.is_empty() {
@@ -117,8 +134,9 @@ pub fn load(config: &ServerConfig) -> Result<AppState, StartupError> {
     tracing::info!(
         scenes = state.scenes.len(),
         models = state.models.len(),
+        report_scenes = state.reports.len(),
         rejected = rejected.len(),
-        "scenes and models loaded"
+        "scenes, models and report loaded"
     );
     Ok(state)
 }

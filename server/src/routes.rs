@@ -57,7 +57,8 @@ pub async fn health_get(State(state): State<AppState>) -> impl IntoResponse {
         "version": env!("CARGO_PKG_VERSION"),
         "scenes": state.scenes.len(),
         "models": state.models.len(),
-        "rejected": state.scenes.rejected().len() + state.models.rejected().len(),
+        "report_scenes": state.reports.len(),
+        "rejected": state.rejected().len(),
     }))
     .into_response();
     response.headers_mut().insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
@@ -217,6 +218,40 @@ pub async fn model_weights_get(
         response.headers_mut().insert(header::CONTENT_DISPOSITION, value);
     }
     Ok(response)
+}
+
+fn json_body(bytes: Bytes) -> Response {
+    let mut response = bytes.into_response();
+    let headers = response.headers_mut();
+    headers.insert(header::CONTENT_TYPE, HeaderValue::from_static("application/json"));
+    // The report may be rewritten and the server restarted on the same port: revalidate.
+    headers.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
+    response
+}
+
+/// `GET /api/reports`: the served evaluation report's index (scenes worst first).
+pub async fn reports_index_get(State(state): State<AppState>) -> Result<Response, AppError> {
+    let index = state.reports.index().ok_or_else(|| {
+        AppError::FileNotFound("this server serves no evaluation report (start it with --reports DIR, written by `scene-transformer eval --report DIR`)".into())
+    })?;
+    Ok(json_body(index))
+}
+
+/// `GET /api/reports/{id}`: one scene's report (metrics, the task's query, the stored futures).
+pub async fn report_scene_get(
+    State(state): State<AppState>,
+    ApiPath(id): ApiPath<String>,
+) -> Result<Response, AppError> {
+    let path = state
+        .reports
+        .futures_path(&id)
+        .ok_or_else(|| AppError::FileNotFound(format!("the served report has no scene {id:?}")))?
+        .to_path_buf();
+    let bytes = tokio::fs::read(&path).await.map_err(|e| {
+        tracing::error!(path = %path.display(), error = %e, "report file unreadable");
+        AppError::Internal
+    })?;
+    Ok(json_body(Bytes::from(bytes)))
 }
 
 pub async fn api_not_found(uri: Uri) -> AppError {

@@ -69,6 +69,31 @@ impl SceneStore {
         store
     }
 
+    /// Adds the scenes of `dir` (a report's) beside those already served: a scene served already
+    /// with the very same content is not added twice; one with the same id and other content is
+    /// rejected.
+    pub fn load_dir_beside(&mut self, dir: &Path) {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return self.reject(dir.display().to_string(), "cannot read the report's scene directory".into());
+        };
+        let mut paths: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
+        paths.sort();
+        for path in paths.into_iter().filter(|p| is_scene_file(p) && p.is_file()) {
+            let bytes = match std::fs::read(&path) {
+                Ok(bytes) => bytes,
+                Err(e) => {
+                    self.reject(path.display().to_string(), format!("cannot read: {e}"));
+                    continue;
+                }
+            };
+            let served = Scene::from_bytes(&bytes).ok().and_then(|s| self.scenes.get(&s.id).cloned().map(|e| (s, e)));
+            match served {
+                Some((scene, entry)) if entry.scene == scene => continue,
+                _ => self.add(path.display().to_string(), &bytes, Origin::Directory(dir.to_path_buf())),
+            }
+        }
+    }
+
     fn load_dir(&mut self, dir: &Path) {
         let entries = match std::fs::read_dir(dir) {
             Ok(entries) => entries,

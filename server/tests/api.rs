@@ -601,3 +601,121 @@ async fn the_binary_reports_a_corrupt_model_at_start_up_and_fails_with_strict() 
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("Rejected at start-up") && stderr.contains("broken.stw"), "{stderr}");
 }
+
+/// A report as `eval --report` writes it, by hand: two embedded scenes and one scene the server
+/// does not otherwise serve, one entry whose files are missing.
+fn write_report(dir: &Path) -> Vec<(String, f64)> {
+    use model::artifact::report::*;
+    use model::output::forecast::Forecast;
+    std::fs::create_dir_all(dir.join(FUTURES_DIR)).unwrap();
+    std::fs::create_dir_all(dir.join(SCENES_DIR)).unwrap();
+    let defaults = SceneStore::load(&[]);
+    let mut scenes: Vec<Scene> = defaults.iter().take(2).map(|e| e.scene.clone()).collect();
+    let mut own = scenes[0].clone();
+    own.id = "only-in-the-report".into();
+    scenes.push(own);
+    let mut entries = Vec::new();
+    let mut figures = Vec::new();
+    for (scene, min_ade) in scenes.iter().zip([1.0, 3.0, 2.0]) {
+        let stem = file_stem(&scene.id);
+        let report = SceneReport {
+            version: REPORT_VERSION,
+            scene: scene.id.clone(),
+            model: "joint".into(),
+            task: "mp".into(),
+            metrics: [("minADE@8s".to_string(), min_ade)].into(),
+            scored: vec![],
+            conditioned: vec![],
+            goals: Default::default(),
+            futures: Futures {
+                frame: model::input::frame::SceneFrame { origin: [1.0, 2.0, 0.0], heading: 0.5 },
+                slots: vec![0],
+                joint: Forecast { agents: vec![], joint: Some(vec![1.0]) },
+                marginal: Forecast { agents: vec![], joint: None },
+            },
+        };
+        std::fs::write(dir.join(format!("{FUTURES_DIR}/{stem}.json")), serde_json::to_vec(&report).unwrap()).unwrap();
+        std::fs::write(dir.join(format!("{SCENES_DIR}/{stem}.scene")), scene.to_binary()).unwrap();
+        entries.push(ReportEntry {
+            scene: scene.id.clone(),
+            futures: format!("{FUTURES_DIR}/{stem}.json"),
+            scene_file: format!("{SCENES_DIR}/{stem}.scene"),
+            agents: 1,
+            min_ade: Some(min_ade),
+            min_fde: None,
+            miss_rate: None,
+            cv_min_ade: None,
+        });
+        figures.push((scene.id.clone(), min_ade));
+    }
+    let mut missing = entries[0].clone();
+    missing.scene = "gone".into();
+    missing.futures = "futures/gone.json".into();
+    entries.push(missing);
+    let index = ReportIndex {
+        version: REPORT_VERSION,
+        model: "joint".into(),
+        loss: model::nn::loss::LossFormulation::Joint,
+        config: model::ModelConfig::small(),
+        task: "mp".into(),
+        horizon: "8s".into(),
+        command: "by hand".into(),
+        scenes: entries,
+    };
+    std::fs::write(dir.join(INDEX_FILE), serde_json::to_vec(&index).unwrap()).unwrap();
+    figures
+}
+
+#[tokio::test]
+async fn a_report_lists_its_scenes_worst_first_and_serves_each_ones_futures_and_scene() {
+    use clap::Parser;
+    let dir = temp_dir("report");
+    let figures = write_report(&dir);
+    let config = ServerConfig::try_parse_from(["server", "--reports", dir.to_str().unwrap()]).unwrap();
+    let state = server::load(&config).expect("the report loads");
+    let rejected = state.rejected();
+    assert_eq!(rejected.len(), 1, "{rejected:?}");
+    assert!(rejected[0].reason.contains("scene gone: the file is missing"), "{rejected:?}");
+    let router = server::router(state.clone(), Path::new("/nonexistent"));
+    let s = serve_router(router, state, &Limits::default()).await;
+
+    let index = json(format!("{}/api/reports", s.url)).await;
+    let order: Vec<&str> = index["scenes"].as_array().unwrap().iter().map(|e| e["scene"].as_str().unwrap()).collect();
+    let mut want = figures.clone();
+    want.sort_by(|a, b| b.1.total_cmp(&a.1));
+    assert_eq!(
+        order,
+        want.iter().map(|(id, _)| id.as_str()).collect::<Vec<_>>(),
+        "worst first, the missing one left out"
+    );
+    for (id, min_ade) in &figures {
+        let report = json(format!("{}/api/reports/{id}", s.url)).await;
+        assert_eq!(report["metrics"]["minADE@8s"].as_f64(), Some(*min_ade));
+        assert_eq!(report["futures"]["frame"]["heading"].as_f64(), Some(0.5));
+    }
+    // The report's own scene is served like the others; the embedded ones once.
+    let scene = reqwest::Client::new()
+        .get(format!("{}/api/scenes/only-in-the-report", s.url))
+        .header("accept", SCENE_MEDIA_TYPE)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(scene.status(), 200);
+    assert_eq!(Scene::from_binary(&scene.bytes().await.unwrap()).unwrap().id, "only-in-the-report");
+    let health = json(format!("{}/api/health", s.url)).await;
+    assert_eq!(health["report_scenes"], 3);
+    assert_eq!(health["scenes"].as_u64().unwrap() as usize, SceneStore::load(&[]).len() + 1);
+    let missing = reqwest::get(format!("{}/api/reports/nope", s.url)).await.unwrap();
+    assert_eq!(missing.status(), 404);
+    assert!(missing.text().await.unwrap().contains("the served report has no scene"));
+
+    // Without --reports: a 404 that says how to serve one; a directory without an index is refused.
+    let plain = start(Path::new("/nonexistent")).await;
+    let none = reqwest::get(format!("{}/api/reports", plain.url)).await.unwrap();
+    assert_eq!(none.status(), 404);
+    assert!(none.text().await.unwrap().contains("--reports DIR"));
+    let empty = temp_dir("report-empty");
+    let config = ServerConfig::try_parse_from(["server", "--reports", empty.to_str().unwrap()]).unwrap();
+    let err = server::load(&config).expect_err("no index").to_string();
+    assert!(err.contains("cannot read index.json"), "{err}");
+}

@@ -280,7 +280,11 @@ async fn panicking() -> &'static str {
 }
 
 fn empty_state() -> AppState {
-    AppState { scenes: Arc::new(SceneStore::default()), models: Arc::new(ModelStore::empty()) }
+    AppState {
+        scenes: Arc::new(SceneStore::default()),
+        models: Arc::new(ModelStore::empty()),
+        reports: Default::default(),
+    }
 }
 
 #[tokio::test]

@@ -862,3 +862,77 @@ async fn the_timeline_records_as_a_webm_video_of_the_length_asked_for() {
     assert_eq!(js(&client, "return document.getElementById('map').dataset.step;").await, step);
     client.close().await.expect("close");
 }
+
+/// `eval --report`'s output served with `--reports`: the app lists the report's scenes worst
+/// first and opens one with the futures the report stored — under the task's query (CMP: the AV's
+/// future shown), drawn exactly, with nothing run.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_served_report_lists_its_scenes_worst_first_and_opens_one_with_its_stored_futures() {
+    use model::nn::loss::LossFormulation::Joint;
+    use training::evaluate::{EvalOptions, EvalTask, evaluate_views_into};
+    use training::report::ReportWriter;
+    // The report: the shipped joint model on the default scenes, the AV's future shown.
+    let dir = TempDir::new("e2e-report");
+    let bytes = std::fs::read(support::workspace_root().join("static/models/joint.stw")).expect("shipped weights");
+    let device = burn::tensor::Device::flex();
+    let (config, model) = weights::from_bytes(&bytes, &device).expect("weights");
+    let scenes: Vec<scene::Scene> = server::SceneStore::load(&[]).iter().map(|e| e.scene.clone()).collect();
+    let set = training::SceneSet::Loaded { scenes, description: "the default scenes".into() };
+    let task = EvalTask::CmpOthers;
+    let options = EvalOptions { task, ..EvalOptions::default() };
+    let mut writer = ReportWriter::create(&dir.0, "joint", task, Joint, &config, &options).expect("report dir");
+    evaluate_views_into(&model, &config, Joint, &set, &options, &[task], &device, &mut |v| writer.add(v))
+        .expect("eval");
+    let index = writer.finish("the e2e test").expect("index");
+    assert_eq!(index.scenes.len(), set.len());
+
+    let server = support::start_server_with_report(&dir.0).await;
+    let (_driver, client) = start_browser(BrowserOptions { webgpu: false }).await;
+    client.goto(&format!("{}/#v=1&models=joint", server.url)).await.expect("open the app");
+    let listed: Vec<(String, f64)> = wait_for(Duration::from_secs(60), "the report's list", || async {
+        let v = js(&client, "return [...document.querySelectorAll('#report-list li')].map(li => [li.dataset.sceneId, li.dataset.minAde]);").await;
+        let rows = v.as_array()?;
+        (rows.len() == index.scenes.len()).then(|| {
+            rows.iter().map(|r| (r[0].as_str().unwrap_or_default().to_string(), r[1].as_str().unwrap_or_default().parse().unwrap_or(f64::NAN))).collect()
+        })
+    })
+    .await;
+    let ids: Vec<&str> = listed.iter().map(|(id, _)| id.as_str()).collect();
+    assert_eq!(ids, index.scenes.iter().map(|e| e.scene.as_str()).collect::<Vec<_>>(), "the index's order");
+    assert!(listed.windows(2).all(|w| w[0].1 >= w[1].1), "worst first: {listed:?}");
+    println!("report list, worst first: {listed:?}");
+
+    // Open the worst: its stored futures, the AV conditioned, nothing run.
+    let worst = &index.scenes[0];
+    let click =
+        format!("document.querySelector(\"#report-list li[data-scene-id='{}']\").click(); return true;", worst.scene);
+    js(&client, &click).await;
+    let round = wait_for(Duration::from_secs(60), "the report scene's stored round", || async {
+        let v =
+            js(&client, "const p = document.getElementById('predictions'); return p ? p.dataset.summary : null;").await;
+        let round: Value = serde_json::from_str(v.as_str()?).ok()?;
+        (round["scene"] == worst.scene.as_str() && round["models"][0]["stored"] == true).then_some(round)
+    })
+    .await;
+    assert_eq!(round["models"][0]["model"], "report: joint");
+    let text = std::fs::read_to_string(dir.0.join(&worst.futures)).expect("scene report");
+    let stored: model::artifact::report::SceneReport = serde_json::from_str(&text).expect("parse");
+    let frame = stored.futures.frame;
+    let scene = server.scenes.get(&worst.scene).expect("served").scene.clone();
+    let av_id = &scene.agents[scene.av.expect("AV")].id;
+    assert_eq!(stored.conditioned, [av_id.clone()]);
+    for a in &stored.futures.joint.agents {
+        let id = &scene.agents[a.agent].id;
+        let want: Vec<[f64; 2]> = a.positions.iter().map(|f| frame.to_world(*f.last().expect("steps"))).collect();
+        assert_close(&ends(&round, id), &want, &format!("{id}'s stored end points"));
+    }
+    let status = js(&client, "return document.getElementById('report-status').textContent;").await;
+    assert!(status.as_str().unwrap_or_default().contains("nothing run"), "{status}");
+    let mode = js(
+        &client,
+        &format!("return document.querySelector(\"#agents li[data-agent-id='{av_id}']\")?.dataset.mode ?? null;"),
+    )
+    .await;
+    assert_eq!(mode, "condition", "the AV is conditioned");
+    screenshot(&client, "analysis-report").await;
+}

@@ -114,6 +114,16 @@ pub struct TrainingConfig {
     /// (every scene of the set drawn alike).
     #[config(default = 0)]
     pub counterfactual_pairs: usize,
+    /// Weight of the counterfactual pairs' reaction loss (`crate::reaction_loss`): every future's
+    /// predicted change between the two samples of a pair against the true change of the other
+    /// agents. Needs [`Self::counterfactual_pairs`]. Default: 0 (the paper's loss only).
+    #[config(default = 0.0)]
+    pub reaction_weight: f64,
+    /// Start from these weights (a `.stw` file, e.g. a shipped model) instead of a fresh
+    /// initialisation; their configuration must be [`Self::model`]. A resumed run starts from its
+    /// checkpoint. Default: none.
+    #[config(default = "None")]
+    pub init_weights: Option<String>,
 }
 
 impl TrainingConfig {
@@ -130,6 +140,8 @@ impl TrainingConfig {
         given.entry("decay_final_fraction").or_insert(defaults.decay_final_fraction.into());
         given.entry("shards").or_insert(defaults.shards.into());
         given.entry("counterfactual_pairs").or_insert(defaults.counterfactual_pairs.into());
+        given.entry("reaction_weight").or_insert(defaults.reaction_weight.into());
+        given.entry("init_weights").or_insert(serde_json::Value::Null);
     }
 
     /// Warm-up steps for a training set of `train_scenes` scenes: 0.1 epoch by default, at least 1.
@@ -181,6 +193,25 @@ impl TrainingConfig {
                 2 * self.counterfactual_pairs,
                 self.batch_size
             ));
+        }
+        if !(self.reaction_weight >= 0.0 && self.reaction_weight.is_finite()) {
+            return Err(format!("reaction weight {} is not a non-negative number", self.reaction_weight));
+        }
+        if self.reaction_weight > 0.0 && self.counterfactual_pairs == 0 {
+            return Err("a reaction weight needs counterfactual pairs (--counterfactual-pairs P)".into());
+        }
+        if self.reaction_weight > 0.0 && self.shards > 1 {
+            // The shards are chunks of ⌈B / shards⌉ scenes; a pair's two samples must share one.
+            let per_shard = self.batch_size.div_ceil(self.shards);
+            let ordinary = self.batch_size - 2 * self.counterfactual_pairs;
+            if let Some(j) = (0..self.counterfactual_pairs)
+                .find(|j| (ordinary + 2 * j) / per_shard != (ordinary + 2 * j + 1) / per_shard)
+            {
+                return Err(format!(
+                    "{} shards of a batch of {} cut counterfactual pair {j} in two (its reaction loss needs both samples in one shard): pick shards that divide the batch into even parts",
+                    self.shards, self.batch_size
+                ));
+            }
         }
         if self.grad_clip_norm <= 0.0 {
             return Err(format!("gradient clipping norm {} is not positive", self.grad_clip_norm));
@@ -250,5 +281,19 @@ mod tests {
         assert!(c.learning_rate_at(1200, 10) > c.learning_rate_at(1800, 10));
         assert!(c.clone().with_decay_from_step(2000).check().is_err(), "a decay that never starts is refused");
         assert!(c.with_decay_final_fraction(1.5).check().is_err());
+    }
+
+    #[test]
+    fn a_reaction_weight_needs_pairs_and_shards_that_keep_them_whole() {
+        let c = TrainingConfig::new(ModelConfig::small(), LossFormulation::Joint, Tasks::Multitask, 10)
+            .with_batch_size(8)
+            .with_reaction_weight(1.0);
+        assert!(c.check().unwrap_err().contains("needs counterfactual pairs"));
+        let c = c.with_counterfactual_pairs(2);
+        assert!(c.check().is_ok());
+        assert!(c.clone().with_shards(2).check().is_ok(), "4 + 4: both pairs in the second shard");
+        let err = c.clone().with_batch_size(7).with_shards(2).check().unwrap_err();
+        assert!(err.contains("cut counterfactual pair 0 in two"), "{err}");
+        assert!(c.with_reaction_weight(-1.0).check().unwrap_err().contains("not a non-negative number"));
     }
 }

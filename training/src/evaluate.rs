@@ -59,6 +59,17 @@ impl EvalTask {
         }
     }
 
+    /// The task's name as `eval --task` spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            EvalTask::Mp => "mp",
+            EvalTask::MpAv => "mp-av",
+            EvalTask::GcpAv => "gcp-av",
+            EvalTask::MpOthers => "mp-others",
+            EvalTask::CmpOthers => "cmp-others",
+        }
+    }
+
     /// Whether the task's mask is plain motion prediction (its views differ only in the agents
     /// scored, so one forward pass serves them all: [`evaluate_views`]).
     pub fn is_motion_prediction(self) -> bool {
@@ -460,6 +471,31 @@ pub fn evaluate_views(
     tasks: &[EvalTask],
     device: &Device,
 ) -> Result<Vec<EvalReport>, SampleError> {
+    evaluate_views_into(model, config, formulation, set, options, tasks, device, &mut |_| {})
+}
+
+/// One scored prediction of [`evaluate_views_into`]: the view, the scene as stored and as the
+/// model saw it ([`ModelConfig::prepare`]), and the prediction restricted to the view's agents.
+pub struct ScoredView<'a> {
+    pub task: EvalTask,
+    pub original: &'a Scene,
+    pub prepared: &'a Scene,
+    pub prediction: &'a Prediction,
+}
+
+/// [`evaluate_views`], handing every scored prediction to `sink` as well (`eval --report`
+/// writes them: [`crate::report`]).
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_views_into(
+    model: &SceneTransformer,
+    config: &ModelConfig,
+    formulation: LossFormulation,
+    set: &SceneSet,
+    options: &EvalOptions,
+    tasks: &[EvalTask],
+    device: &Device,
+    sink: &mut dyn FnMut(ScoredView<'_>),
+) -> Result<Vec<EvalReport>, SampleError> {
     let model = model.valid();
     let first = config.prepare(&set.get(0)?);
     let horizons = horizons_for(options, &first);
@@ -478,9 +514,8 @@ pub fn evaluate_views(
     passes.extend((0..tasks.len()).filter(|&k| !tasks[k].is_motion_prediction()).map(|k| vec![k]));
     let chunk = options.batch_size.max(1) * 4;
     for start in (0..set.len()).step_by(chunk) {
-        let scenes = (start..(start + chunk).min(set.len()))
-            .map(|i| set.get(i).map(|s| config.prepare(&s)))
-            .collect::<Result<Vec<_>, _>>()?;
+        let originals = (start..(start + chunk).min(set.len())).map(|i| set.get(i)).collect::<Result<Vec<_>, _>>()?;
+        let scenes: Vec<Scene> = originals.iter().map(|s| config.prepare(s)).collect();
         for pass in &passes {
             let task = tasks[pass[0]];
             let masks: Vec<TaskMask> = scenes.iter().map(|s| task.mask(s)).collect();
@@ -494,14 +529,17 @@ pub fn evaluate_views(
                 })
                 .collect();
             let predictions = predict_with_masks(&model, config, &scenes, &masks, &scored, options, device)?;
-            for (scene, p) in scenes.iter().zip(&predictions) {
+            for ((scene, p), original) in scenes.iter().zip(&predictions).zip(&originals) {
                 if let [k] = pass[..] {
                     scorers[k].add(scene, p);
+                    sink(ScoredView { task: tasks[k], original, prepared: scene, prediction: p });
                     continue;
                 }
                 for &k in pass {
                     let view = tasks[k].scored(scene);
-                    scorers[k].add(scene, &p.restricted(|a| view.contains(&a)));
+                    let restricted = p.restricted(|a| view.contains(&a));
+                    scorers[k].add(scene, &restricted);
+                    sink(ScoredView { task: tasks[k], original, prepared: scene, prediction: &restricted });
                 }
             }
         }

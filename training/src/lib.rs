@@ -1,7 +1,8 @@
 //! Native training and evaluation of the Scene Transformer (`model`): the data a run reads
 //! ([`dataset`]), the batches it builds ([`sampler`]), the optimiser step ([`optimizer`]), the loop
 //! with its log and checkpoints ([`trainer`], [`checkpoint`]) and the metrics tables
-//! ([`evaluate`]; what goal conditioning learned: [`goal_path`]). The `scene-transformer` CLI only parses flags, picks the device and shows
+//! ([`evaluate`]; what goal conditioning learned: [`goal_path`]); the counterfactual pairs' reaction
+//! loss ([`reaction_loss`]); the browsable evaluation report of `eval --report` ([`report`]). The `scene-transformer` CLI only parses flags, picks the device and shows
 //! progress.
 
 pub mod checkpoint;
@@ -11,6 +12,8 @@ pub mod dataset;
 pub mod evaluate;
 pub mod goal_path;
 pub mod optimizer;
+pub mod reaction_loss;
+pub mod report;
 pub mod sampler;
 pub mod shards;
 pub mod trainer;

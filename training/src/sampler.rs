@@ -12,6 +12,7 @@
 use crate::config::{Tasks, TrainingConfig};
 use crate::counterfactual::{PairError, PairIndex, is_counterfactual, pair_indices};
 use crate::dataset::{DatasetError, SceneSet, sample_scene};
+use crate::reaction_loss::PairSlots;
 use model::input::features::{FeatureError, SceneFeatures, scene_features};
 use model::input::masks::{TaskMask, sample_agent_dropout, sample_task_mask};
 use rand::{Rng, SeedableRng};
@@ -100,8 +101,9 @@ impl<'a> Sampler<'a> {
     }
 
     /// Pair `sample`: the factual scene's features, then the counterfactual's, both under CMP on
-    /// the intervened agent, with one rotation and the same agents (by id) dropped.
-    pub fn pair_features(&self, sample: u64) -> Result<[SceneFeatures; 2], SampleError> {
+    /// the intervened agent, with one rotation and the same agents (by id) dropped; and the
+    /// `(factual slot, counterfactual slot)` of every agent in both, matched by id.
+    pub fn pair_features(&self, sample: u64) -> Result<([SceneFeatures; 2], Vec<(usize, usize)>), SampleError> {
         let config = self.config;
         let pair = &self.pairs[sample_scene(config.seed ^ PAIR_STREAM, sample, self.pairs.len())];
         let factual = config.model.prepare(&self.set.get(pair.factual)?);
@@ -117,7 +119,7 @@ impl<'a> Sampler<'a> {
         let ids: Vec<&str> = dropped.iter().map(|&a| factual.agents[a].id.as_str()).collect();
         let dropped_cf: Vec<usize> =
             (0..counterfactual.agents.len()).filter(|&a| ids.contains(&counterfactual.agents[a].id.as_str())).collect();
-        Ok([
+        let pair = [
             features(config, &factual, &mask(&factual, pair.factual_agent, &dropped), rotation)?,
             features(
                 config,
@@ -125,7 +127,16 @@ impl<'a> Sampler<'a> {
                 &mask(&counterfactual, pair.counterfactual_agent, &dropped_cf),
                 rotation,
             )?,
-        ])
+        ];
+        let slots = (0..pair[0].agent_indices.len())
+            .filter_map(|sf| {
+                let wanted = factual.agents[pair[0].agent_indices[sf]].id.as_str();
+                (0..pair[1].agent_indices.len())
+                    .find(|&sc| counterfactual.agents[pair[1].agent_indices[sc]].id == wanted)
+                    .map(|sc| (sf, sc))
+            })
+            .collect();
+        Ok((pair, slots))
     }
 
     fn rotation(&self, rng: &mut ChaCha8Rng) -> f64 {
@@ -136,18 +147,30 @@ impl<'a> Sampler<'a> {
     /// The features of optimiser step `step` (0-based): its ordinary samples, then its pairs
     /// (each pair's two scenes side by side). Host side only, so the trainer builds the next
     /// step's while the device runs this one.
-    pub fn step_features(&self, step: usize) -> Result<Vec<SceneFeatures>, SampleError> {
+    pub fn step_features(&self, step: usize) -> Result<StepBatch, SampleError> {
         let p = self.config.counterfactual_pairs as u64;
         let ordinary = self.config.batch_size as u64 - 2 * p;
         let step = step as u64;
-        let mut out = (step * ordinary..(step + 1) * ordinary)
+        let mut features = (step * ordinary..(step + 1) * ordinary)
             .map(|sample| self.ordinary_features(sample))
             .collect::<Result<Vec<_>, _>>()?;
+        let mut pairs = Vec::new();
         for sample in step * p..(step + 1) * p {
-            out.extend(self.pair_features(sample)?);
+            let (two, slots) = self.pair_features(sample)?;
+            pairs.push(PairSlots { factual: features.len(), counterfactual: features.len() + 1, slots });
+            features.extend(two);
         }
-        Ok(out)
+        Ok(StepBatch { features, pairs })
     }
+}
+
+/// The samples of one optimiser step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepBatch {
+    /// Every sample, ordinary ones first, then each pair's two side by side.
+    pub features: Vec<SceneFeatures>,
+    /// Where the pairs are in [`Self::features`], with their agents' slots.
+    pub pairs: Vec<PairSlots>,
 }
 
 fn features(
@@ -205,32 +228,39 @@ mod tests {
         assert!(config.check().is_ok());
         let sampler = Sampler::new(&config, &set).expect("sampler");
         assert!(sampler.pairs() >= 2, "{} pairs", sampler.pairs());
-        let batch = sampler.step_features(3).expect("features");
+        let step = sampler.step_features(3).expect("features");
+        assert_eq!(step, sampler.step_features(3).expect("again"), "a step's batch is a function of the step");
+        let batch = &step.features;
         assert_eq!(batch.len(), 6);
-        assert_eq!(batch, sampler.step_features(3).expect("again"), "a step's batch is a function of the step");
+        assert_eq!(step.pairs.iter().map(|p| (p.factual, p.counterfactual)).collect::<Vec<_>>(), [(2, 3), (4, 5)]);
         // The ordinary samples are the factual scenes only.
         let factual: Vec<usize> = (0..scenes.len()).filter(|&i| !is_counterfactual(&scenes[i])).collect();
         assert_eq!(sampler.ordinary, factual);
-        for pair in batch[2..].chunks(2) {
+        for (pair, slots) in batch[2..].chunks(2).zip(&step.pairs) {
             let (f, cf) = (&pair[0], &pair[1]);
             assert_eq!(f.frame, cf.frame, "one past, one rotation: one scene frame");
             // Exactly one agent, the intervened one, is visible at every step of both …
-            let (t, n) = (f.num_steps, f.agent_present.len());
-            let dim = f.agents.len() / (n * t);
+            let t = f.num_steps;
+            let dim = f.agents.len() / (f.agent_indices.len() * t);
             let shown = |x: &SceneFeatures| {
-                (0..n)
+                (0..x.agent_indices.len())
                     .filter(|&a| x.agent_present[a] && x.hidden[a * t..(a + 1) * t].iter().all(|h| !h))
                     .collect::<Vec<_>>()
             };
-            let av = shown(f);
-            assert_eq!(av.len(), 1, "CMP on one agent");
-            assert_eq!(shown(cf), av);
+            let (av, av_cf) = (shown(f), shown(cf));
+            assert_eq!((av.len(), av_cf.len()), (1, 1), "CMP on one agent");
+            assert!(slots.slots.contains(&(av[0], av_cf[0])), "the intervened agent is matched to itself");
+            // … every agent seen in the past is matched to itself by id (agents that enter only
+            // after the current step may differ: the re-run's later draws shift) …
+            for a in (0..f.agent_indices.len()).filter(|&a| f.agent_present[a]) {
+                assert!(slots.slots.iter().any(|&(x, _)| x == a), "slot {a} of the factual sample is unmatched");
+            }
             // … its future differs between the two, and every other agent's input is the same.
             let row = |x: &SceneFeatures, a: usize| x.agents[a * t * dim..(a + 1) * t * dim].to_vec();
-            assert_ne!(row(f, av[0]), row(cf, av[0]));
-            assert_eq!(f.hidden, cf.hidden);
-            for a in (0..n).filter(|&a| a != av[0]) {
-                assert_eq!(row(f, a), row(cf, a), "agent slot {a}");
+            assert_ne!(row(f, av[0]), row(cf, av_cf[0]));
+            for &(a, b) in slots.slots.iter().filter(|&&(a, _)| a != av[0]) {
+                assert_eq!(row(f, a), row(cf, b), "agent slots {a} and {b}");
+                assert_eq!(f.hidden[a * t..(a + 1) * t], cf.hidden[b * t..(b + 1) * t]);
             }
         }
         // A set without counterfactuals is refused with the reason, as is a batch too small.
@@ -239,5 +269,92 @@ mod tests {
         assert!(err.contains("none of the 2 training scenes is a counterfactual"), "{err}");
         assert!(err.contains("generate --counterfactuals"), "{err}");
         assert!(config.with_batch_size(3).check().unwrap_err().contains("more than the batch of 3"));
+    }
+
+    /// The reaction loss on trajectories made of the ground truth: 0 when each future moves by the
+    /// true change, and the Huber of the true change itself when the re-run's prediction is the
+    /// factual one (no reaction) — with a followed AV stopping, someone reacts.
+    #[test]
+    fn the_reaction_loss_is_zero_for_the_true_change_and_the_change_itself_without_reaction() {
+        use crate::reaction_loss::{REACTION_HUBER_DELTA, reaction_loss};
+        use burn::tensor::{Device, Tensor, TensorData};
+        let set = with_counterfactuals();
+        let config = TrainingConfig::new(ModelConfig::new(16, 2, 8), LossFormulation::Joint, Tasks::Multitask, 10)
+            .with_batch_size(4)
+            .with_counterfactual_pairs(2);
+        let sampler = Sampler::new(&config, &set).expect("sampler");
+        let step = sampler.step_features(0).expect("features");
+        let device = Device::flex();
+        let batch = model::input::batch::batch(&step.features, config.model.embedding_dim, &device).expect("batch");
+        let [b, a, t, _] = batch.ground_truth.dims();
+        let f = step.features[0].num_futures;
+        let truth: Vec<f32> = batch.ground_truth.clone().into_data().iter::<f32>().collect();
+        // xy of sample `i`, agent slot `s`, step `k` into every future of `out`'s sample `j`, slot
+        // `r`, each future shifted by its own offset (the same in both samples of a pair).
+        let build = |take: &dyn Fn(usize, usize) -> (usize, usize)| {
+            let mut out = vec![0.0f32; b * f * a * t * 7];
+            for j in 0..b {
+                for r in 0..a {
+                    let (i, s) = take(j, r);
+                    for k in 0..f {
+                        for step in 0..t {
+                            let o = (((j * f + k) * a + r) * t + step) * 7;
+                            let g = ((i * a + s) * t + step) * 4;
+                            out[o] = truth[g] + 3.0 * k as f32;
+                            out[o + 1] = truth[g + 1] - k as f32;
+                        }
+                    }
+                }
+            }
+            Tensor::<5>::from_data(TensorData::new(out, [b, f, a, t, 7]), &device)
+        };
+        let reacting = build(&|j, r| (j, r));
+        let loss = reaction_loss(&reacting, &step.features, &step.pairs, &device).into_scalar::<f32>();
+        assert!(loss.abs() < 1e-3, "the true change costs {loss}");
+        // No reaction: the re-run's sample predicts what the factual one does.
+        let counterfactual_of = |j: usize| step.pairs.iter().find(|p| p.counterfactual == j);
+        let still = build(&|j, r| match counterfactual_of(j) {
+            Some(p) => (p.factual, p.slots.iter().find(|&&(_, c)| c == r).map_or(r, |&(x, _)| x)),
+            None => (j, r),
+        });
+        let loss = reaction_loss(&still, &step.features, &step.pairs, &device).into_scalar::<f32>() as f64;
+        let huber = |e: f64| {
+            let e = e.abs();
+            let c = e.min(REACTION_HUBER_DELTA);
+            0.5 * c * c + REACTION_HUBER_DELTA * (e - c)
+        };
+        let mut expected = 0.0;
+        for p in &step.pairs {
+            let (x, y) = (&step.features[p.factual], &step.features[p.counterfactual]);
+            for &(sf, sc) in &p.slots {
+                for s in 0..t {
+                    let (i, j) = (sf * t + s, sc * t + s);
+                    if x.predicted[sf]
+                        && y.predicted[sc]
+                        && x.hidden[i]
+                        && y.hidden[j]
+                        && x.ground_truth_valid[i]
+                        && y.ground_truth_valid[j]
+                    {
+                        for k in 0..2 {
+                            expected += huber((y.ground_truth[j * 4 + k] - x.ground_truth[i * 4 + k]) as f64);
+                        }
+                    }
+                }
+            }
+        }
+        assert!(expected > 1.0, "somebody reacts to the AV stopping ({expected})");
+        assert!((loss - expected).abs() <= 1e-3 * expected, "no reaction costs {loss}, expected {expected}");
+        // The anchors of the others are their past's, the same in both samples: no reaction.
+        let (x, y) = (&step.features[step.pairs[0].factual], &step.features[step.pairs[0].counterfactual]);
+        let n = x.agent_indices.len();
+        let shown = (0..n).find(|&s| x.hidden[s * x.num_steps..(s + 1) * x.num_steps].iter().all(|h| !h));
+        let per_agent = x.anchors.len() / (x.num_futures * n);
+        for k in 0..x.num_futures {
+            for s in (0..n).filter(|&s| Some(s) != shown) {
+                let at = (k * n + s) * per_agent..(k * n + s + 1) * per_agent;
+                assert_eq!(x.anchors[at.clone()], y.anchors[at], "future {k}, slot {s}");
+            }
+        }
     }
 }

@@ -4,7 +4,9 @@
 //! independent), and the gradients are summed weighted by each shard's share of the scenes. The
 //! loss is a mean over the batch's scenes, so this is the gradient of the whole batch except for
 //! batch normalisation, whose batch statistics are then each shard's own (as in DDP without
-//! synchronised batch norm); the running averages are shared and see every shard.
+//! synchronised batch norm); the running averages are shared and see every shard. A
+//! counterfactual pair's reaction loss ([`crate::reaction_loss`]) needs both its samples in one
+//! shard ([`crate::TrainingConfig::check`] refuses a split that would cut a pair).
 
 use crate::optimizer::scale_gradients;
 use burn::module::{Module, ModuleVisitor, Param};
@@ -15,12 +17,25 @@ use model::input::batch::batch;
 use model::input::features::{FeatureError, SceneFeatures};
 use model::nn::loss::LossConfig;
 
+use crate::reaction_loss::{PairSlots, reaction_loss};
+use crate::sampler::StepBatch;
+
 /// The gradients of one step and the loss terms they came from (means over the batch).
 pub struct StepGradients {
     pub grads: GradientsParams,
     pub loss: f32,
     pub regression: f32,
     pub classification: f32,
+    /// The reaction loss of the batch's counterfactual pairs (0 without pairs or weight).
+    pub reaction: f32,
+}
+
+/// The loss a step minimises: the paper's, plus the reaction loss of the counterfactual pairs
+/// weighted by `reaction_weight`.
+#[derive(Debug, Clone)]
+pub struct StepLoss {
+    pub loss: LossConfig,
+    pub reaction_weight: f64,
 }
 
 /// Adds every gradient of `from` into `into`.
@@ -44,50 +59,79 @@ impl ModuleVisitor for Sum<'_> {
 fn one_shard(
     model: &SceneTransformer,
     features: &[SceneFeatures],
+    pairs: &[PairSlots],
     embedding_dim: usize,
-    loss: &LossConfig,
+    loss: &StepLoss,
     device: &Device,
 ) -> Result<StepGradients, FeatureError> {
     let batch = batch(features, embedding_dim, device)?;
-    let terms = loss.forward(&model.forward(batch.input.clone()), &batch);
+    let output = model.forward(batch.input.clone());
+    let terms = loss.loss.forward(&output, &batch);
     let scalar = |t: &Tensor<1>| t.clone().inner().into_scalar::<f32>();
+    let mut total = terms.total;
+    let mut reaction = 0.0;
+    if loss.reaction_weight > 0.0 && !pairs.is_empty() {
+        let term = reaction_loss(&output.trajectories, features, pairs, device).div_scalar(features.len() as f64);
+        reaction = scalar(&term);
+        total = total.add(term.mul_scalar(loss.reaction_weight));
+    }
     let (value, regression, classification) =
-        (scalar(&terms.total), scalar(&terms.regression), scalar(&terms.classification));
-    let grads = GradientsParams::from_grads(terms.total.backward(), model);
-    Ok(StepGradients { grads, loss: value, regression, classification })
+        (scalar(&total), scalar(&terms.regression), scalar(&terms.classification));
+    let grads = GradientsParams::from_grads(total.backward(), model);
+    Ok(StepGradients { grads, loss: value, regression, classification, reaction })
 }
 
-/// The gradients of the batch `features` on `shards` threads (1, or 0: on this one, no replica;
-/// never more shards than scenes).
+/// The gradients of the batch on `shards` threads (1, or 0: on this one, no replica; never more
+/// shards than scenes). A pair cut by the split loses its reaction term (the config check
+/// refuses such splits).
 pub fn step_gradients(
     model: &SceneTransformer,
-    features: &[SceneFeatures],
+    step: &StepBatch,
     shards: usize,
     embedding_dim: usize,
-    loss: &LossConfig,
+    loss: &StepLoss,
     device: &Device,
 ) -> Result<StepGradients, FeatureError> {
+    let features = &step.features;
     let shards = shards.clamp(1, features.len().max(1));
     if shards == 1 {
-        return one_shard(model, features, embedding_dim, loss, device);
+        return one_shard(model, features, &step.pairs, embedding_dim, loss, device);
     }
     let per_shard = features.len().div_ceil(shards);
-    let parts: Vec<&[SceneFeatures]> = features.chunks(per_shard).collect();
+    let parts: Vec<(&[SceneFeatures], Vec<PairSlots>)> = features
+        .chunks(per_shard)
+        .enumerate()
+        .map(|(i, part)| {
+            let range = i * per_shard..i * per_shard + part.len();
+            let pairs = step
+                .pairs
+                .iter()
+                .filter(|p| range.contains(&p.factual) && range.contains(&p.counterfactual))
+                .map(|p| PairSlots {
+                    factual: p.factual - range.start,
+                    counterfactual: p.counterfactual - range.start,
+                    slots: p.slots.clone(),
+                })
+                .collect();
+            (part, pairs)
+        })
+        .collect();
     let results: Vec<Result<StepGradients, FeatureError>> = std::thread::scope(|scope| {
         let handles: Vec<_> = parts
             .iter()
             .enumerate()
-            .map(|(i, &part)| {
+            .map(|(i, (part, pairs))| {
                 // The first shard runs on the model itself, the others on replicas; gradients are
                 // keyed by parameter id, which a replica shares with `model`.
                 let replica = if i == 0 { model.clone() } else { model.clone().fork(device) };
-                scope.spawn(move || one_shard(&replica, part, embedding_dim, loss, device))
+                scope.spawn(move || one_shard(&replica, part, pairs, embedding_dim, loss, device))
             })
             .collect();
         handles.into_iter().map(|h| h.join().expect("a shard's thread panicked")).collect()
     });
-    let mut total = StepGradients { grads: GradientsParams::new(), loss: 0.0, regression: 0.0, classification: 0.0 };
-    for (part, result) in parts.iter().zip(results) {
+    let mut total =
+        StepGradients { grads: GradientsParams::new(), loss: 0.0, regression: 0.0, classification: 0.0, reaction: 0.0 };
+    for ((part, _), result) in parts.iter().zip(results) {
         let mut shard = result?;
         let share = part.len() as f64 / features.len() as f64;
         scale_gradients(model, &mut shard.grads, share);
@@ -96,6 +140,7 @@ pub fn step_gradients(
         total.loss += share * shard.loss;
         total.regression += share * shard.regression;
         total.classification += share * shard.classification;
+        total.reaction += share * shard.reaction;
     }
     Ok(total)
 }
@@ -121,10 +166,10 @@ mod tests {
         let scene = config.prepare(&data::synthetic::generate(&generator, 0, data::synthetic::Split::Train, 1));
         let mask = TaskMask::motion_prediction(&scene);
         let one = scene_features(&scene, &mask, &config.features()).expect("features");
-        let features = vec![one.clone(), one.clone(), one.clone(), one];
-        let loss = LossConfig::new(LossFormulation::Joint);
-        let whole = step_gradients(&model, &features, 1, config.embedding_dim, &loss, &device).unwrap();
-        let split = step_gradients(&model, &features, 2, config.embedding_dim, &loss, &device).unwrap();
+        let step = StepBatch { features: vec![one.clone(), one.clone(), one.clone(), one], pairs: Vec::new() };
+        let loss = StepLoss { loss: LossConfig::new(LossFormulation::Joint), reaction_weight: 0.0 };
+        let whole = step_gradients(&model, &step, 1, config.embedding_dim, &loss, &device).unwrap();
+        let split = step_gradients(&model, &step, 2, config.embedding_dim, &loss, &device).unwrap();
         assert!(
             (whole.loss - split.loss).abs() <= 1e-4 * whole.loss.abs().max(1.0),
             "{} vs {}",

@@ -8,7 +8,7 @@ use crate::dataset::SceneSet;
 use crate::evaluate::{EvalOptions, EvalReport, evaluate};
 use crate::optimizer::clip_global_norm;
 use crate::sampler::{SampleError, Sampler};
-use crate::shards::{StepGradients, step_gradients};
+use crate::shards::{StepGradients, StepLoss, step_gradients};
 use burn::module::Module;
 use burn::optim::AdamConfig;
 use burn::tensor::{Bytes, Device};
@@ -43,6 +43,8 @@ pub enum TrainError {
     NonFinite { step: usize, value: f32 },
     #[error("optimizer state: {0}")]
     Optimizer(String),
+    #[error("--init {path}: {reason}")]
+    InitWeights { path: PathBuf, reason: String },
 }
 
 /// One logged optimiser step.
@@ -52,6 +54,8 @@ pub struct StepRecord {
     pub loss: f32,
     pub regression: f32,
     pub classification: f32,
+    /// The counterfactual pairs' reaction loss (unweighted; 0 without `reaction_weight`).
+    pub reaction: f32,
     pub learning_rate: f64,
     pub grad_norm: f64,
     pub scenes_per_second: f64,
@@ -205,6 +209,12 @@ pub fn train(
     let ad = device.clone().autodiff();
     ad.seed(config.seed);
     let mut model = config.model.init(&ad);
+    if let Some(path) = &config.init_weights {
+        let path = PathBuf::from(path);
+        let bytes = std::fs::read(&path).map_err(io(&path))?;
+        model = model::artifact::weights::load(&bytes, &config.model, &ad)
+            .map_err(|e| TrainError::InitWeights { path: path.clone(), reason: e.to_string() })?;
+    }
     let mut optim = AdamConfig::new().with_beta_1(config.beta_1).with_beta_2(config.beta_2).init();
     let (mut start, mut elapsed_before) = (0usize, 0.0f64);
     if resume && let Some(ckpt) = checkpoint::load_latest(run, &config.model, &ad)? {
@@ -216,9 +226,12 @@ pub fn train(
         elapsed_before = ckpt.state.elapsed_seconds;
     }
     let mut log = MetricsLog::open(run, resume.then_some(start))?;
-    let loss_config = LossConfig::new(config.loss)
-        .with_classification_weight(config.classification_weight)
-        .with_label_smoothing(config.label_smoothing);
+    let loss_config = StepLoss {
+        loss: LossConfig::new(config.loss)
+            .with_classification_weight(config.classification_weight)
+            .with_label_smoothing(config.label_smoothing),
+        reaction_weight: config.reaction_weight,
+    };
     let warmup = config.warmup_steps(train_set.len());
     let eval_options = EvalOptions::default();
     let validate = |model: &SceneTransformer, step: usize| -> Result<Option<ValidationRecord>, TrainError> {
@@ -247,7 +260,7 @@ pub fn train(
             let waiting = Instant::now();
             let step_features = features.recv().expect("the feature thread runs to the last step")?;
             input_seconds += waiting.elapsed().as_secs_f64();
-            let StepGradients { mut grads, loss: value, regression, classification } =
+            let StepGradients { mut grads, loss: value, regression, classification, reaction } =
                 step_gradients(&model, &step_features, config.shards, config.model.embedding_dim, &loss_config, &ad)
                     .map_err(SampleError::from)?;
             if !value.is_finite() {
@@ -262,6 +275,7 @@ pub fn train(
                 loss: value,
                 regression,
                 classification,
+                reaction,
                 learning_rate,
                 grad_norm,
                 scenes_per_second: ((step + 1 - start) * config.batch_size) as f64 / seconds.max(1e-9),

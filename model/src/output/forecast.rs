@@ -17,7 +17,7 @@ use scene::{AgentKind, Scene};
 pub const AGGREGATION_RADIUS: f32 = 3.2;
 
 /// The futures of one agent.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct AgentForecast {
     /// Index of the agent in the scene.
     pub agent: usize,
@@ -32,7 +32,7 @@ pub struct AgentForecast {
 }
 
 /// The futures of the evaluated agents of one scene.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Forecast {
     pub agents: Vec<AgentForecast>,
     /// `[futures]`: joint probabilities, when future `k` of every agent forms one coherent scene

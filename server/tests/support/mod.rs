@@ -59,8 +59,11 @@ pub async fn serve_router(router: axum::Router, state: AppState, limits: &Limits
 
 /// The production router over `scene_dirs` and `model_dirs` (embedded defaults included).
 pub async fn start_with(scene_dirs: &[PathBuf], model_dirs: &[PathBuf], static_dir: &Path, limits: &Limits) -> Running {
-    let state =
-        AppState { scenes: Arc::new(SceneStore::load(scene_dirs)), models: Arc::new(ModelStore::load(model_dirs)) };
+    let state = AppState {
+        scenes: Arc::new(SceneStore::load(scene_dirs)),
+        models: Arc::new(ModelStore::load(model_dirs)),
+        reports: Default::default(),
+    };
     let router = server::router_with_limits(state.clone(), static_dir, limits);
     serve_router(router, state, limits).await
 }

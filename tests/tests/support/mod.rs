@@ -66,9 +66,26 @@ pub async fn start_server_with_app(dirs: &[PathBuf], app: &Path) -> TestServer {
 }
 
 async fn start_server_serving(models: ModelStore, app_dir: &Path) -> TestServer {
-    let scenes = Arc::new(SceneStore::load(&[]));
+    start_server_reporting(models, server::ReportStore::default(), app_dir).await
+}
+
+/// The server with the embedded defaults and the evaluation report in `report` (`--reports`).
+#[allow(dead_code)] // used by some of the test binaries only
+pub async fn start_server_with_report(report: &Path) -> TestServer {
+    let reports = server::ReportStore::load(Some(report)).expect("the report loads");
+    assert!(reports.rejected().is_empty(), "report entries rejected: {:?}", reports.rejected());
+    start_server_reporting(ModelStore::load(&[]), reports, &dist_dir()).await
+}
+
+async fn start_server_reporting(models: ModelStore, reports: server::ReportStore, app_dir: &Path) -> TestServer {
+    let mut scenes = SceneStore::load(&[]);
+    if let Some(dir) = reports.scenes_dir() {
+        scenes.load_dir_beside(dir);
+    }
+    let scenes = Arc::new(scenes);
     assert!(scenes.rejected().is_empty(), "embedded scenes rejected: {:?}", scenes.rejected());
-    let app = server::router(AppState { scenes: scenes.clone(), models: Arc::new(models) }, app_dir);
+    let state = AppState { scenes: scenes.clone(), models: Arc::new(models), reports: Arc::new(reports) };
+    let app = server::router(state, app_dir);
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind a loopback port");
     let url = format!("http://{}", listener.local_addr().expect("bound address"));
     tokio::spawn(async move { axum::serve(listener, app).await.expect("server runs") });

@@ -1,0 +1,128 @@
+//! The reaction loss of counterfactual pairs (`train --reaction-weight W`).
+//!
+//! A pair shows the model one past twice, under CMP on one agent, with two futures of that agent:
+//! the recorded one and a simulator's re-run in which that agent was intervened on and everybody
+//! else reacted, keeping their own parameters, routes and rules. The minimum-over-futures loss
+//! alone does not ask a model to read the shown future: six futures can cover both reactions
+//! without conditioning on anything (measured: the predictions of the others move 4–18 cm where
+//! the re-run's move 5.4 m). This loss asks for the conditional change itself: for every other
+//! predicted agent, every hidden step and **every** future `k`, the change of the predicted
+//! position between the two samples should be the change of the ground truth,
+//!
+//! `Σ_{agents, steps} (1/F) Σ_k huber(Δpredicted_k − Δtrue)`, with `Δ = counterfactual − factual`,
+//!
+//! on x and y in the scene frame (the two samples share it: same past, same rotation), Huber
+//! threshold 1 m. Every future moves by the true change because the re-run is an intervention
+//! with all else held fixed: the reaction of an agent is a function of the intervened future, and
+//! a mode of the agent's behaviour (its plan) stays that mode. Only the model's learned part can
+//! lower it: the anchors of agents other than the intervened one are built from their past, the
+//! same in both samples, so the anchors alone make `Δpredicted = 0` (the loss of not reacting).
+
+use burn::tensor::{Device, Int, Tensor, TensorData};
+use model::input::features::SceneFeatures;
+
+/// Huber threshold of the reaction loss, metres.
+pub const REACTION_HUBER_DELTA: f64 = 1.0;
+
+/// Two samples of one batch that show the same past with two futures of one agent: batch indices
+/// and, per agent the two share, its slot in each (matched by agent id, not by slot).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PairSlots {
+    /// Batch index of the factual sample.
+    pub factual: usize,
+    /// Batch index of the counterfactual sample.
+    pub counterfactual: usize,
+    /// `(factual slot, counterfactual slot)` of each agent in both.
+    pub slots: Vec<(usize, usize)>,
+}
+
+/// The host-side targets of one pair, built from the two samples' features.
+#[derive(Debug, Clone)]
+struct PairTarget {
+    factual: usize,
+    counterfactual: usize,
+    factual_slots: Vec<i64>,
+    counterfactual_slots: Vec<i64>,
+    /// `[n, T, 2]`: the ground truth's change, counterfactual minus factual.
+    change: Vec<f32>,
+    /// `[n, T]`: 1 where both samples hide the step, both have its ground truth and both predict
+    /// the agent.
+    weight: Vec<f32>,
+}
+
+fn target(features: &[SceneFeatures], pair: &PairSlots) -> Option<PairTarget> {
+    let (f, c) = (&features[pair.factual], &features[pair.counterfactual]);
+    let t = f.num_steps;
+    if c.num_steps != t {
+        return None;
+    }
+    let mut target = PairTarget {
+        factual: pair.factual,
+        counterfactual: pair.counterfactual,
+        factual_slots: Vec::new(),
+        counterfactual_slots: Vec::new(),
+        change: Vec::new(),
+        weight: Vec::new(),
+    };
+    for &(sf, sc) in &pair.slots {
+        if !(f.predicted[sf] && c.predicted[sc]) {
+            continue;
+        }
+        let mut any = false;
+        for s in 0..t {
+            let (i, j) = (sf * t + s, sc * t + s);
+            let counts = f.hidden[i] && c.hidden[j] && f.ground_truth_valid[i] && c.ground_truth_valid[j];
+            any |= counts;
+            target.weight.push(if counts { 1.0 } else { 0.0 });
+            for k in 0..2 {
+                let change = c.ground_truth[j * 4 + k] - f.ground_truth[i * 4 + k];
+                target.change.push(if counts { change } else { 0.0 });
+            }
+        }
+        if any {
+            target.factual_slots.push(sf as i64);
+            target.counterfactual_slots.push(sc as i64);
+        } else {
+            target.weight.truncate(target.weight.len() - t);
+            target.change.truncate(target.change.len() - 2 * t);
+        }
+    }
+    (!target.factual_slots.is_empty()).then_some(target)
+}
+
+/// The reaction loss of the `pairs` of a batch, summed over pairs (the caller averages over the
+/// batch's scenes like the other terms); 0 without pairs, or when no pair has an agent it hides
+/// in both samples.
+///
+/// # Shapes
+/// - `trajectories`: `[batch, futures, agents, time, 7]`, in the batch order of `features`
+/// - output: `[1]`
+pub fn reaction_loss(
+    trajectories: &Tensor<5>,
+    features: &[SceneFeatures],
+    pairs: &[PairSlots],
+    device: &Device,
+) -> Tensor<1> {
+    let [_, f, _, t, _] = trajectories.dims();
+    let mut total = Tensor::<1>::zeros([1], device);
+    for pair in pairs.iter().filter_map(|p| target(features, p)) {
+        let n = pair.factual_slots.len();
+        let positions = |index: usize, slots: Vec<i64>| {
+            let slots = Tensor::<1, Int>::from_data(TensorData::new(slots, [n]), device);
+            trajectories.clone().slice([index..index + 1]).select(2, slots).slice([0..1, 0..f, 0..n, 0..t, 0..2])
+        };
+        let predicted =
+            positions(pair.counterfactual, pair.counterfactual_slots).sub(positions(pair.factual, pair.factual_slots));
+        let change = Tensor::<5>::from_data(TensorData::new(pair.change, [1, 1, n, t, 2]), device);
+        let weight = Tensor::<5>::from_data(TensorData::new(pair.weight, [1, 1, n, t, 1]), device);
+        let error = predicted.sub(change).abs();
+        let clipped = error.clone().clamp_max(REACTION_HUBER_DELTA);
+        let huber = clipped
+            .clone()
+            .mul(clipped.clone())
+            .mul_scalar(0.5)
+            .add(error.sub(clipped).mul_scalar(REACTION_HUBER_DELTA));
+        total = total.add(huber.mul(weight).sum().div_scalar(f as f64));
+    }
+    total
+}

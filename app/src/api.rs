@@ -1,6 +1,7 @@
 //! The server API as the app uses it: list scenes and models (the wire types of
 //! [`scene::listing`] and [`model::artifact::listing`], the ones the server serialises), fetch a
-//! scene in the binary encoding by its content-addressed URL, download weights.
+//! scene in the binary encoding by its content-addressed URL, download weights, read the served
+//! evaluation report.
 
 use model::artifact::listing::{CardSummary, ModelListing};
 use scene::Scene;
@@ -57,6 +58,16 @@ pub async fn fetch_scene(item: &SceneListItem) -> Result<Scene, ApiError> {
     Scene::from_binary(&bytes).map_err(|e| format!("scene {}: {e}", item.summary.id))
 }
 
+/// `GET /api/scenes/{id}` (no version named: the server's current one), binary, decoded and
+/// validated: a scene known by id only (an evaluation report's).
+pub async fn fetch_scene_by_id(id: &str) -> Result<Scene, ApiError> {
+    let url = format!("/api/scenes/{}", crate::share::encode_component(id));
+    let response = fetch(&url, SCENE_MEDIA_TYPE).await?;
+    let buffer = JsFuture::from(response.array_buffer().map_err(js_error)?).await.map_err(js_error)?;
+    let bytes = js_sys::Uint8Array::new(&buffer).to_vec();
+    Scene::from_binary(&bytes).map_err(|e| format!("scene {id}: {e}"))
+}
+
 /// `GET /api/scenes/{id}/counterfactual`: the simulator's re-run of synthetic scene `scene_id`
 /// with agent `agent_id` following `path` (world positions, one per scene step after the
 /// current one, sent to the centimetre).
@@ -69,6 +80,24 @@ pub async fn fetch_rerun(scene_id: &str, agent_id: &str, path: &[[f64; 2]]) -> R
         crate::share::encode_component(&points.join(";"))
     );
     get_json(&url, "the simulator's re-run").await
+}
+
+/// `GET /api/reports`: the evaluation report the server serves (`server --reports DIR`), `None`
+/// when it serves none (404).
+pub async fn fetch_report_index() -> Result<Option<model::artifact::report::ReportIndex>, ApiError> {
+    let window = web_sys::window().ok_or("no window")?;
+    let response: web_sys::Response =
+        JsFuture::from(window.fetch_with_str("/api/reports")).await.map_err(js_error)?.dyn_into().map_err(js_error)?;
+    if response.status() == 404 {
+        return Ok(None);
+    }
+    get_json("/api/reports", "the evaluation report").await.map(Some)
+}
+
+/// `GET /api/reports/{id}`: one scene's stored report.
+pub async fn fetch_scene_report(scene_id: &str) -> Result<model::artifact::report::SceneReport, ApiError> {
+    let url = format!("/api/reports/{}", crate::share::encode_component(scene_id));
+    get_json(&url, &format!("the report of scene {scene_id}")).await
 }
 
 /// `GET /api/models`.

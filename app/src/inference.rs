@@ -16,6 +16,7 @@ use crate::query::{Query, build};
 use crate::worker::{WorkerClient, WorkerState, timed_forward};
 use burn::tensor::Device;
 use model::SceneTransformer;
+use model::artifact::report::Futures;
 use model::config::ModelConfig;
 use model::input::frame::SceneFrame;
 use model::nn::loss::LossFormulation;
@@ -116,6 +117,8 @@ pub struct ModelPrediction {
     pub metrics: PredictionMetrics,
     /// Scene agent indices the model kept (its agent slots).
     pub slots: Vec<usize>,
+    /// Read from an evaluation report (`eval --report`), not computed here.
+    pub stored: bool,
 }
 
 /// Metrics of one prediction against the recorded future of the predicted agents, over the
@@ -332,8 +335,10 @@ impl InferenceService {
         let _assemble_span = span("st:predict:assemble");
         let removed = query.removed();
         let shown: Vec<usize> = agents.iter().copied().filter(|a| !removed.contains(a)).collect();
-        let prediction = Prediction::from_output(&raw, 0, features, prepared.timing.current_step, &shown);
-        let prediction = assemble(model, loss, backend, &config, &prepared, scene, prediction);
+        let Prediction { features, joint, marginal } =
+            Prediction::from_output(&raw, 0, features, prepared.timing.current_step, &shown);
+        let futures = Futures { frame: features.frame, slots: features.agent_indices, joint, marginal };
+        let prediction = assemble(model, loss, backend, &config, &prepared, scene, futures);
         Ok(ModelPrediction { ms: now_ms() - start, in_worker, forward_ms, ..prediction })
     }
 
@@ -352,6 +357,20 @@ impl InferenceService {
     }
 }
 
+/// The stored futures of an evaluation report's scene as a prediction of model `model` (the
+/// report's model, named so), drawn like a live one: nothing is run.
+pub fn from_report(
+    model: &str,
+    loss: LossFormulation,
+    config: &ModelConfig,
+    scene: &Scene,
+    futures: Futures,
+) -> ModelPrediction {
+    let prepared = config.prepare(scene);
+    let prediction = assemble(model, loss, Backend::Cpu, config, &prepared, scene, futures);
+    ModelPrediction { stored: true, ..prediction }
+}
+
 /// The forecast, overlap and metrics of one model output. Ground truth comes from the original
 /// scene (prepared the same way), not from an edited future.
 fn assemble(
@@ -361,9 +380,9 @@ fn assemble(
     config: &ModelConfig,
     prepared: &Scene,
     original: &Scene,
-    prediction: Prediction,
+    futures: Futures,
 ) -> ModelPrediction {
-    let Prediction { features, joint, marginal } = prediction;
+    let Futures { frame, slots, joint, marginal } = futures;
     let (forecast, as_joint) = if loss == LossFormulation::Joint {
         (joint.clone(), joint)
     } else {
@@ -372,7 +391,7 @@ fn assemble(
     };
     let truth_scene = config.prepare(original);
     let truths: Vec<AgentTruth> =
-        forecast.agents.iter().map(|a| AgentTruth::from_scene(&truth_scene, a.agent, &features.frame)).collect();
+        forecast.agents.iter().map(|a| AgentTruth::from_scene(&truth_scene, a.agent, &frame)).collect();
     let overlaps = inter_prediction_overlaps(&forecast, &truths);
     let metrics = metrics(&forecast, &as_joint, &truths, prepared, &overlaps);
     ModelPrediction {
@@ -383,14 +402,15 @@ fn assemble(
         in_worker: false,
         forward_ms: 0.0,
         stride: config.input.stride(original),
-        frame: features.frame,
+        frame,
         forecast,
         as_joint,
         marginal,
         truths,
         overlaps,
         metrics,
-        slots: features.agent_indices,
+        slots,
+        stored: false,
     }
 }
 

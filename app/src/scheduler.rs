@@ -172,6 +172,13 @@ async fn inference_loop(a: Analysis, generation: StoredValue<u64>, running: Stor
 async fn run_round(a: Analysis) {
     let _span = crate::perf::span("st:round");
     let Some(scene) = a.scene_untracked() else { return };
+    // A report scene under the report's query: its stored futures, nothing run.
+    let query = a.query.get_untracked();
+    if let Some(p) = a.stored.with_untracked(|s| s.as_ref().and_then(|s| s.prediction(&scene, &query))) {
+        a.inference_error.set(None);
+        finish_round(a, &scene, query, vec![p]).await;
+        return;
+    }
     let Some(backend) = a.backend.get_untracked() else { return };
     let models = a.selected_models.get_untracked();
     let weights = a.weights.get_untracked();
@@ -183,7 +190,6 @@ async fn run_round(a: Analysis) {
     if ready.is_empty() || ready.len() != models.len() {
         return;
     }
-    let query = a.query.get_untracked();
     let agents = Analysis::shown_agents(&scene, &query, a.selected_agent.get_untracked());
     let service = a.service.get_value();
     a.busy.set(true);
@@ -199,6 +205,17 @@ async fn run_round(a: Analysis) {
         }
     }
     a.inference_error.set(None);
+    finish_round(a, &scene, query, predictions).await;
+}
+
+/// Makes `predictions` the round (keeping the one before a change of the query for the
+/// influence view) and refreshes the simulator's re-run.
+async fn finish_round(
+    a: Analysis,
+    scene: &scene::Scene,
+    query: Query,
+    predictions: Vec<crate::inference::ModelPrediction>,
+) {
     let old = a.round.get_untracked();
     // The influence view compares with the round before the last change of the query.
     if old.scene_id == scene.id && old.query != query && !old.predictions.is_empty() {

@@ -109,6 +109,11 @@ pub struct TrainArgs {
     /// --counterfactual-pairs.
     #[arg(long, default_value_t = 0.0, value_name = "W")]
     reaction_weight: f64,
+    /// A counterfactual pair's two samples take one best future together (the least summed
+    /// loss), so that a future fits both only by reading the shown future. Joint loss; needs
+    /// --counterfactual-pairs.
+    #[arg(long)]
+    pair_minimum: bool,
     /// Start from these weights (`.stw`, e.g. `static/models/joint.stw`) instead of a fresh
     /// initialisation: the model is the file's (the preset and its overrides must agree with it).
     #[arg(long, value_name = "WEIGHTS")]
@@ -227,6 +232,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .with_label_smoothing(args.label_smoothing)
         .with_counterfactual_pairs(args.counterfactual_pairs)
         .with_reaction_weight(args.reaction_weight)
+        .with_pair_minimum(args.pair_minimum)
         .with_init_weights(args.init.as_ref().map(|p| p.display().to_string()))
         .with_classification_weight(args.classification_weight)
         .with_seed(args.seed)
@@ -286,13 +292,18 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                     None => train_set.describe(),
                     Some(init) => format!("{}, starting from the weights {}", train_set.describe(), init.display()),
                 },
-                tasks: match (args.counterfactual_pairs, args.reaction_weight) {
-                    (0, _) => args.tasks.as_str().to_string(),
-                    (p, w) if w > 0.0 => format!(
-                        "{}, {p} counterfactual pairs (CMP) per batch, reaction loss weight {w}",
-                        args.tasks.as_str()
+                tasks: match args.counterfactual_pairs {
+                    0 => args.tasks.as_str().to_string(),
+                    p => format!(
+                        "{}, {p} counterfactual pairs (CMP) per batch{}{}",
+                        args.tasks.as_str(),
+                        if args.pair_minimum { ", one best future per pair" } else { "" },
+                        if args.reaction_weight > 0.0 {
+                            format!(", reaction loss weight {}", args.reaction_weight)
+                        } else {
+                            String::new()
+                        }
                     ),
-                    (p, _) => format!("{}, {p} counterfactual pairs (CMP) per batch", args.tasks.as_str()),
                 },
                 steps: outcome.steps,
                 batch_size: args.batch_size,

@@ -119,6 +119,12 @@ pub struct TrainingConfig {
     /// agents. Needs [`Self::counterfactual_pairs`]. Default: 0 (the paper's loss only).
     #[config(default = 0.0)]
     pub reaction_weight: f64,
+    /// A counterfactual pair's two samples take one best future together, the one with the least
+    /// summed loss (joint loss only: [`model::nn::loss::LossConfig::forward_paired`]): a future
+    /// then fits both worlds only when it reads the intervened agent's shown future. Needs
+    /// [`Self::counterfactual_pairs`]. Default: false.
+    #[config(default = false)]
+    pub pair_minimum: bool,
     /// Start from these weights (a `.stw` file, e.g. a shipped model) instead of a fresh
     /// initialisation; their configuration must be [`Self::model`]. A resumed run starts from its
     /// checkpoint. Default: none.
@@ -141,6 +147,7 @@ impl TrainingConfig {
         given.entry("shards").or_insert(defaults.shards.into());
         given.entry("counterfactual_pairs").or_insert(defaults.counterfactual_pairs.into());
         given.entry("reaction_weight").or_insert(defaults.reaction_weight.into());
+        given.entry("pair_minimum").or_insert(defaults.pair_minimum.into());
         given.entry("init_weights").or_insert(serde_json::Value::Null);
     }
 
@@ -200,7 +207,10 @@ impl TrainingConfig {
         if self.reaction_weight > 0.0 && self.counterfactual_pairs == 0 {
             return Err("a reaction weight needs counterfactual pairs (--counterfactual-pairs P)".into());
         }
-        if self.reaction_weight > 0.0 && self.shards > 1 {
+        if self.pair_minimum && (self.counterfactual_pairs == 0 || self.loss != LossFormulation::Joint) {
+            return Err("a pair minimum needs counterfactual pairs and the joint loss".into());
+        }
+        if (self.reaction_weight > 0.0 || self.pair_minimum) && self.shards > 1 {
             // The shards are chunks of ⌈B / shards⌉ scenes; a pair's two samples must share one.
             let per_shard = self.batch_size.div_ceil(self.shards);
             let ordinary = self.batch_size - 2 * self.counterfactual_pairs;
@@ -208,7 +218,7 @@ impl TrainingConfig {
                 .find(|j| (ordinary + 2 * j) / per_shard != (ordinary + 2 * j + 1) / per_shard)
             {
                 return Err(format!(
-                    "{} shards of a batch of {} cut counterfactual pair {j} in two (its reaction loss needs both samples in one shard): pick shards that divide the batch into even parts",
+                    "{} shards of a batch of {} cut counterfactual pair {j} in two (its reaction loss and pair minimum need both samples in one shard): pick shards that divide the batch into even parts",
                     self.shards, self.batch_size
                 ));
             }
@@ -294,6 +304,9 @@ mod tests {
         assert!(c.clone().with_shards(2).check().is_ok(), "4 + 4: both pairs in the second shard");
         let err = c.clone().with_batch_size(7).with_shards(2).check().unwrap_err();
         assert!(err.contains("cut counterfactual pair 0 in two"), "{err}");
-        assert!(c.with_reaction_weight(-1.0).check().unwrap_err().contains("not a non-negative number"));
+        assert!(c.clone().with_reaction_weight(-1.0).check().unwrap_err().contains("not a non-negative number"));
+        assert!(c.clone().with_pair_minimum(true).check().is_ok());
+        let marginal = TrainingConfig { loss: LossFormulation::Marginal, ..c.with_pair_minimum(true) };
+        assert!(marginal.check().unwrap_err().contains("the joint loss"));
     }
 }

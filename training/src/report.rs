@@ -117,6 +117,7 @@ impl ReportWriter {
         }
         let h = self.horizon.clone().unwrap_or_default();
         let pick = |name: &str| metrics.get(&format!("{name}@{h}")).copied();
+        let (min_ade, min_fde, miss_rate, cv_min_ade) = (pick("minADE"), pick("minFDE"), pick("MR"), pick("cv_minADE"));
         let mut stem = file_stem(&original.id);
         if self.stems.contains(&stem) {
             stem = (2..).map(|n| format!("{stem}-{n}")).find(|s| !self.stems.contains(s)).expect("a free name");
@@ -163,10 +164,10 @@ impl ReportWriter {
             futures: futures_name,
             scene_file: scene_name,
             agents: prediction.truths.len(),
-            min_ade: pick("minADE"),
-            min_fde: pick("minFDE"),
-            miss_rate: pick("MR"),
-            cv_min_ade: pick("cv_minADE"),
+            min_ade,
+            min_fde,
+            miss_rate,
+            cv_min_ade,
         });
         Ok(())
     }

@@ -36,6 +36,9 @@ pub struct StepGradients {
 pub struct StepLoss {
     pub loss: LossConfig,
     pub reaction_weight: f64,
+    /// A counterfactual pair's two samples share their best future (joint loss:
+    /// [`LossConfig::forward_paired`]).
+    pub pair_minimum: bool,
 }
 
 /// Adds every gradient of `from` into `into`.
@@ -66,7 +69,15 @@ fn one_shard(
 ) -> Result<StepGradients, FeatureError> {
     let batch = batch(features, embedding_dim, device)?;
     let output = model.forward(batch.input.clone());
-    let terms = loss.loss.forward(&output, &batch);
+    let partners: Option<Vec<usize>> = loss.pair_minimum.then(|| {
+        let mut partners: Vec<usize> = (0..features.len()).collect();
+        for p in pairs {
+            partners[p.factual] = p.counterfactual;
+            partners[p.counterfactual] = p.factual;
+        }
+        partners
+    });
+    let terms = loss.loss.forward_paired(&output, &batch, partners.as_deref());
     let scalar = |t: &Tensor<1>| t.clone().inner().into_scalar::<f32>();
     let mut total = terms.total;
     let mut reaction = 0.0;
@@ -167,7 +178,8 @@ mod tests {
         let mask = TaskMask::motion_prediction(&scene);
         let one = scene_features(&scene, &mask, &config.features()).expect("features");
         let step = StepBatch { features: vec![one.clone(), one.clone(), one.clone(), one], pairs: Vec::new() };
-        let loss = StepLoss { loss: LossConfig::new(LossFormulation::Joint), reaction_weight: 0.0 };
+        let loss =
+            StepLoss { loss: LossConfig::new(LossFormulation::Joint), reaction_weight: 0.0, pair_minimum: false };
         let whole = step_gradients(&model, &step, 1, config.embedding_dim, &loss, &device).unwrap();
         let split = step_gradients(&model, &step, 2, config.embedding_dim, &loss, &device).unwrap();
         assert!(

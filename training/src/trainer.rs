@@ -231,6 +231,7 @@ pub fn train(
             .with_classification_weight(config.classification_weight)
             .with_label_smoothing(config.label_smoothing),
         reaction_weight: config.reaction_weight,
+        pair_minimum: config.pair_minimum,
     };
     let warmup = config.warmup_steps(train_set.len());
     let eval_options = EvalOptions::default();

@@ -28,6 +28,9 @@ impl Analysis {
     /// once that scene arrives.
     pub fn select_scene(&self, item: SceneListItem) {
         let a = *self;
+        if a.stored.with_untracked(|s| s.as_ref().is_some_and(|s| s.report.scene != item.summary.id)) {
+            a.stored.set(None);
+        }
         let id = item.summary.id.clone();
         a.selected_scene.set(Some(id.clone()));
         a.loaded.set(Loaded::Loading(id.clone()));
@@ -125,12 +128,13 @@ impl Analysis {
 
     /// Shows a scene the user opened from disk.
     pub fn open_file(&self, scene: Scene) {
+        self.stored.set(None);
         self.selected_scene.set(Some(scene.id.clone()));
         self.open_scene(Arc::new(scene), None);
     }
 
     /// Shows `scene`, restoring what `link` says about it (or starting fresh).
-    fn open_scene(&self, scene: Arc<Scene>, link: Option<ShareState>) {
+    pub(super) fn open_scene(&self, scene: Arc<Scene>, link: Option<ShareState>) {
         self.previous.set(None);
         self.round.set(Round::default());
         self.editing.set(false);

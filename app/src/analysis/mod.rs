@@ -5,11 +5,13 @@
 //!
 //! Split by subject: [`loading`] (scenes, models, weights, share links), [`editing`] (goal stars
 //! and waypoints), [`influence`] (how the last change moved the other agents), [`rerun`] (the
-//! simulator's answer to the current edit).
+//! simulator's answer to the current edit), [`report`] (the served evaluation report: its scenes
+//! worst first, opened with their stored futures).
 
 mod editing;
 mod influence;
 mod loading;
+pub mod report;
 pub mod rerun;
 
 pub use influence::influence_between;
@@ -128,6 +130,11 @@ pub struct Analysis {
     pub service: StoredValue<InferenceService, LocalStorage>,
     /// Resolves the inference loop's wait for a drag to rest (set while it waits).
     pub wake_inference: StoredValue<Option<js_sys::Function>, LocalStorage>,
+    /// The evaluation report the server serves.
+    pub report: RwSignal<report::ReportState>,
+    /// The report scene opened last: its stored futures stand for the round while the query is
+    /// the report's (a change of the query runs the selected models as usual).
+    pub stored: RwSignal<Option<report::StoredScene>>,
 }
 
 impl Analysis {
@@ -170,6 +177,8 @@ impl Analysis {
             show_help: RwSignal::new(false),
             dragging: RwSignal::new(false),
             last_change_ms: StoredValue::new(0.0),
+            report: RwSignal::new(report::ReportState::Loading),
+            stored: RwSignal::new(None),
             service: StoredValue::new_local(if crate::worker::wanted() {
                 InferenceService::with_worker(crate::worker::WORKER_URL)
             } else {

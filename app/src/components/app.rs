@@ -3,7 +3,7 @@
 
 use super::{
     AgentPanel, ComparePanel, FuturesPanel, Help, InfluencePanel, Legend, LinkMessages, MapView, ModelPanel,
-    PlotsPanel, RerunPanel, ScenePicker, ShareBar, Timeline,
+    PlotsPanel, ReportPanel, RerunPanel, ScenePicker, ShareBar, Timeline,
 };
 use crate::analysis::{Analysis, Loaded};
 use crate::scheduler;
@@ -28,6 +28,7 @@ pub fn App() -> impl IntoView {
     provide_context(a);
 
     a.load_scenes();
+    a.load_report();
     scheduler::start_webgpu(a);
     scheduler::warm_up_webgpu(a);
     a.load_models();
@@ -66,6 +67,7 @@ pub fn App() -> impl IntoView {
                 <LinkMessages />
                 <ModelPanel />
                 <ScenePicker />
+                <ReportPanel />
                 <Legend />
             </aside>
             <main class="main">

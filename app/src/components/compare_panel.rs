@@ -58,6 +58,7 @@ fn summary(a: &Analysis, round: &Round) -> String {
                 "ms": p.ms,
                 "forward_ms": p.forward_ms,
                 "thread": if p.in_worker { "worker" } else { "page" },
+                "stored": p.stored,
                 "time_stride": p.stride.stride,
                 "overlap_rate": p.metrics.overlap_rate,
                 "overlapping": overlapping,
@@ -103,7 +104,7 @@ pub fn ComparePanel() -> impl IntoView {
                 <tr><td>"minADE"</td>{round.predictions.iter().map(|p| view! { <td>{fmt_m(p.metrics.min_ade)}</td> }).collect_view()}</tr>
                 <tr><td>"minFDE"</td>{round.predictions.iter().map(|p| view! { <td>{fmt_m(p.metrics.min_fde)}</td> }).collect_view()}</tr>
                 <tr><td>"minSADE"</td>{round.predictions.iter().map(|p| view! { <td>{fmt_m(p.metrics.min_sade)}</td> }).collect_view()}</tr>
-                <tr><td>"inference"</td>{round.predictions.iter().map(|p| view! { <td>{format!("{:.0} ms ({})", p.ms, p.backend.label())}</td> }).collect_view()}</tr>
+                <tr><td>"inference"</td>{round.predictions.iter().map(|p| view! { <td>{if p.stored { "none: stored in the report".to_string() } else { format!("{:.0} ms ({})", p.ms, p.backend.label()) }}</td> }).collect_view()}</tr>
             </table>
         })
     };

@@ -6,6 +6,11 @@
 //! agents and valid ground-truth steps count.
 //!
 //! Z2's scale outputs are raw: the Laplace scale is `softplus(raw) + MIN_SCALE`.
+//!
+//! Ours, not the paper's: [`LossConfig::forward_paired`] takes the joint minimum over a
+//! counterfactual pair's two samples together — one future index for the scene and its re-run,
+//! the best for their summed loss — so a future can only fit both when it reads the intervened
+//! agent's shown future (without conditioning, it predicts the same for both).
 
 use crate::input::batch::Batch;
 use crate::nn::scene_transformer::SceneTransformerOutput;
@@ -100,6 +105,23 @@ impl LossConfig {
     /// - `batch.ground_truth`: `[batch, agents, time, 4]`
     /// - output: one-element tensors
     pub fn forward(&self, output: &SceneTransformerOutput, batch: &Batch) -> LossOutput {
+        self.forward_paired(output, batch, None)
+    }
+
+    /// The loss of a batch in which sample `i` and sample `partners[i]` are two worlds of one
+    /// scene (a counterfactual pair; `partners[i] == i` for a sample alone): with the joint
+    /// formulation, the best future of both is the one with the least summed loss over the two,
+    /// for the regression and for the classification target. The marginal formulation ignores
+    /// `partners` (its minimum is per agent, and a pair's agent slots need not line up).
+    ///
+    /// # Panics
+    /// When `partners` does not have one valid index per sample.
+    pub fn forward_paired(
+        &self,
+        output: &SceneTransformerOutput,
+        batch: &Batch,
+        partners: Option<&[usize]>,
+    ) -> LossOutput {
         let [b, f, a, t, _] = output.trajectories.dims();
         let weight =
             batch.ground_truth_valid.clone().mul(batch.predicted.clone().reshape([b, a, 1])).reshape([b, 1, a, t]);
@@ -112,7 +134,19 @@ impl LossConfig {
         let (regression, classification) = match self.formulation {
             LossFormulation::Joint => {
                 let per_future = per_agent.sum_dim(2).reshape([b, f]);
-                let target = best(per_future.clone(), 1);
+                let chosen = match partners {
+                    Some(p) => {
+                        assert!(p.len() == b && p.iter().all(|&j| j < b), "one partner per sample");
+                        let index: Vec<i64> = p.iter().map(|&j| j as i64).collect();
+                        let index = Tensor::<1, burn::tensor::Int>::from_data(
+                            burn::tensor::TensorData::new(index, [b]),
+                            &per_future.device(),
+                        );
+                        per_future.clone().add(per_future.clone().select(0, index))
+                    }
+                    None => per_future.clone(),
+                };
+                let target = best(chosen, 1);
                 let regression = per_future.mul(target.clone()).sum();
                 let has_target = batch.predicted.clone().sum_dim(1).clamp_max(1.0);
                 let ce = smooth(target).mul(log_softmax(output.joint_logits.clone(), 1)).sum_dim(1).neg();
@@ -244,5 +278,40 @@ mod formulation_tests {
         only_first.predicted = Tensor::from_data(TensorData::new(vec![1.0f32, 0.0], [1, 2]), &d);
         let joint = LossConfig::new(LossFormulation::Joint).forward(&output, &only_first);
         assert!((joint.regression.into_scalar::<f32>() - exact).abs() < 1e-4);
+    }
+
+    /// A pair of samples: alone, each takes its own best future; paired, both take the future
+    /// with the least summed loss, so one of them pays for it.
+    #[test]
+    fn a_pair_takes_one_future_for_both_samples() {
+        let d = Device::flex();
+        // One agent, two futures at x = 0 and x = 10; the first sample's truth at 0, the second's
+        // at 10 (its "reaction"), each future's scale the same.
+        let row = |x: f32| [x, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let values: Vec<f32> = [row(0.0), row(10.0), row(0.0), row(10.0)].concat();
+        let output = SceneTransformerOutput {
+            trajectories: Tensor::from_data(TensorData::new(values, [2, 2, 1, 1, 7]), &d),
+            joint_logits: Tensor::zeros([2, 2], &d),
+            marginal_logits: Tensor::zeros([2, 2, 1], &d),
+        };
+        let (_, one) = case(&d);
+        let truth =
+            Tensor::from_data(TensorData::new(vec![0.0f32, 0.0, 0.0, 0.0, 10.0, 0.0, 0.0, 0.0], [2, 1, 1, 4]), &d);
+        let batch = Batch {
+            input: one.input,
+            ground_truth: truth,
+            ground_truth_valid: Tensor::ones([2, 1, 1], &d),
+            predicted: Tensor::ones([2, 1], &d),
+            hidden: Tensor::zeros([2, 1, 1], &d),
+        };
+        let loss = LossConfig::new(LossFormulation::Joint);
+        let alone = loss.forward_paired(&output, &batch, Some(&[0, 1])).regression.into_scalar::<f32>();
+        let plain = loss.forward(&output, &batch).regression.into_scalar::<f32>();
+        assert!((alone - plain).abs() < 1e-5, "partners of themselves are the plain loss");
+        let paired = loss.forward_paired(&output, &batch, Some(&[1, 0])).regression.into_scalar::<f32>();
+        // Alone both are exact; paired, one sample is 10 m off: the Laplace NLL of 10 m at scale
+        // softplus(0) + 0.01 is 10 / 0.703 ≈ 14.2 more, averaged over the two samples.
+        let s = std::f32::consts::LN_2 + MIN_SCALE as f32;
+        assert!((paired - alone - 0.5 * 10.0 / s).abs() < 1e-2, "paired {paired}, alone {alone}");
     }
 }

@@ -920,7 +920,7 @@ async fn a_served_report_lists_its_scenes_worst_first_and_opens_one_with_its_sto
     let frame = stored.futures.frame;
     let scene = server.scenes.get(&worst.scene).expect("served").scene.clone();
     let av_id = &scene.agents[scene.av.expect("AV")].id;
-    assert_eq!(stored.conditioned, [av_id.clone()]);
+    assert_eq!(stored.conditioned, std::slice::from_ref(av_id));
     for a in &stored.futures.joint.agents {
         let id = &scene.agents[a.agent].id;
         let want: Vec<[f64; 2]> = a.positions.iter().map(|f| frame.to_world(*f.last().expect("steps"))).collect();

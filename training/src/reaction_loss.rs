@@ -103,13 +103,13 @@ pub fn reaction_loss(
     pairs: &[PairSlots],
     device: &Device,
 ) -> Tensor<1> {
-    let [_, f, _, t, _] = trajectories.dims();
+    let [_, f, a, t, _] = trajectories.dims();
     let mut total = Tensor::<1>::zeros([1], device);
     for pair in pairs.iter().filter_map(|p| target(features, p)) {
         let n = pair.factual_slots.len();
         let positions = |index: usize, slots: Vec<i64>| {
             let slots = Tensor::<1, Int>::from_data(TensorData::new(slots, [n]), device);
-            trajectories.clone().slice([index..index + 1]).select(2, slots).slice([0..1, 0..f, 0..n, 0..t, 0..2])
+            trajectories.clone().slice([index..index + 1, 0..f, 0..a, 0..t, 0..2]).select(2, slots)
         };
         let predicted =
             positions(pair.counterfactual, pair.counterfactual_slots).sub(positions(pair.factual, pair.factual_slots));

@@ -111,7 +111,7 @@ impl ReportWriter {
             &self.options,
         );
         let metrics = headline_metrics(&report);
-        let horizon = report.model.marginal.iter().map(|r| r.horizon.clone()).last();
+        let horizon = report.model.marginal.iter().map(|r| r.horizon.clone()).next_back();
         if self.horizon.is_none() {
             self.horizon = horizon;
         }

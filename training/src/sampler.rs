@@ -38,6 +38,9 @@ pub enum SampleError {
     NoPairs { pairs: usize, reason: String },
 }
 
+/// `(factual slot, counterfactual slot)` of each agent a pair's two samples share.
+pub type SlotPairs = Vec<(usize, usize)>;
+
 /// The random stream of sample `sample` of the run seeded `seed`.
 fn sample_rng(seed: u64, sample: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x2545_f491_4f6c_dd1d) ^ sample.wrapping_add(0x7a11_5eed))
@@ -103,7 +106,7 @@ impl<'a> Sampler<'a> {
     /// Pair `sample`: the factual scene's features, then the counterfactual's, both under CMP on
     /// the intervened agent, with one rotation and the same agents (by id) dropped; and the
     /// `(factual slot, counterfactual slot)` of every agent in both, matched by id.
-    pub fn pair_features(&self, sample: u64) -> Result<([SceneFeatures; 2], Vec<(usize, usize)>), SampleError> {
+    pub fn pair_features(&self, sample: u64) -> Result<([SceneFeatures; 2], SlotPairs), SampleError> {
         let config = self.config;
         let pair = &self.pairs[sample_scene(config.seed ^ PAIR_STREAM, sample, self.pairs.len())];
         let factual = config.model.prepare(&self.set.get(pair.factual)?);

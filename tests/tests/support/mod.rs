@@ -70,7 +70,6 @@ async fn start_server_serving(models: ModelStore, app_dir: &Path) -> TestServer 
 }
 
 /// The server with the embedded defaults and the evaluation report in `report` (`--reports`).
-#[allow(dead_code)] // used by some of the test binaries only
 pub async fn start_server_with_report(report: &Path) -> TestServer {
     let reports = server::ReportStore::load(Some(report)).expect("the report loads");
     assert!(reports.rejected().is_empty(), "report entries rejected: {:?}", reports.rejected());

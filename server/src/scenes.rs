@@ -60,7 +60,7 @@ impl SceneStore {
         embedded.sort_by_key(|f| f.path());
         for file in embedded {
             if is_scene_file(file.path()) {
-                store.add(format!("embedded:{}", file.path().display()), file.contents(), Origin::Embedded);
+                store.add(format!("embedded:{}", file.path().display()), file.contents(), Origin::Embedded, false);
             }
         }
         for dir in dirs {
@@ -73,28 +73,16 @@ impl SceneStore {
     /// with the very same content is not added twice; one with the same id and other content is
     /// rejected.
     pub fn load_dir_beside(&mut self, dir: &Path) {
-        let Ok(entries) = std::fs::read_dir(dir) else {
-            return self.reject(dir.display().to_string(), "cannot read the report's scene directory".into());
-        };
-        let mut paths: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
-        paths.sort();
-        for path in paths.into_iter().filter(|p| is_scene_file(p) && p.is_file()) {
-            let bytes = match std::fs::read(&path) {
-                Ok(bytes) => bytes,
-                Err(e) => {
-                    self.reject(path.display().to_string(), format!("cannot read: {e}"));
-                    continue;
-                }
-            };
-            let served = Scene::from_bytes(&bytes).ok().and_then(|s| self.scenes.get(&s.id).cloned().map(|e| (s, e)));
-            match served {
-                Some((scene, entry)) if entry.scene == scene => continue,
-                _ => self.add(path.display().to_string(), &bytes, Origin::Directory(dir.to_path_buf())),
-            }
-        }
+        self.load_files(dir, true);
     }
 
     fn load_dir(&mut self, dir: &Path) {
+        self.load_files(dir, false);
+    }
+
+    /// Every scene file of `dir`; with `beside`, one already served with the same content is
+    /// skipped instead of rejected as a duplicate.
+    fn load_files(&mut self, dir: &Path, beside: bool) {
         let entries = match std::fs::read_dir(dir) {
             Ok(entries) => entries,
             Err(e) => {
@@ -110,18 +98,21 @@ impl SceneStore {
         }
         for path in scene_files {
             match std::fs::read(&path) {
-                Ok(bytes) => self.add(path.display().to_string(), &bytes, Origin::Directory(dir.to_path_buf())),
+                Ok(bytes) => self.add(path.display().to_string(), &bytes, Origin::Directory(dir.to_path_buf()), beside),
                 Err(e) => self.reject(path.display().to_string(), format!("cannot read: {e}")),
             }
         }
     }
 
-    fn add(&mut self, path: String, bytes: &[u8], origin: Origin) {
+    fn add(&mut self, path: String, bytes: &[u8], origin: Origin, beside: bool) {
         let scene = match Scene::from_bytes(bytes) {
             Ok(scene) => scene,
             Err(e) => return self.reject(path, e.to_string()),
         };
-        if self.scenes.contains_key(&scene.id) {
+        if let Some(served) = self.scenes.get(&scene.id) {
+            if beside && served.scene == scene {
+                return;
+            }
             return self.reject(path, format!("duplicate scene id {:?}", scene.id));
         }
         let binary = if bytes.starts_with(&scene::BINARY_MAGIC) { bytes.to_vec() } else { scene.to_binary() };

@@ -1,7 +1,16 @@
 #!/usr/bin/env bash
 # Installs every tool the project needs on a fresh Debian 12 machine with rustup.
 # Idempotent: each step checks first and is skipped when the right version is present.
+# `--release` also installs what only the release bundle needs (scripts/build-release.sh):
+# wasm-opt from npm's binaryen (Debian's breaks the wasm) and brotli.
 set -euo pipefail
+RELEASE=0
+for arg in "$@"; do
+  case "$arg" in
+    --release) RELEASE=1 ;;
+    *) echo "install-tools.sh: unknown argument $arg (expected --release)" >&2; exit 2 ;;
+  esac
+done
 
 log() { printf '\033[1;34m[install]\033[0m %s\n' "$*" >&2; }
 
@@ -61,5 +70,25 @@ fi
 if [ "$(installed_version geckodriver)" != "$GECKODRIVER_VERSION" ]; then
   log "installing geckodriver $GECKODRIVER_VERSION (about 2 min cold)"
   cargo install --locked geckodriver --version "$GECKODRIVER_VERSION" --force
+fi
+if [ "$RELEASE" = 1 ]; then
+  # Where build-release.sh looks for wasm-opt; outside the repository, shared by clones.
+  BINARYEN_VERSION=132.0.0
+  BINARYEN_DIR="${SCENE_TRANSFORMER_TOOLS:-$HOME/.local/share/scene-transformer}/binaryen-$BINARYEN_VERSION"
+  if ! command -v npm >/dev/null; then
+    log "installing npm (apt), for wasm-opt"
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq npm >/dev/null
+  fi
+  if ! "$BINARYEN_DIR/node_modules/.bin/wasm-opt" --version 2>/dev/null | grep -q "version ${BINARYEN_VERSION%%.*}"; then
+    log "installing wasm-opt: npm binaryen@$BINARYEN_VERSION into $BINARYEN_DIR"
+    mkdir -p "$BINARYEN_DIR"
+    npm install --silent --no-audit --no-fund --prefix "$BINARYEN_DIR" "binaryen@$BINARYEN_VERSION" >/dev/null
+  fi
+  if ! command -v brotli >/dev/null; then
+    log "installing brotli (apt)"
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq brotli >/dev/null
+  fi
 fi
 log "tools ready"

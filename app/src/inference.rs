@@ -191,8 +191,9 @@ impl InferenceService {
         InferenceService::default()
     }
 
-    /// A service whose CPU forward passes run in the inference worker at `url` (Trunk's loader
-    /// shim of `src/bin/inference_worker.rs`); where it cannot start, on the page's thread.
+    /// A service whose CPU forward passes run in the inference worker whose script is at `url`
+    /// (it runs the page's own module: [`crate::worker`]); where it cannot start, on the page's
+    /// thread.
     pub fn with_worker(url: &str) -> InferenceService {
         let service = InferenceService::default();
         match WorkerClient::start(url) {

@@ -1,9 +1,12 @@
 //! The inference worker: the CPU forward pass off the page's thread, so that a drag or a
 //! redraw never waits for it.
 //!
-//! Trunk builds `src/bin/inference_worker.rs` as a second wasm binary (`data-type="worker"` in
-//! `index.html`, with its loader shim); it calls [`serve`]. The page talks to it through a
-//! [`WorkerClient`]. Both directions carry postcard bytes in a transferred `Uint8Array`:
+//! The worker runs the page's own wasm module, so the model's code is downloaded and compiled
+//! once: [`WorkerClient::start`] starts `inference_worker.js` (a module worker) and sends it the
+//! URL of the page's wasm-bindgen JavaScript and [`wasm_bindgen::module`], the page's compiled
+//! `WebAssembly.Module`; the script instantiates it, which runs the app's `main`, and `main` calls
+//! [`serve`] where [`in_worker`] holds. The page talks to it through a [`WorkerClient`]. After
+//! that one start message, both directions carry postcard bytes in a transferred `Uint8Array`:
 //!
 //! * page → worker: [`Request::Load`] (a model's weights file, once per model) and
 //!   [`Request::Forward`] (the host-side [`SceneFeatures`] of one query);
@@ -29,11 +32,46 @@ use std::rc::Rc;
 use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::*;
 
-/// How long the page waits for the worker to report that it runs (its wasm is about 30 MB).
+/// How long the page waits for the worker to report that it runs (it instantiates the page's
+/// module, already compiled, so it is quick; the margin is for a loaded machine).
 pub const START_TIMEOUT_MS: u32 = 30_000;
 
-/// Where Trunk puts the worker's loader shim, relative to the page.
-pub const WORKER_URL: &str = "./inference_worker_loader.js";
+/// The worker's script (`app/inference_worker.js`, copied by Trunk), relative to the page.
+pub const WORKER_URL: &str = "./inference_worker.js";
+
+/// Whether this code runs in a worker rather than on a page (a worker has no `window`).
+pub fn in_worker() -> bool {
+    web_sys::window().is_none()
+}
+
+/// The absolute URL of the page's wasm-bindgen JavaScript: Trunk's `<link rel="modulepreload">`
+/// for the app's module, resolved against the page's address.
+fn page_module_url() -> Result<String, String> {
+    let window = web_sys::window().ok_or("no window")?;
+    let document = window.document().ok_or("no document")?;
+    let link = document
+        .query_selector(r#"link[rel="modulepreload"][href$=".js"]"#)
+        .ok()
+        .flatten()
+        .ok_or("the page names no module to share (no <link rel=\"modulepreload\"> from Trunk)")?;
+    let href = link.get_attribute("href").ok_or("the module's <link> has no href")?;
+    let base = window.location().href().map_err(|e| format!("{e:?}"))?;
+    web_sys::Url::new_with_base(&href, &base).map(|u| u.href()).map_err(|e| format!("bad module URL {href:?}: {e:?}"))
+}
+
+/// `new Worker(url, { type: "module" })` (web-sys's `WorkerOptions` would need another feature,
+/// which rebuilds the whole wasm dependency tree).
+fn module_worker(url: &str) -> Result<web_sys::Worker, String> {
+    let constructor = js_sys::Reflect::get(&js_sys::global(), &"Worker".into())
+        .ok()
+        .and_then(|c| c.dyn_into::<js_sys::Function>().ok())
+        .ok_or("this browser has no Worker")?;
+    let options = js_sys::Object::new();
+    let _ = js_sys::Reflect::set(&options, &"type".into(), &"module".into());
+    let worker = js_sys::Reflect::construct(&constructor, &js_sys::Array::of2(&url.into(), &options))
+        .map_err(|e| format!("new Worker({url}) failed: {e:?}"))?;
+    worker.dyn_into::<web_sys::Worker>().map_err(|_| "new Worker returned no Worker".into())
+}
 
 /// Whether the page should use the worker: yes, unless its address has `?worker=off` (the CPU
 /// forward pass then runs on the page's thread, for comparison; `bench_app --page-thread`).
@@ -168,9 +206,10 @@ pub struct WorkerClient {
 }
 
 impl WorkerClient {
-    /// Starts the worker script at `url` (Trunk's loader shim of the worker binary).
+    /// Starts the worker script at `url` ([`WORKER_URL`]) and hands it the page's own module.
     pub fn start(url: &str) -> Result<WorkerClient, String> {
-        let worker = web_sys::Worker::new(url).map_err(|e| format!("new Worker({url}) failed: {e:?}"))?;
+        let glue = page_module_url()?;
+        let worker = module_worker(url)?;
         let shared = Rc::new(RefCell::new(Shared { state: Some(WorkerState::Starting), ..Shared::default() }));
         let on_message = {
             let shared = shared.clone();
@@ -213,6 +252,10 @@ impl WorkerClient {
         };
         worker.set_onmessage(Some(on_message.as_ref().unchecked_ref()));
         worker.set_onerror(Some(on_error.as_ref().unchecked_ref()));
+        let start = js_sys::Object::new();
+        let _ = js_sys::Reflect::set(&start, &"glue".into(), &glue.into());
+        let _ = js_sys::Reflect::set(&start, &"module".into(), &wasm_bindgen::module());
+        worker.post_message(&start).map_err(|e| format!("cannot send the module to the worker: {e:?}"))?;
         Ok(WorkerClient {
             worker,
             shared,

@@ -2,6 +2,7 @@
 
 mod backend;
 mod bench;
+mod convert;
 mod eval;
 mod findings;
 mod generate;
@@ -39,6 +40,8 @@ enum Command {
     Eval(eval::EvalArgs),
     /// Figures (SVG) of a model's prediction for every scene of a directory: futures with scores, recorded futures, goal, legend, scale bar.
     Render(render::RenderArgs),
+    /// Store models (weights + card) at another precision (f16: half the bytes) and measure how far that moves their predictions.
+    Convert(convert::ConvertArgs),
     /// Benchmarks (`bench model`: forward latency, FLOPs and GFLOP/s per backend).
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -53,6 +56,7 @@ fn main() -> anyhow::Result<()> {
         Command::Train(args) => train::run(args),
         Command::Eval(args) => eval::run(args),
         Command::Render(args) => render::run(args),
+        Command::Convert(args) => convert::run(args),
         Command::Bench(command) => bench::run(command),
     }
 }

@@ -23,6 +23,10 @@ pub struct ServerConfig {
     /// embedded defaults. Repeatable.
     #[arg(long = "models", value_name = "DIR", env = "SCENE_TRANSFORMER_MODELS", value_delimiter = ':')]
     pub models: Vec<PathBuf>,
+    /// Serve only the models of `--models`, not the embedded defaults (so that a directory may
+    /// serve the default ids: the release bundle's f16 copies, `scripts/run-app.sh --release`).
+    #[arg(long, env = "SCENE_TRANSFORMER_NO_DEFAULT_MODELS")]
+    pub no_default_models: bool,
     /// The built app (Trunk's output directory). `--app` is an alias.
     /// An evaluation report to serve (`scene-transformer eval --report DIR`): the app lists its
     /// scenes worst first and opens them with the stored futures; its scenes join the served ones.

@@ -124,7 +124,7 @@ pub fn load(config: &ServerConfig) -> Result<AppState, StartupError> {
     }
     let state = AppState {
         scenes: Arc::new(scenes),
-        models: Arc::new(ModelStore::load(&config.models)),
+        models: Arc::new(ModelStore::load_with(&config.models, !config.no_default_models)),
         reports: Arc::new(reports),
     };
     let rejected = state.rejected();

@@ -103,7 +103,23 @@ impl ModelStore {
     /// The embedded defaults plus every model in `dirs`. A missing directory or a bad file is
     /// listed in [`ModelStore::rejected`], never fatal here.
     pub fn load(dirs: &[PathBuf]) -> ModelStore {
+        ModelStore::load_with(dirs, true)
+    }
+
+    /// Every model in `dirs`, and the embedded defaults only when `defaults` (without them, a
+    /// directory may serve the default ids: the release bundle's f16 copies of the defaults).
+    pub fn load_with(dirs: &[PathBuf], defaults: bool) -> ModelStore {
         let mut store = ModelStore::default();
+        if defaults {
+            store.add_embedded();
+        }
+        for dir in dirs {
+            store.load_dir(dir);
+        }
+        store
+    }
+
+    fn add_embedded(&mut self) {
         let mut pairs: BTreeMap<String, Pair> = BTreeMap::new();
         for file in DEFAULT_MODELS.files() {
             let Some(name) = file.path().file_name().and_then(|n| n.to_str()) else { continue };
@@ -113,11 +129,7 @@ impl ModelStore {
                 if is_weights { pair.weights = Some(entry) } else { pair.card = Some(entry) }
             }
         }
-        store.add_pairs(pairs, &Origin::Embedded);
-        for dir in dirs {
-            store.load_dir(dir);
-        }
-        store
+        self.add_pairs(pairs, &Origin::Embedded);
     }
 
     fn load_dir(&mut self, dir: &Path) {

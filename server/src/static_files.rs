@@ -145,19 +145,43 @@ pub async fn static_get(State(files): State<Arc<StaticFiles>>, request: Request)
         }
         Resolved::Index => (index.clone(), true),
     };
-    let mut response = match ServeFile::new(&file).oneshot(request).await {
+    // A release bundle (scripts/build-release.sh) has `name.br` and `name.gz` beside each
+    // asset: they are sent as they are to a client that accepts them, the plain file otherwise.
+    // The gzip layer leaves encoded bodies alone. A development build has no such files and is
+    // compressed on the fly by that layer (which then says `Vary` itself).
+    let precompressed = has_precompressed(&file).await;
+    let serve = ServeFile::new(&file).precompressed_br().precompressed_gzip();
+    let mut response = match serve.oneshot(request).await {
         Ok(response) => response.map(Body::new),
         Err(never) => match never {},
     };
-    let name = file.file_name().and_then(|n| n.to_str()).unwrap_or_default();
-    if is_index || !has_content_hash(name) {
-        // The entry point changes with every build, and so may any file whose name carries no
-        // content hash (the inference worker's loader, script and wasm: Trunk does not hash a
-        // worker's names): the browser revalidates them (304 when unchanged). Hashed assets
-        // keep the browser's own caching.
-        response.headers_mut().insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
+    if precompressed {
+        response.headers_mut().insert(header::VARY, HeaderValue::from_static("accept-encoding"));
     }
+    let name = file.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+    let cache = if is_index || !has_content_hash(name) {
+        // The entry point changes with every build, and so may any file whose name carries no
+        // content hash (the inference worker's script, which Trunk copies under its own name):
+        // the browser revalidates them (304 when unchanged).
+        "no-cache"
+    } else {
+        // Trunk's content-hashed names: a new build has new names, so a name's bytes never change.
+        "public, max-age=31536000, immutable"
+    };
+    response.headers_mut().insert(header::CACHE_CONTROL, HeaderValue::from_static(cache));
     Ok(response.into_response())
+}
+
+/// Whether a release build put a compressed copy (`.br` or `.gz`) beside `file`.
+async fn has_precompressed(file: &Path) -> bool {
+    let mut found = false;
+    for suffix in ["br", "gz"] {
+        let mut name = file.as_os_str().to_owned();
+        name.push(".");
+        name.push(suffix);
+        found |= tokio::fs::try_exists(&name).await.unwrap_or(false);
+    }
+    found
 }
 
 /// Whether a file name carries Trunk's content hash: a `-` and 16 hex digits before the first
@@ -177,14 +201,9 @@ mod tests {
         for hashed in ["app-bf11ff2b9ad27084_bg.wasm", "app-bf11ff2b9ad27084.js", "style-4929eff55c2d2761.css"] {
             assert!(has_content_hash(hashed), "{hashed}");
         }
-        for plain in [
-            "index.html",
-            "inference_worker.js",
-            "inference_worker_bg.wasm",
-            "inference_worker_loader.js",
-            "app-123.js",
-            "app-bf11ff2b9ad2708g.js",
-        ] {
+        for plain in
+            ["index.html", "inference_worker.js", "inference_worker.js.br", "app-123.js", "app-bf11ff2b9ad2708g.js"]
+        {
             assert!(!has_content_hash(plain), "{plain}");
         }
     }

@@ -233,6 +233,34 @@ async fn the_simulator_reruns_a_what_if_and_refuses_bad_ones_with_the_reason() {
     assert_eq!(r.status(), 404);
 }
 
+/// A release bundle's `.br` and `.gz` files are sent as they are to a client that accepts them,
+/// with the asset's own type; a client that accepts neither gets the plain file.
+#[tokio::test]
+async fn a_release_bundles_precompressed_files_are_sent_to_who_accepts_them() {
+    let app = temp_dir("app-precompressed").join("dist");
+    std::fs::create_dir_all(&app).unwrap();
+    std::fs::write(app.join("index.html"), "<html>app</html>").unwrap();
+    let wasm = "app-bf11ff2b9ad27084_bg.wasm";
+    std::fs::write(app.join(wasm), "plain wasm").unwrap();
+    std::fs::write(app.join(format!("{wasm}.br")), "brotli bytes").unwrap();
+    std::fs::write(app.join(format!("{wasm}.gz")), "gzip bytes").unwrap();
+    let s = start(&app).await;
+    let client = reqwest::Client::new();
+    for (accept, encoding, body) in [
+        ("br, gzip", Some("br"), "brotli bytes"),
+        ("gzip, deflate", Some("gzip"), "gzip bytes"),
+        ("identity", None, "plain wasm"),
+    ] {
+        let r = client.get(format!("{}/{wasm}", s.url)).header("accept-encoding", accept).send().await.unwrap();
+        assert_eq!(r.status(), 200, "{accept}");
+        assert_eq!(r.headers()["content-type"], "application/wasm", "{accept}");
+        assert_eq!(r.headers().get("content-encoding").map(|v| v.to_str().unwrap()), encoding, "{accept}");
+        assert_eq!(r.headers()["cache-control"], "public, max-age=31536000, immutable", "{accept}");
+        assert_eq!(r.headers()["vary"], "accept-encoding", "{accept}: a shared cache keeps the encodings apart");
+        assert_eq!(r.text().await.unwrap(), body, "{accept}");
+    }
+}
+
 #[tokio::test]
 async fn serves_the_app_with_spa_fallback_and_never_a_file_outside_it() {
     let root = temp_dir("app");
@@ -255,10 +283,11 @@ async fn serves_the_app_with_spa_fallback_and_never_a_file_outside_it() {
     assert_eq!(js.text().await.unwrap(), "// js");
     let css = reqwest::get(format!("{}/assets/style.css", s.url)).await.unwrap();
     assert_eq!(css.text().await.unwrap(), "body {}");
-    // Names without Trunk's content hash (the worker's files) are revalidated; hashed ones not.
+    // Names without Trunk's content hash (the worker's script) are revalidated; hashed ones are
+    // immutable: a new build has new names.
     let hashed = reqwest::get(format!("{}/app-bf11ff2b9ad27084_bg.wasm", s.url)).await.unwrap();
     assert_eq!(hashed.status(), 200);
-    assert!(hashed.headers().get("cache-control").is_none(), "a hashed asset keeps the browser's caching");
+    assert_eq!(hashed.headers()["cache-control"], "public, max-age=31536000, immutable");
     // App routes (share links, with their queries) load the app.
     for route in ["/scene/abc?step=3", "/scenes/synthetic-merge-0?t=4.5&model=joint&mask=gcp", "/a/b/c/", "/assets/"] {
         let r = reqwest::get(format!("{}{route}", s.url)).await.unwrap();
@@ -718,4 +747,32 @@ async fn a_report_lists_its_scenes_worst_first_and_serves_each_ones_futures_and_
     let config = ServerConfig::try_parse_from(["server", "--reports", empty.to_str().unwrap()]).unwrap();
     let err = server::load(&config).expect_err("no index").to_string();
     assert!(err.contains("cannot read index.json"), "{err}");
+}
+
+/// `--no-default-models` serves a directory's model under a default id (the release bundle's
+/// f16 copies of the shipped models); without it, that id is a duplicate of the embedded model.
+#[test]
+fn without_the_default_models_a_directory_may_serve_their_ids() {
+    use clap::Parser;
+    let dir = temp_dir("models-replacing-defaults");
+    let (weights, card) = model_files("joint", &tiny_config(), Precision::F16);
+    write_model(&dir, "joint", &weights, &card);
+    let config = |extra: &[&str]| {
+        let mut args = vec!["server", "--models", dir.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        ServerConfig::try_parse_from(args).unwrap()
+    };
+
+    let with_defaults = server::load(&config(&[])).unwrap();
+    let joint = with_defaults.models.get("joint").expect("the embedded joint model");
+    assert_eq!(joint.header.precision, Precision::F32, "the embedded model is served");
+    assert!(with_defaults.models.get("marginal").is_some());
+    let rejected = with_defaults.models.rejected();
+    assert!(rejected.len() == 1 && rejected[0].reason.contains("duplicate model id"), "{rejected:?}");
+
+    let without = server::load(&config(&["--no-default-models"])).unwrap();
+    let joint = without.models.get("joint").expect("the directory's joint model");
+    assert_eq!(joint.header.precision, Precision::F16);
+    assert_eq!(without.models.len(), 1, "no embedded model is served");
+    assert!(without.models.rejected().is_empty(), "{:?}", without.models.rejected());
 }

@@ -16,7 +16,7 @@
 //! checksum and, when the caller names the configuration it expects, that the file was made for
 //! it; burn's record then checks every tensor's path and shape.
 //!
-//! With [`Precision::F16`] the parameters are stored as IEEE half floats (half the size) and
+//! With [`Precision::F16`] the weight matrices are stored as IEEE half floats (about half the size) and
 //! widened to `f32` on load; the model always computes in `f32`.
 
 use crate::config::ModelConfig;
@@ -38,7 +38,10 @@ pub const FILE_EXTENSION: &str = "stw";
 pub enum Precision {
     /// 32-bit floats, bit-exact.
     F32,
-    /// 16-bit IEEE floats: half the size; values rounded to the nearest half float.
+    /// 16-bit IEEE floats for the weight matrices (values rounded to the nearest half float),
+    /// 32-bit for the vectors (biases, norms' scales and shifts, running statistics): about half
+    /// the size. Rounding the vectors too moved the shipped joint model's futures by up to
+    /// 1.14 cm (`convert --scenes`); matrices only, by up to 0.28 cm (578 kB against 1,057 kB).
     F16,
 }
 
@@ -99,11 +102,15 @@ fn config_summary(c: &ModelConfig) -> String {
     )
 }
 
-/// Casts every floating parameter to `dtype` (running statistics included).
-struct CastTo(DType);
+/// Casts every floating parameter of two or more dimensions (the weight matrices) to `dtype`;
+/// vectors (biases, norms, running statistics) keep theirs.
+struct CastMatricesTo(DType);
 
-impl ModuleMapper for CastTo {
+impl ModuleMapper for CastMatricesTo {
     fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        if D < 2 {
+            return param;
+        }
         let dtype = self.0;
         param.map(|t| t.cast(dtype))
     }
@@ -117,7 +124,7 @@ pub fn to_bytes(model: &SceneTransformer, config: &ModelConfig, precision: Preci
     let model = model.valid();
     let model = match precision {
         Precision::F32 => model,
-        Precision::F16 => model.map(&mut CastTo(DType::F16)),
+        Precision::F16 => model.map(&mut CastMatricesTo(DType::F16)),
     };
     let payload = model.into_record().into_bytes().map_err(|e| WeightsError::Record(e.to_string()))?;
     let header = WeightsHeader {

@@ -65,7 +65,8 @@ pub async fn start_server_with_app(dirs: &[PathBuf], app: &Path) -> TestServer {
     start_server_serving(models, app).await
 }
 
-async fn start_server_serving(models: ModelStore, app_dir: &Path) -> TestServer {
+/// The server with exactly `models`, serving the app from `app_dir`.
+pub async fn start_server_serving(models: ModelStore, app_dir: &Path) -> TestServer {
     start_server_reporting(models, server::ReportStore::default(), app_dir).await
 }
 

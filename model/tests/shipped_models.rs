@@ -26,21 +26,29 @@ fn shipped_weights_and_cards_with_flat_configurations_load_as_the_small_preset()
     }
 }
 
-/// `static/models-f16` (what the release bundle serves) is exactly the f16 conversion of the
-/// shipped models, with the same card but for the precision: retrained models must be converted
-/// again (`scene-transformer convert --precision f16 --out static/models-f16 static/models/*.stw`).
+/// `static/models-f16` (what the release bundle serves) is the f16 conversion of the shipped
+/// models: the same configuration, every parameter the value converting again gives (the files
+/// differ only in burn's random parameter ids), and the same card but for the precision.
+/// Retrained models must be converted again
+/// (`scene-transformer convert --precision f16 --out static/models-f16 static/models/*.stw`).
 #[test]
 fn the_release_bundles_f16_models_are_the_shipped_models_converted() {
-    use model::artifact::weights::{Precision, to_bytes};
+    use model::artifact::weights::{Precision, parameter_values, to_bytes};
     let device = Device::flex();
     let f16 = |name: &str| Path::new(env!("CARGO_MANIFEST_DIR")).join("../static/models-f16").join(name);
     let again =
         "convert them again: scene-transformer convert --precision f16 --out static/models-f16 static/models/*.stw";
     for id in ["joint", "marginal"] {
         let (config, model) = from_bytes(&std::fs::read(shipped(&format!("{id}.stw"))).unwrap(), &device).unwrap();
-        let expected = to_bytes(&model, &config, Precision::F16).unwrap();
+        let (_, expected) = from_bytes(&to_bytes(&model, &config, Precision::F16).unwrap(), &device).unwrap();
         let stored = std::fs::read(f16(&format!("{id}.stw"))).expect("static/models-f16 weights");
-        assert!(stored == expected, "static/models-f16/{id}.stw is not the f16 conversion of static/models: {again}");
+        assert_eq!(read_header(&stored).unwrap().precision, Precision::F16, "{id}");
+        let (stored_config, stored) = from_bytes(&stored, &device).unwrap();
+        assert_eq!(stored_config, config, "{id}: {again}");
+        assert!(
+            parameter_values(&stored) == parameter_values(&expected),
+            "static/models-f16/{id}.stw is not the f16 conversion of static/models: {again}"
+        );
         let card = |path: std::path::PathBuf| ModelCard::from_json(&std::fs::read_to_string(path).unwrap()).unwrap();
         let (full, half) = (card(shipped(&format!("{id}.card.json"))), card(f16(&format!("{id}.card.json"))));
         assert_eq!(half.precision, Precision::F16, "{id}");

@@ -8,7 +8,9 @@
 //! `--page-thread` opens the app with `?worker=off`: the CPU forward pass on the page's thread
 //! instead of the inference worker. `BENCH_TIMELINE=1` prints each drag's timeline (the app's
 //! spans and the long animation frames, in ms from the pointer's release).
-//! Without `--models` it measures the models the server embeds (`static/models`). The CPU runs
+//! Without `--models` it measures the models the server embeds (`static/models`);
+//! `--no-default-models` serves only those of `--models` (the release bundle's
+//! `static/models-f16`, under the default ids). The app is `dist/`, or `SCENE_TRANSFORMER_APP`. The CPU runs
 //! start Chromium without `--enable-unsafe-webgpu` (the app falls back by itself); the WebGPU runs
 //! with it (SwiftShader here).
 
@@ -18,7 +20,7 @@ mod support;
 use fantoccini::Client;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-use support::{BrowserOptions, js, start_browser, start_server_with_models, wait_for};
+use support::{BrowserOptions, js, start_browser, start_server_serving, wait_for};
 
 struct Args {
     models: Vec<PathBuf>,
@@ -28,6 +30,8 @@ struct Args {
     backends: Vec<bool>,
     /// Open the page with `?worker=off`: the CPU forward pass on the page's thread.
     page_thread: bool,
+    /// Serve only the models of `--models`, not the embedded ones.
+    no_default_models: bool,
     /// Record the page thread's CPU profile (Chrome DevTools protocol) over one more drag and
     /// print the functions with the most self time.
     profile: bool,
@@ -79,6 +83,7 @@ fn args() -> Args {
         drags: 5,
         backends: vec![false, true],
         page_thread: false,
+        no_default_models: false,
         profile: false,
     };
     let mut it = std::env::args().skip(1);
@@ -87,6 +92,7 @@ fn args() -> Args {
             "--models" => a.models.push(it.next().expect("--models DIR").into()),
             "--scene" => a.scene = Some(it.next().expect("--scene ID")),
             "--page-thread" => a.page_thread = true,
+            "--no-default-models" => a.no_default_models = true,
             "--profile" => a.profile = true,
             "--drags" => a.drags = it.next().expect("--drags N").parse().expect("a number"),
             "--backend" => {
@@ -187,10 +193,10 @@ fn median(v: &mut [f64]) -> f64 {
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
 async fn main() {
     let args = args();
-    let server = start_server_with_models(&args.models).await;
-    // The same store the server loaded: ids and weights sizes.
-    let models: Vec<(String, u64)> =
-        server::ModelStore::load(&args.models).iter().map(|m| (m.id().to_string(), m.weights.len() as u64)).collect();
+    let store = server::ModelStore::load_with(&args.models, !args.no_default_models);
+    assert!(store.rejected().is_empty(), "models rejected: {:?}", store.rejected());
+    let models: Vec<(String, u64)> = store.iter().map(|m| (m.id().to_string(), m.weights.len() as u64)).collect();
+    let server = start_server_serving(store, &support::dist_dir()).await;
     assert!(!models.is_empty(), "no models to measure: pass --models DIR or add static/models");
     let scene = args.scene.clone().unwrap_or_else(|| server.scenes.iter().next().expect("a scene").summary.id.clone());
     println!(

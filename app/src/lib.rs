@@ -12,6 +12,7 @@ pub mod api;
 pub mod components;
 pub mod draw;
 pub mod figure;
+pub mod imports;
 pub mod inference;
 pub mod palette;
 pub mod perf;

@@ -35,6 +35,9 @@ pub struct SharedView {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ShareState {
     pub scene: Option<String>,
+    /// The dataset file the scene was imported from on the page (the link cannot carry it: the
+    /// page asks for it).
+    pub file: Option<String>,
     /// Models to run (one, or two to compare).
     pub models: Vec<String>,
     pub layout: Layout,
@@ -108,6 +111,9 @@ impl ShareState {
         let mut parts = vec![format!("v={SHARE_VERSION}")];
         if let Some(s) = &self.scene {
             parts.push(format!("scene={}", encode_component(s)));
+        }
+        if let Some(f) = &self.file {
+            parts.push(format!("file={}", encode_component(f)));
         }
         if !self.models.is_empty() {
             parts.push(format!(
@@ -195,6 +201,10 @@ impl ShareState {
                 "scene" => match decode_component(value).filter(|s| !s.is_empty()) {
                     Some(s) => state.scene = Some(s),
                     None => problems.push(bad("not a scene id")),
+                },
+                "file" => match decode_component(value).filter(|s| !s.is_empty()) {
+                    Some(f) => state.file = Some(f),
+                    None => problems.push(bad("not a file name")),
                 },
                 "models" => {
                     let ids: Option<Vec<String>> =

@@ -272,3 +272,59 @@ fn both_womd_layouts_map_object_kinds_alike() {
     assert!(a.road_graph.polylines.iter().any(|p| p.kind == PolylineKind::LaneSurfaceStreet));
     assert!(b.road_graph.polylines.iter().any(|p| p.kind == PolylineKind::LaneSurfaceStreet));
 }
+
+/// What the browser's importer does with a shard: list the scenarios record by record (only
+/// their ids decoded), then import the one picked from its offset — the same scene as a whole
+/// import gives. Three copies of the real record, the middle one corrupted, stand in for a shard.
+#[test]
+fn a_shard_lists_its_scenarios_and_imports_one_from_its_offset() {
+    use data::import::womd_scenario::{ListItem, Listed, listing, scene_at_offset};
+    let Some(file) = scenario_file() else { return };
+    let bytes = std::fs::read(&file).unwrap();
+    let whole = only_scene(&import(Format::Womd, &file, &ImportOptions::default())).clone();
+    let mut corrupt = bytes.clone();
+    let last = corrupt.len() - 8;
+    corrupt[last] ^= 0x40;
+    let mut shard: Vec<u8> = [bytes.as_slice(), corrupt.as_slice(), bytes.as_slice()].concat();
+    let name = std::path::Path::new("shard.tfrecord");
+    let mut listed: Vec<Listed> = Vec::new();
+    let mut errors = Vec::new();
+    for item in listing(shard.as_slice(), name) {
+        match item {
+            ListItem::Scenario(l) => listed.push(l),
+            ListItem::Problem(e) => errors.push(e.to_string()),
+            ListItem::Fatal(e) => panic!("the stream's framing is sound: {e}"),
+        }
+    }
+    assert_eq!(listed.len(), 2, "{listed:?}");
+    assert_eq!(errors.len(), 1, "{errors:?}");
+    assert!(
+        errors[0].contains("shard.tfrecord") && errors[0].contains(&format!("at byte {}", bytes.len())),
+        "{errors:?}"
+    );
+    assert_eq!(listed[0].offset, 0);
+    assert_eq!(listed[1].offset, 2 * bytes.len() as u64);
+    assert_eq!(listed[1].scene_id, whole.id);
+    let at = listed[1].offset as usize;
+    let mut notes = data::import::Notes::default();
+    let picked = scene_at_offset(&shard[at..], name, listed[1].offset, &ImportOptions::default(), &mut notes).unwrap();
+    let mut expected = whole;
+    expected.metadata.extra.clear();
+    let mut got = picked;
+    got.metadata.extra.clear();
+    // The file name (metadata) differs; everything the model reads is the same.
+    assert_eq!(
+        (got.agents, got.road_graph, got.signals, got.timing),
+        (expected.agents, expected.road_graph, expected.signals, expected.timing)
+    );
+    let bad = scene_at_offset(&shard[bytes.len()..], name, bytes.len() as u64, &ImportOptions::default(), &mut notes);
+    assert!(bad.unwrap_err().to_string().contains(&format!("at byte {}", bytes.len())));
+    // A cut-off shard: the listing ends with a fatal error naming where.
+    shard.truncate(2 * bytes.len() + 20);
+    let items: Vec<ListItem> = listing(shard.as_slice(), name).collect();
+    assert_eq!(items.len(), 3, "{items:?}");
+    match &items[2] {
+        ListItem::Fatal(e) => assert!(e.to_string().contains(&format!("at byte {}", 2 * bytes.len())), "{e}"),
+        other => panic!("a truncated record ends the listing: {other:?}"),
+    }
+}

@@ -33,6 +33,7 @@ impl Analysis {
         }
         let id = item.summary.id.clone();
         a.selected_scene.set(Some(id.clone()));
+        a.scene_file.set(None);
         a.loaded.set(Loaded::Loading(id.clone()));
         spawn_local(async move {
             let result = api::fetch_scene(&item).await;
@@ -54,9 +55,25 @@ impl Analysis {
             && let Some(first) = list.first()
         {
             let asked = self.pending_link.with_value(|l| l.as_ref().and_then(|l| l.scene.clone()));
+            let file = self.pending_link.with_value(|l| l.as_ref().and_then(|l| l.file.clone()));
             let item = match asked {
                 Some(id) => match list.iter().find(|s| s.summary.id == id) {
                     Some(item) => item.clone(),
+                    None if let Some(file) = file => {
+                        // A scene of the link's dataset file: the page asks for the file, and
+                        // shows a server scene meanwhile (with the link's models).
+                        let link = self.pending_link.try_update_value(|l| l.take()).flatten().unwrap_or_default();
+                        let models = ShareState { models: link.models.clone(), ..ShareState::new() };
+                        self.pending_link.set_value(Some(models));
+                        self.link_problems.update(|p| {
+                            p.push(format!(
+                                "scene: “{id}” is a scene of your file {file}; open that file to restore this link (showing {} until then)",
+                                first.summary.id
+                            ))
+                        });
+                        self.await_file(file, id, link);
+                        first.clone()
+                    }
                     None => {
                         self.link_problems.update(|p| {
                             p.push(format!(
@@ -129,6 +146,7 @@ impl Analysis {
     /// Shows a scene the user opened from disk.
     pub fn open_file(&self, scene: Scene) {
         self.stored.set(None);
+        self.scene_file.set(None);
         self.selected_scene.set(Some(scene.id.clone()));
         self.open_scene(Arc::new(scene), None);
     }

@@ -6,9 +6,11 @@
 //! Split by subject: [`loading`] (scenes, models, weights, share links), [`editing`] (goal stars
 //! and waypoints), [`influence`] (how the last change moved the other agents), [`rerun`] (the
 //! simulator's answer to the current edit), [`report`] (the served evaluation report: its scenes
-//! worst first, opened with their stored futures).
+//! worst first, opened with their stored futures), [`imports`] (the researcher's own dataset
+//! files, listed and imported by the importer worker).
 
 mod editing;
+pub mod imports;
 mod influence;
 mod loading;
 pub mod report;
@@ -135,6 +137,16 @@ pub struct Analysis {
     /// The report scene opened last: its stored futures stand for the round while the query is
     /// the report's (a change of the query runs the selected models as usual).
     pub stored: RwSignal<Option<report::StoredScene>>,
+    /// The dataset files opened on the page and their scenarios.
+    pub imports: RwSignal<imports::ImportState>,
+    /// The importer worker, once the first dataset file was opened.
+    pub importer: StoredValue<Option<crate::imports::ImportClient>, LocalStorage>,
+    /// The dataset file the shown scene was imported from (share links name it).
+    pub scene_file: RwSignal<Option<String>>,
+    /// A link whose scene is in a dataset file the page does not have yet.
+    pub awaited_link: StoredValue<Option<imports::AwaitedLink>>,
+    /// What the page asks for: (file name, scene id) of [`Analysis::awaited_link`].
+    pub awaiting_file: RwSignal<Option<(String, String)>>,
 }
 
 impl Analysis {
@@ -179,6 +191,11 @@ impl Analysis {
             last_change_ms: StoredValue::new(0.0),
             report: RwSignal::new(report::ReportState::Loading),
             stored: RwSignal::new(None),
+            imports: RwSignal::new(imports::ImportState::default()),
+            importer: StoredValue::new_local(None),
+            scene_file: RwSignal::new(None),
+            awaited_link: StoredValue::new(None),
+            awaiting_file: RwSignal::new(None),
             service: StoredValue::new_local(if crate::worker::wanted() {
                 InferenceService::with_worker(crate::worker::WORKER_URL)
             } else {
@@ -249,6 +266,7 @@ impl Analysis {
         let mut s = ShareState::new();
         if let Some(scene) = self.scene_untracked() {
             s.scene = Some(scene.id.clone());
+            s.file = self.scene_file.get_untracked();
             s.set_query(&scene, &self.query.get_untracked());
             s.selected_agent =
                 self.selected_agent.get_untracked().and_then(|a| scene.agents.get(a)).map(|a| a.id.clone());

@@ -33,6 +33,7 @@ fn summary(a: &Analysis, round: &Round) -> String {
                     json!({
                         "index": x.agent,
                         "id": scene.agents[x.agent].id,
+                        "av": scene.av == Some(x.agent),
                         "mode": mode.label(),
                         "shown_future": shown_future,
                         "best": best[i],

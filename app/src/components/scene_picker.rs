@@ -1,5 +1,6 @@
-//! The list of the server's scenes (source, agents, duration) with a search box, and a button to
-//! open a scene file from disk (binary or JSON, validated).
+//! The list of the server's scenes (source, agents, duration) with a search box, a button to
+//! open a scene file from disk (binary or JSON, validated), and one to open dataset files (WOMD
+//! Scenario TFRecords), whose scenarios are listed below as the importer worker reads them.
 
 use crate::analysis::Analysis;
 use crate::api;
@@ -34,6 +35,14 @@ pub fn ScenePicker() -> impl IntoView {
             }
         });
     };
+    let on_dataset = move |ev: leptos::ev::Event| {
+        let Some(input) = ev.target().and_then(|t| t.dyn_into::<web_sys::HtmlInputElement>().ok()) else { return };
+        let Some(list) = input.files() else { return };
+        let files: Vec<web_sys::File> = (0..list.length()).filter_map(|i| list.get(i)).collect();
+        a.import_files(files);
+        // The same file can be opened again.
+        input.set_value("");
+    };
     let matches = move |item: &SceneListItem| {
         let q = search.get().to_lowercase();
         let s = &item.summary;
@@ -56,6 +65,17 @@ pub fn ScenePicker() -> impl IntoView {
                 <input id="scene-file" type="file" accept=".scene,.json,application/json" on:change=on_file />
             </label>
             {move || file_error.get().map(|e| view! { <div class="error" id="file-error">{e}</div> })}
+            <label class="file">
+                "Open a dataset file… "
+                <input id="dataset-file" type="file" multiple on:change=on_dataset />
+            </label>
+            {move || a.awaiting_file.get().map(|(file, scene)| view! {
+                <div class="error" id="link-file-prompt">
+                    "This link shows " {scene} " of your file " <b>{file}</b> ": open that file (“Open a dataset file…”)."
+                </div>
+            })}
+            {move || a.imports.get().error.map(|e| view! { <div class="error" id="import-error">{e}</div> })}
+            <ImportedFiles />
             {move || match a.scenes.get() {
                 None => view! { <div class="muted">"Loading scenes…"</div> }.into_any(),
                 Some(Err(e)) => view! { <div class="error">"Cannot list scenes: " {e}</div> }.into_any(),
@@ -99,5 +119,62 @@ pub fn ScenePicker() -> impl IntoView {
                 }
             }}
         </section>
+    }
+}
+
+/// The dataset files opened on the page: each with its listing's progress, the records that could
+/// not be listed, and its scenarios (click to open).
+#[component]
+fn ImportedFiles() -> impl IntoView {
+    let a = expect_context::<Analysis>();
+    move || {
+        let state = a.imports.get();
+        if state.files.is_empty() {
+            return None;
+        }
+        let files = state
+            .files
+            .into_iter()
+            .map(|f| {
+                let status = match &f.finished {
+                    None => format!("listing… {} scenarios so far", f.entries.len()),
+                    Some(Ok(bytes)) => format!("{} scenarios in {:.1} MB", f.entries.len(), *bytes as f64 / 1e6),
+                    Some(Err(why)) => format!("{} scenarios, then stopped: {why}", f.entries.len()),
+                };
+                let done = if f.finished.is_some() { "true" } else { "false" };
+                let count = f.entries.len().to_string();
+                let id = f.id;
+                let picking = state.picking;
+                view! {
+                    <li class="imported-file" data-file=f.name.clone() data-finished=done data-scenarios=count>
+                        <div>{f.name.clone()}</div>
+                        <div class="meta">{status}</div>
+                        {f.problems.iter().map(|p| view! { <div class="error import-problem">{p.clone()}</div> }).collect_view()}
+                        <ul class="scene-list">
+                            {f.entries
+                                .into_iter()
+                                .map(|e| {
+                                    let offset = e.offset;
+                                    let scene_id = e.scene_id.clone();
+                                    let selected = move || {
+                                        a.scene_file.get().is_some() && a.selected_scene.get().as_deref() == Some(scene_id.as_str())
+                                    };
+                                    let loading = picking == Some((id, offset));
+                                    view! {
+                                        <li data-scene-id=e.scene_id.clone() data-offset=offset.to_string()
+                                            class:selected=selected
+                                            on:click=move |_| a.pick_imported(id, offset)>
+                                            <div>{e.scenario_id.clone()} {loading.then_some(" (importing…)")}</div>
+                                            <div class="meta">{format!("WOMD scenario at byte {offset}")}</div>
+                                        </li>
+                                    }
+                                })
+                                .collect_view()}
+                        </ul>
+                    </li>
+                }
+            })
+            .collect_view();
+        Some(view! { <ul class="imported-files" id="imported-list">{files}</ul> })
     }
 }

@@ -62,6 +62,13 @@ pub struct Reader<R> {
     done: bool,
 }
 
+impl<R> Reader<R> {
+    /// The underlying reader.
+    pub fn get_ref(&self) -> &R {
+        &self.inner
+    }
+}
+
 impl<R: Read> Reader<R> {
     pub fn new(inner: R) -> Self {
         Reader { inner, offset: 0, done: false }

@@ -26,6 +26,7 @@ use scene::{
     TrafficSignal,
 };
 use std::collections::BTreeMap;
+use std::io::Read;
 use std::path::Path;
 
 #[derive(Clone, PartialEq, Message)]
@@ -204,19 +205,132 @@ const SOURCE: &str = "womd";
 
 /// Imports every record of a TFRecord file of `Scenario`s.
 pub fn import(path: &Path, options: &ImportOptions, notes: &mut Notes, sink: &mut Sink<'_>) -> Result<(), ImportError> {
+    let file = std::fs::File::open(path).map_err(|e| ImportError::io(path, e))?;
+    import_from(std::io::BufReader::new(file), path, options, notes, sink)
+}
+
+/// Imports every record of a TFRecord stream of `Scenario`s read from `input`; `path` names it
+/// in errors and metadata (the browser's importer reads a dropped file this way).
+pub fn import_from(
+    input: impl Read,
+    path: &Path,
+    options: &ImportOptions,
+    notes: &mut Notes,
+    sink: &mut Sink<'_>,
+) -> Result<(), ImportError> {
     let split = options.split.clone().or_else(|| split_from_path(path));
-    for_each_record(path, sink, |offset, data, sink| {
-        let scene = Scenario::decode(data)
-            .map_err(|e| ImportError::invalid(path, Location::Byte(offset), format!("not a Scenario protobuf: {e}")))
-            .and_then(|scenario| {
-                let mut local = Notes::default();
-                let scene = to_scene(&scenario, path, offset, split.clone(), &mut local)?;
-                let scene = validated(scene, path, Location::Byte(offset))?;
-                notes.merge(local);
-                Ok(scene)
-            });
-        sink(scene)
-    })
+    for_each_record_in(input, path, sink, |offset, data, sink| sink(scene_at(data, path, offset, split.clone(), notes)))
+}
+
+/// The scene of one record's data (a `Scenario` protobuf) at byte `offset` of `path`, validated.
+pub fn scene_at(
+    data: &[u8],
+    path: &Path,
+    offset: u64,
+    split: Option<String>,
+    notes: &mut Notes,
+) -> Result<Scene, ImportError> {
+    let scenario = Scenario::decode(data)
+        .map_err(|e| ImportError::invalid(path, Location::Byte(offset), format!("not a Scenario protobuf: {e}")))?;
+    let mut local = Notes::default();
+    let scene = to_scene(&scenario, path, offset, split, &mut local)?;
+    let scene = validated(scene, path, Location::Byte(offset))?;
+    notes.merge(local);
+    Ok(scene)
+}
+
+/// Only the id of a `Scenario` (field 5): decoding skips every other field without building it.
+#[derive(Clone, PartialEq, Message)]
+struct ScenarioId {
+    #[prost(string, tag = "5")]
+    scenario_id: String,
+}
+
+/// One record of a TFRecord file of `Scenario`s, as [`list_from`] finds it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Listed {
+    /// Byte offset of the record's header: where [`scene_at_offset`] reads it again.
+    pub offset: u64,
+    /// The record's `scenario_id`.
+    pub scenario_id: String,
+    /// The id of the scene it imports as (as [`import_from`] names it).
+    pub scene_id: String,
+}
+
+/// What [`Listing`] finds next in a TFRecord stream of `Scenario`s.
+#[derive(Debug)]
+pub enum ListItem {
+    /// A record and its scenario.
+    Scenario(Listed),
+    /// A record that could not be listed (a corrupt record, a protobuf without an id); the
+    /// listing goes on with the next record.
+    Problem(ImportError),
+    /// The rest of the stream cannot be read (a framing error, a read error); the listing ends.
+    Fatal(ImportError),
+}
+
+/// The scenarios of a TFRecord stream, record by record, only their ids decoded and one record
+/// in memory at a time ([`listing`]).
+pub struct Listing<R> {
+    reader: tfrecord::Reader<R>,
+    path: std::path::PathBuf,
+}
+
+/// Lists the scenarios of the TFRecord stream `input`; `path` names it in errors.
+pub fn listing<R: Read>(input: R, path: &Path) -> Listing<R> {
+    Listing { reader: tfrecord::Reader::new(input), path: path.to_path_buf() }
+}
+
+impl<R> Listing<R> {
+    /// The underlying reader (how far it has read, for progress).
+    pub fn get_ref(&self) -> &R {
+        self.reader.get_ref()
+    }
+}
+
+impl<R: Read> Iterator for Listing<R> {
+    type Item = ListItem;
+
+    fn next(&mut self) -> Option<ListItem> {
+        let (offset, record) = self.reader.next_record()?;
+        let path = self.path.as_path();
+        let at = Location::Byte(offset);
+        Some(match record {
+            Ok(data) => match ScenarioId::decode(data.as_slice()) {
+                Ok(id) if !id.scenario_id.is_empty() => {
+                    let scene_id = file_safe_id(&id.scenario_id);
+                    ListItem::Scenario(Listed { offset, scenario_id: id.scenario_id, scene_id })
+                }
+                Ok(_) => ListItem::Problem(ImportError::invalid(path, at, "Scenario has no scenario_id")),
+                Err(e) => ListItem::Problem(ImportError::invalid(path, at, format!("not a Scenario protobuf: {e}"))),
+            },
+            Err(e @ RecordError::DataCrc { .. }) => {
+                ListItem::Problem(ImportError::invalid(path, at, format!("TFRecord record: {e}")))
+            }
+            Err(RecordError::Io(e)) => ListItem::Fatal(ImportError::io(path, e)),
+            Err(e) => ListItem::Fatal(ImportError::invalid(path, at, format!("TFRecord framing: {e}"))),
+        })
+    }
+}
+
+/// The scene of the record whose header starts at byte `offset` of `input` (positioned there),
+/// as [`import_from`] would have made it.
+pub fn scene_at_offset(
+    input: impl Read,
+    path: &Path,
+    offset: u64,
+    options: &ImportOptions,
+    notes: &mut Notes,
+) -> Result<Scene, ImportError> {
+    let split = options.split.clone().or_else(|| split_from_path(path));
+    let at = Location::Byte(offset);
+    let mut reader = tfrecord::Reader::new(input);
+    match reader.next_record() {
+        Some((_, Ok(data))) => scene_at(&data, path, offset, split, notes),
+        Some((_, Err(RecordError::Io(e)))) => Err(ImportError::io(path, e)),
+        Some((_, Err(e))) => Err(ImportError::invalid(path, at, format!("TFRecord record: {e}"))),
+        None => Err(ImportError::invalid(path, at, "no record at this offset")),
+    }
 }
 
 /// Streams the records of a TFRecord file to `each(offset, data, sink)`. A corrupt record goes
@@ -224,10 +338,20 @@ pub fn import(path: &Path, options: &ImportOptions, notes: &mut Notes, sink: &mu
 pub(super) fn for_each_record(
     path: &Path,
     sink: &mut Sink<'_>,
-    mut each: impl FnMut(u64, &[u8], &mut Sink<'_>) -> Result<(), ImportError>,
+    each: impl FnMut(u64, &[u8], &mut Sink<'_>) -> Result<(), ImportError>,
 ) -> Result<(), ImportError> {
     let file = std::fs::File::open(path).map_err(|e| ImportError::io(path, e))?;
-    let mut reader = tfrecord::Reader::new(std::io::BufReader::new(file));
+    for_each_record_in(std::io::BufReader::new(file), path, sink, each)
+}
+
+/// [`for_each_record`] over any reader; `path` names it in errors.
+fn for_each_record_in(
+    input: impl Read,
+    path: &Path,
+    sink: &mut Sink<'_>,
+    mut each: impl FnMut(u64, &[u8], &mut Sink<'_>) -> Result<(), ImportError>,
+) -> Result<(), ImportError> {
+    let mut reader = tfrecord::Reader::new(input);
     while let Some((offset, record)) = reader.next_record() {
         let at = Location::Byte(offset);
         match record {

@@ -1,0 +1,201 @@
+//! The researcher's own dataset file, in the page: the WOMD Scenario file of `../shared/data`
+//! opened through the page's file input, listed and imported by the importer worker (no upload:
+//! the server never sees it), its scenario picked, the AV's goal star dragged and futures
+//! predicted for it; a corrupt copy says what is wrong (file and byte offset) and the app stays
+//! usable; a share link of the imported scene opened in a new session asks for the file and,
+//! given it, restores the same query. Skips, and says so, without `../shared/data`.
+
+mod support;
+
+#[path = "../../data/tests/common/skip.rs"]
+mod skip;
+
+use fantoccini::{Client, Locator};
+use serde_json::Value;
+use std::time::Duration;
+use support::{BrowserOptions, TempDir, js, screenshot, start_browser, start_server_with_models, wait_for};
+
+/// The page's newest round once its generation passes `after`.
+async fn round_after(client: &Client, after: u64, what: &str) -> Value {
+    wait_for(Duration::from_secs(120), what, || async {
+        let v = js(client, "const p = document.getElementById('predictions'); return p ? [p.dataset.generation, p.dataset.summary] : null;").await;
+        let a = v.as_array()?;
+        let g: u64 = a[0].as_str()?.parse().ok()?;
+        (g > after).then(|| serde_json::from_str(a[1].as_str()?).ok()).flatten()
+    })
+    .await
+}
+
+/// Opens `path` through the dataset file input (WebDriver types a file path into it).
+async fn open_dataset(client: &Client, path: &std::path::Path) {
+    let input = client.find(Locator::Id("dataset-file")).await.expect("the dataset file input");
+    let path = path.canonicalize().expect("the file exists");
+    input.send_keys(path.to_str().expect("a UTF-8 path")).await.expect("choose the file");
+}
+
+/// Waits until the listing of `name` has finished; gives its `data-scenarios` and the text of
+/// its item (status and problems).
+async fn listed(client: &Client, name: &str) -> (usize, String) {
+    let script = format!(
+        "const li = [...document.querySelectorAll('#imported-list li.imported-file')].find((l) => l.dataset.file === {name:?});
+         return li && li.dataset.finished === 'true' ? [Number(li.dataset.scenarios), li.innerText] : null;"
+    );
+    wait_for(Duration::from_secs(60), "the file's listing", || async {
+        let v = js(client, &script).await;
+        let a = v.as_array()?;
+        Some((a[0].as_u64()? as usize, a[1].as_str()?.to_string()))
+    })
+    .await
+}
+
+async fn star(client: &Client) -> (f64, f64) {
+    wait_for(Duration::from_secs(30), "the goal star", || async {
+        let s = js(client, "return document.getElementById('map').dataset.goalStar;").await;
+        let p: Vec<f64> = s.as_str()?.split(',').filter_map(|x| x.parse().ok()).collect();
+        (p.len() == 2).then(|| (p[0], p[1]))
+    })
+    .await
+}
+
+async fn drag(client: &Client, from: (f64, f64), to: (f64, f64)) {
+    let script = format!(
+        "const c = document.querySelector('#map canvas'); const r = c.getBoundingClientRect();
+         const ev = (type, x, y) => c.dispatchEvent(new PointerEvent(type, {{ pointerId: 1, isPrimary: true, button: 0,
+           clientX: r.left + x, clientY: r.top + y, bubbles: true, cancelable: true }}));
+         const [x0, y0, x1, y1] = [{}, {}, {}, {}];
+         ev('pointerdown', x0, y0);
+         for (let i = 1; i <= 8; i++) ev('pointermove', x0 + (x1 - x0) * i / 8, y0 + (y1 - y0) * i / 8);
+         ev('pointerup', x1, y1); return true;",
+        from.0, from.1, to.0, to.1
+    );
+    js(client, &script).await;
+}
+
+/// The AV's most likely future end in a round (the first model).
+fn av_end(round: &Value) -> [f64; 2] {
+    let av = round["models"][0]["agents"]
+        .as_array()
+        .expect("agents")
+        .iter()
+        .find(|a| a["av"] == true)
+        .expect("the AV's futures");
+    let end = &av["best_end"];
+    [end[0].as_f64().expect("x"), end[1].as_f64().expect("y")]
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_womd_file_opened_in_the_page_gives_its_scenario_and_futures_for_a_dragged_goal() {
+    let Some(womd) = skip::shared_data("womd") else { return };
+    let file = womd.join("motion_data_one_scenario.tfrecord");
+    let server = start_server_with_models(&[]).await;
+    let (_driver, client) = start_browser(BrowserOptions::default()).await;
+    client.goto(&format!("{}/", server.url)).await.expect("open the app");
+    let first = round_after(&client, 0, "the first prediction on a server scene").await;
+    let importer_before: bool =
+        js(&client, "return performance.getEntriesByType('resource').some((e) => e.name.includes('importer'));").await
+            == Value::Bool(true);
+    assert!(!importer_before, "the importer's module is not fetched before a dataset file is opened");
+
+    // A corrupt copy first: the page names the file and the byte offset, and goes on.
+    let tmp = TempDir::new("dataset-files");
+    let mut bytes = std::fs::read(&file).expect("the WOMD file");
+    let mut corrupt = bytes.clone();
+    let last = corrupt.len() - 8;
+    corrupt[last] ^= 0x40;
+    let mut shard = corrupt.clone();
+    shard.extend_from_slice(&bytes);
+    let corrupt_path = tmp.0.join("corrupt.tfrecord");
+    std::fs::write(&corrupt_path, &shard).expect("write the corrupt copy");
+    open_dataset(&client, &corrupt_path).await;
+    let (count, text) = listed(&client, "corrupt.tfrecord").await;
+    assert_eq!(count, 1, "the sound record is listed: {text}");
+    assert!(
+        text.contains("corrupt.tfrecord at byte 0") && text.contains("CRC"),
+        "the problem names file and offset: {text}"
+    );
+    // A cut-off file: the listing stops and says where.
+    bytes.truncate(bytes.len() / 2);
+    let cut_path = tmp.0.join("cut.tfrecord");
+    std::fs::write(&cut_path, &bytes).expect("write the cut copy");
+    open_dataset(&client, &cut_path).await;
+    let (count, text) = listed(&client, "cut.tfrecord").await;
+    assert_eq!(count, 0, "{text}");
+    assert!(text.contains("stopped") && text.contains("cut.tfrecord at byte 0"), "{text}");
+
+    // The real file: its one scenario, picked, opens with futures.
+    open_dataset(&client, &file).await;
+    let (count, text) = listed(&client, "motion_data_one_scenario.tfrecord").await;
+    assert_eq!(count, 1, "{text}");
+    let scene_id = js(
+        &client,
+        "return [...document.querySelectorAll('#imported-list li.imported-file')].find((l) => l.dataset.file === 'motion_data_one_scenario.tfrecord').querySelector('li[data-scene-id]').dataset.sceneId;",
+    )
+    .await
+    .as_str()
+    .expect("the listed scene id")
+    .to_string();
+    js(
+        &client,
+        "[...document.querySelectorAll('#imported-list li.imported-file')].find((l) => l.dataset.file === 'motion_data_one_scenario.tfrecord').querySelector('li[data-scene-id]').click(); return true;",
+    )
+    .await;
+    let opened = wait_for(Duration::from_secs(120), "a round of the imported scene", || async {
+        let v =
+            js(&client, "const p = document.getElementById('predictions'); return p ? p.dataset.summary : null;").await;
+        let round: Value = serde_json::from_str(v.as_str()?).ok()?;
+        (round["scene"] == scene_id.as_str()).then_some(round)
+    })
+    .await;
+    let link = js(&client, "return location.hash;").await.as_str().unwrap_or_default().to_string();
+    assert!(
+        link.contains(&format!("scene={scene_id}")) && link.contains("file=motion_data_one_scenario.tfrecord"),
+        "{link}"
+    );
+
+    // Drag the AV's goal: new futures, the AV's most likely one ending near the goal.
+    let from = star(&client).await;
+    let to = (from.0 + 40.0, from.1 - 30.0);
+    drag(&client, from, to).await;
+    let dragged = round_after(&client, opened["generation"].as_u64().unwrap(), "a round after the goal drag").await;
+    assert_eq!(dragged["scene"], scene_id.as_str());
+    let before = av_end(&opened);
+    let after = av_end(&dragged);
+    let moved = (after[0] - before[0]).hypot(after[1] - before[1]);
+    assert!(moved > 1.0, "the AV's most likely future moved with its goal ({moved:.2} m)");
+    screenshot(&client, "dataset-file-womd").await;
+    let link = js(&client, "return location.href;").await.as_str().unwrap_or_default().to_string();
+    assert!(link.contains("goal="), "{link}");
+    assert!(generation(&first) > 0);
+    client.close().await.expect("close");
+
+    // The share link in a new session: the page asks for the file, then restores the query.
+    let (_driver2, client) = start_browser(BrowserOptions::default()).await;
+    client.goto(&link).await.expect("open the shared link");
+    let prompt = wait_for(Duration::from_secs(60), "the request for the file", || async {
+        let v =
+            js(&client, "const e = document.getElementById('link-file-prompt'); return e ? e.innerText : null;").await;
+        v.as_str().map(str::to_string)
+    })
+    .await;
+    assert!(prompt.contains("motion_data_one_scenario.tfrecord") && prompt.contains(&scene_id), "{prompt}");
+    open_dataset(&client, &file).await;
+    let restored = wait_for(Duration::from_secs(120), "the shared query restored", || async {
+        let v = js(
+            &client,
+            "const p = document.getElementById('predictions'); return p ? [p.dataset.summary, location.hash] : null;",
+        )
+        .await;
+        let a = v.as_array()?;
+        let round: Value = serde_json::from_str(a[0].as_str()?).ok()?;
+        (round["scene"] == scene_id.as_str() && a[1].as_str()?.contains("goal=")).then_some(round)
+    })
+    .await;
+    let again = av_end(&restored);
+    assert!((again[0] - after[0]).hypot(again[1] - after[1]) < 1e-3, "the same futures: {again:?} vs {after:?}");
+    let prompt_left = js(&client, "return document.getElementById('link-file-prompt') !== null;").await;
+    assert_eq!(prompt_left, Value::Bool(false), "the request for the file is gone");
+}
+
+fn generation(round: &Value) -> u64 {
+    round["generation"].as_u64().unwrap_or(0)
+}

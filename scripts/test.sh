@@ -17,8 +17,8 @@ cargo fmt --all -- --check
 step "clippy (native crates)"
 cargo clippy --all-targets --locked -- -D warnings
 
-step "clippy (app, wasm32)"
-cargo clippy -p app --all-targets --target wasm32-unknown-unknown --locked -- -D warnings
+step "clippy (app and importer, wasm32)"
+cargo clippy -p app -p importer --all-targets --target wasm32-unknown-unknown --locked -- -D warnings
 
 step "build the app (trunk, dev profile, no wasm-opt)"
 trunk build

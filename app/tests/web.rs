@@ -96,6 +96,7 @@ fn share_link_round_trips_every_field() {
     }
     let mut state = ShareState::new();
     state.scene = Some("synthetic signalised/0".into());
+    state.file = Some("training.tfrecord-00000-of-01000".into());
     state.models = vec!["joint".into(), "marginal".into()];
     state.layout = Layout::SideBySide;
     state.modes.insert("vehicle-3".into(), AgentMode::Condition);

@@ -64,7 +64,7 @@ fn dependencies(manifest: &str) -> Vec<String> {
 
 #[test]
 fn scene_depends_on_nothing_of_ours_and_data_has_no_burn() {
-    let ours = ["scene", "model", "data", "training", "server", "cli", "app"];
+    let ours = ["scene", "model", "data", "training", "server", "cli", "app", "importer"];
     let scene = dependencies("scene/Cargo.toml");
     assert!(scene.iter().all(|d| !ours.contains(&d.as_str()) && d != "burn"), "scene depends on {scene:?}");
     let data = dependencies("data/Cargo.toml");
@@ -72,7 +72,16 @@ fn scene_depends_on_nothing_of_ours_and_data_has_no_burn() {
     assert!(!data.iter().any(|d| d == "model" || d.starts_with("burn")), "data depends on {data:?}");
     let app = dependencies("app/Cargo.toml");
     let app_ours: Vec<&String> = app.iter().filter(|d| ours.contains(&d.as_str())).collect();
-    assert_eq!(app_ours, ["scene", "model"], "the app depends on scene and model only among our crates");
+    assert_eq!(
+        app_ours,
+        ["scene", "importer", "model"],
+        "the app depends on scene, model and the importer's messages only among our crates"
+    );
+    // The importer worker is the data crate in the browser: no model, no burn (so it stays small).
+    let importer = dependencies("importer/Cargo.toml");
+    let importer_ours: Vec<&String> = importer.iter().filter(|d| ours.contains(&d.as_str())).collect();
+    assert_eq!(importer_ours, ["scene", "data"], "the importer depends on scene and data only among our crates");
+    assert!(!importer.iter().any(|d| d.starts_with("burn")), "importer depends on {importer:?}");
 }
 
 fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {

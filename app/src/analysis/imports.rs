@@ -149,8 +149,15 @@ impl Analysis {
     }
 
     /// A link to a scene of a file: wait for the user to open that file (the page asks).
+    /// A scene already listed in an opened file is picked at once.
     pub(super) fn await_file(&self, file: String, scene: String, link: ShareState) {
+        let listed = self.imports.with_untracked(|s| {
+            s.files.iter().find_map(|f| f.entries.iter().find(|e| e.scene_id == scene).map(|e| (f.id, e.offset)))
+        });
+        self.awaiting_file.set(Some((file.clone(), scene.clone())));
         self.awaited_link.set_value(Some(AwaitedLink { file, scene, link }));
-        self.awaiting_file.set(self.awaited_link.with_value(|w| w.as_ref().map(|w| (w.file.clone(), w.scene.clone()))));
+        if let Some((file, offset)) = listed {
+            self.pick_imported(file, offset);
+        }
     }
 }

@@ -134,8 +134,21 @@ impl Analysis {
                     }
                     None => {
                         let kept = current.map_or_else(|| "nothing".to_string(), |s| s.id.clone());
-                        problems.push(format!("scene: the server has no scene “{id}”; kept {kept}"));
-                        self.link_problems.set(problems);
+                        match link.file.clone() {
+                            // A scene of a dataset file: ask for the file (or find the scene in one
+                            // already opened).
+                            Some(file) => {
+                                problems.push(format!(
+                                    "scene: “{id}” is a scene of your file {file}; open that file to restore this link (showing {kept} until then)"
+                                ));
+                                self.link_problems.set(problems);
+                                self.await_file(file, id, link);
+                            }
+                            None => {
+                                problems.push(format!("scene: the server has no scene “{id}”; kept {kept}"));
+                                self.link_problems.set(problems);
+                            }
+                        }
                     }
                 }
             }

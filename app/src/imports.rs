@@ -1,6 +1,7 @@
 //! The page's side of the importer worker (`importer/`, a wasm module of its own that a first
 //! visit never downloads): [`ImportClient::start`] starts it when the first dataset file is
-//! opened; files go to it as `File`s (never read on the page), scenarios come back as they are
+//! opened; files go to it as `File`s (never read on the page), each with the map it needs
+//! ([`pair_files`]); scenarios come back as they are
 //! listed, and the one picked comes back as a binary scene.
 
 use importer::protocol::{Reply, Request, encode};
@@ -12,7 +13,7 @@ use wasm_bindgen::prelude::*;
 /// Where Trunk puts the importer worker's loader shim, relative to the page.
 pub const IMPORTER_URL: &str = "./importer_loader.js";
 
-pub use importer::protocol::{Entry, format_of};
+pub use importer::protocol::{Entry, pair_files};
 
 /// One dataset file opened on the page, as its listing stands.
 #[derive(Clone, Debug, PartialEq)]
@@ -77,12 +78,20 @@ impl ImportClient {
         Ok(ImportClient { worker, queue, _on_message: on_message, _on_error: on_error })
     }
 
-    fn send(&self, request: &Request, file: Option<&web_sys::File>) -> Result<(), String> {
+    fn send(
+        &self,
+        request: &Request,
+        file: Option<&web_sys::File>,
+        companion: Option<&web_sys::File>,
+    ) -> Result<(), String> {
         let message = js_sys::Object::new();
         let bytes = js_sys::Uint8Array::from(encode(request).as_slice());
         let _ = js_sys::Reflect::set(&message, &"msg".into(), &bytes);
         if let Some(f) = file {
             let _ = js_sys::Reflect::set(&message, &"file".into(), f);
+        }
+        if let Some(f) = companion {
+            let _ = js_sys::Reflect::set(&message, &"companion".into(), f);
         }
         if let Some(waiting) = self.queue.borrow_mut().as_mut() {
             waiting.push(message.into());
@@ -91,13 +100,13 @@ impl ImportClient {
         self.worker.post_message(&message).map_err(|e| format!("cannot reach the importer: {e:?}"))
     }
 
-    /// Lists `file` under the page's number `id`.
-    pub fn list(&self, id: u32, file: &web_sys::File) -> Result<(), String> {
-        self.send(&Request::List { file: id }, Some(file))
+    /// Lists `file` (with the map it needs, if any) under the page's number `id`.
+    pub fn list(&self, id: u32, file: &web_sys::File, companion: Option<&web_sys::File>) -> Result<(), String> {
+        self.send(&Request::List { file: id }, Some(file), companion)
     }
 
     /// Imports the scenario at `offset` of file `id`.
     pub fn pick(&self, id: u32, offset: u64) -> Result<(), String> {
-        self.send(&Request::Pick { file: id, offset }, None)
+        self.send(&Request::Pick { file: id, offset }, None, None)
     }
 }

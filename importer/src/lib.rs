@@ -7,8 +7,10 @@
 //! Files are read through [`blob::BlobReader`]: `FileReaderSync` on one slice at a time, so a
 //! shard of hundreds of MB is never in memory whole.
 //!
-//! Formats: WOMD `Scenario` TFRecord files (`*.tfrecord*`), through
-//! `data::import::womd_scenario::{list_from, scene_at_offset}`.
+//! Formats: WOMD `Scenario` TFRecord files (`*.tfrecord*`), listed record by record
+//! (`data::import::womd_scenario::{listing, scene_at_offset}`); INTERACTION track CSVs with their
+//! lanelet2 map and Argoverse 2 scenario parquet files with their map archive, read whole (their
+//! files are tens of MB at most) through `data::import::{interaction, av2}::import_from`.
 
 pub mod blob;
 pub mod protocol;

@@ -199,3 +199,70 @@ async fn a_womd_file_opened_in_the_page_gives_its_scenario_and_futures_for_a_dra
 fn generation(round: &Value) -> u64 {
     round["generation"].as_u64().unwrap_or(0)
 }
+
+/// Opens several files at once through the dataset file input.
+async fn open_datasets(client: &Client, paths: &[std::path::PathBuf]) {
+    let input = client.find(Locator::Id("dataset-file")).await.expect("the dataset file input");
+    let paths: Vec<String> =
+        paths.iter().map(|p| p.canonicalize().expect("the file exists").to_str().expect("UTF-8").to_string()).collect();
+    input.send_keys(&paths.join("\n")).await.expect("choose the files");
+}
+
+/// Picks the first scene listed under `name` and waits for a round of it; gives its id.
+async fn pick_first(client: &Client, name: &str) -> String {
+    let script = format!(
+        "const li = [...document.querySelectorAll('#imported-list li.imported-file')].find((l) => l.dataset.file === {name:?});
+         const e = li.querySelector('li[data-scene-id]'); e.click(); return e.dataset.sceneId;"
+    );
+    let scene_id = js(client, &script).await.as_str().expect("a listed scene").to_string();
+    wait_for(Duration::from_secs(120), "a round of the picked scene", || async {
+        let v =
+            js(client, "const p = document.getElementById('predictions'); return p ? p.dataset.summary : null;").await;
+        let round: Value = serde_json::from_str(v.as_str()?).ok()?;
+        (round["scene"] == scene_id.as_str() && !round["models"][0]["agents"].as_array()?.is_empty()).then_some(())
+    })
+    .await;
+    scene_id
+}
+
+/// An INTERACTION recording opened with its lanelet2 map and an Argoverse 2 scenario opened with
+/// its map archive list their scenes (every window of the recording; the one scenario), which
+/// open with futures; a CSV opened without its map is refused with the reason.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn interaction_and_argoverse_files_opened_with_their_maps_give_their_scenes() {
+    let (Some(interaction), Some(av2)) = (skip::shared_data("interaction"), skip::shared_data("av2")) else { return };
+    let location = "DR_USA_Intersection_EP0";
+    let csv = interaction.join("tracks").join(location).join("vehicle_tracks_000.csv");
+    let osm = interaction.join("maps").join(format!("{location}.osm"));
+    let id = "0a1e6f0a-1817-4a98-b02e-db8c9327d151";
+    let parquet = av2.join(id).join(format!("scenario_{id}.parquet"));
+    let archive = av2.join(id).join(format!("log_map_archive_{id}.json"));
+    let server = start_server_with_models(&[]).await;
+    let (_driver, client) = start_browser(BrowserOptions::default()).await;
+    client.goto(&format!("{}/", server.url)).await.expect("open the app");
+    round_after(&client, 0, "the first prediction on a server scene").await;
+
+    open_datasets(&client, std::slice::from_ref(&csv)).await;
+    let refused = wait_for(Duration::from_secs(30), "the refusal", || async {
+        js(&client, "const e = document.getElementById('import-error'); return e ? e.innerText : null;")
+            .await
+            .as_str()
+            .map(str::to_string)
+    })
+    .await;
+    assert!(refused.contains("vehicle_tracks_000.csv") && refused.contains(".osm"), "{refused}");
+
+    open_datasets(&client, &[csv.clone(), osm]).await;
+    let (windows, text) = listed(&client, "vehicle_tracks_000.csv").await;
+    assert!(windows > 10, "every window of the recording: {text}");
+    assert!(text.contains("INTERACTION train window from frame"), "{text}");
+    let scene_id = pick_first(&client, "vehicle_tracks_000.csv").await;
+    assert!(scene_id.starts_with(location), "{scene_id}");
+
+    open_datasets(&client, &[parquet, archive]).await;
+    let (scenarios, text) = listed(&client, &format!("scenario_{id}.parquet")).await;
+    assert_eq!(scenarios, 1, "{text}");
+    let scene_id = pick_first(&client, &format!("scenario_{id}.parquet")).await;
+    assert!(scene_id.contains(id), "{scene_id}");
+    screenshot(&client, "dataset-file-av2").await;
+}

@@ -4,7 +4,7 @@
 //! restores the link once the file's listing reaches the scene.
 
 use super::Analysis;
-use crate::imports::{ImportClient, ImportedFile, format_of};
+use crate::imports::{ImportClient, ImportedFile, pair_files};
 use crate::share::ShareState;
 use importer::protocol::Reply;
 use leptos::prelude::*;
@@ -29,29 +29,32 @@ pub struct AwaitedLink {
 }
 
 impl Analysis {
-    /// Opens dataset files: each is listed by the importer worker (started on first use).
+    /// Opens dataset files (opened together: an INTERACTION CSV with its `.osm`, an AV2 scenario
+    /// with its map archive): each is listed by the importer worker (started on first use).
     pub fn import_files(&self, files: Vec<web_sys::File>) {
         let a = *self;
-        for file in files {
-            let name = file.name();
-            if let Err(why) = format_of(&name) {
-                a.imports.update(|s| s.error = Some(why));
-                continue;
-            }
-            let Some(started) = a.import_client() else { return };
+        let names: Vec<String> = files.iter().map(|f| f.name()).collect();
+        let (read, problems) = pair_files(&names);
+        a.imports.update(|s| s.error = (!problems.is_empty()).then(|| problems.join("; ")));
+        if read.is_empty() {
+            return;
+        }
+        let Some(started) = a.import_client() else { return };
+        for (main, companion) in read {
+            let file = &files[main];
             let id = a.imports.with_untracked(|s| s.files.iter().map(|f| f.id + 1).max().unwrap_or(0));
             a.imports.update(|s| {
-                s.error = None;
                 s.files.push(ImportedFile {
                     id,
-                    name: name.clone(),
+                    name: names[main].clone(),
                     size: file.size(),
                     entries: Vec::new(),
                     problems: Vec::new(),
                     finished: None,
                 })
             });
-            if let Err(e) = started.with_value(|c| c.as_ref().map(|c| c.list(id, &file))).unwrap_or(Ok(())) {
+            let sent = started.with_value(|c| c.as_ref().map(|c| c.list(id, file, companion.map(|i| &files[i]))));
+            if let Some(Err(e)) = sent {
                 a.imports.update(|s| s.error = Some(e));
             }
         }

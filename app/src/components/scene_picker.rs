@@ -1,6 +1,7 @@
 //! The list of the server's scenes (source, agents, duration) with a search box, a button to
 //! open a scene file from disk (binary or JSON, validated), and one to open dataset files (WOMD
-//! Scenario TFRecords), whose scenarios are listed below as the importer worker reads them.
+//! Scenario TFRecords; INTERACTION CSVs with their map; AV2 scenarios with their map archive),
+//! whose scenarios are listed below as the importer worker reads them.
 
 use crate::analysis::Analysis;
 use crate::api;
@@ -165,7 +166,7 @@ fn ImportedFiles() -> impl IntoView {
                                             class:selected=selected
                                             on:click=move |_| a.pick_imported(id, offset)>
                                             <div>{e.scenario_id.clone()} {loading.then_some(" (importing…)")}</div>
-                                            <div class="meta">{format!("WOMD scenario at byte {offset}")}</div>
+                                            <div class="meta">{e.label.clone()}</div>
                                         </li>
                                     }
                                 })

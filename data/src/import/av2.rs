@@ -110,9 +110,21 @@ pub struct PedestrianCrossing {
 
 /// Reads every row of a scenario parquet file.
 pub fn read_rows(path: &Path) -> Result<Vec<TrackRow>, ImportError> {
-    let bad = |m: String| ImportError::invalid(path, Location::File, m);
     let file = std::fs::File::open(path).map_err(|e| ImportError::io(path, e))?;
-    let reader = SerializedFileReader::new(file).map_err(|e| bad(format!("not a readable parquet file: {e}")))?;
+    rows_of(file, path)
+}
+
+/// Reads every row of a scenario parquet file's bytes (named `path`).
+pub fn read_rows_from(bytes: Vec<u8>, path: &Path) -> Result<Vec<TrackRow>, ImportError> {
+    rows_of(bytes::Bytes::from(bytes), path)
+}
+
+fn rows_of<R: parquet::file::reader::ChunkReader + 'static>(
+    input: R,
+    path: &Path,
+) -> Result<Vec<TrackRow>, ImportError> {
+    let bad = |m: String| ImportError::invalid(path, Location::File, m);
+    let reader = SerializedFileReader::new(input).map_err(|e| bad(format!("not a readable parquet file: {e}")))?;
     let mut rows = Vec::with_capacity(reader.metadata().file_metadata().num_rows().max(0) as usize);
     let iter = reader.get_row_iter(None).map_err(|e| bad(format!("cannot read rows: {e}")))?;
     for (n, row) in iter.enumerate() {
@@ -208,8 +220,13 @@ fn as_bool(f: &Field) -> Result<bool, String> {
 
 /// Reads a map archive.
 pub fn read_map(path: &Path) -> Result<MapArchive, ImportError> {
-    let text = std::fs::read_to_string(path).map_err(|e| ImportError::io(path, e))?;
-    serde_json::from_str(&text).map_err(|e| {
+    let text = std::fs::read(path).map_err(|e| ImportError::io(path, e))?;
+    map_from(&text, path)
+}
+
+/// Parses a map archive's bytes (named `path`).
+pub fn map_from(text: &[u8], path: &Path) -> Result<MapArchive, ImportError> {
+    serde_json::from_slice(text).map_err(|e| {
         ImportError::invalid(path, Location::Line(e.line() as u64), format!("not an AV2 map archive: {e}"))
     })
 }
@@ -292,17 +309,40 @@ fn pts(points: &[Point]) -> Vec<[f64; 3]> {
 /// Imports one scenario (its parquet file, with the map archive beside it).
 pub fn import(path: &Path, options: &ImportOptions, notes: &mut Notes, sink: &mut Sink<'_>) -> Result<(), ImportError> {
     let map_file = map_path(path)?;
-    let scene = read_rows(path).and_then(|rows| {
-        let map = read_map(&map_file)?;
+    let scene = read_rows(path).and_then(|rows| scene_of(&rows, path, read_map(&map_file)?, options, notes));
+    sink(scene)
+}
+
+/// Imports one scenario from its files' bytes: the parquet file `parquet` (named `path`) and its
+/// map archive `map` (named `map_file`) — what the browser's importer reads from dropped files.
+pub fn import_from(
+    path: &Path,
+    parquet: Vec<u8>,
+    map_file: &Path,
+    map: &[u8],
+    options: &ImportOptions,
+    notes: &mut Notes,
+) -> Result<Scene, ImportError> {
+    let rows = read_rows_from(parquet, path)?;
+    scene_of(&rows, path, map_from(map, map_file)?, options, notes)
+}
+
+fn scene_of(
+    rows: &[TrackRow],
+    path: &Path,
+    map: MapArchive,
+    options: &ImportOptions,
+    notes: &mut Notes,
+) -> Result<Scene, ImportError> {
+    {
         let mut local = Notes::default();
         let split = options.split.clone().or_else(|| split_from_path(path));
         let scene =
-            to_scene(&rows, &map, split, &mut local).map_err(|m| ImportError::invalid(path, Location::File, m))?;
+            to_scene(rows, &map, split, &mut local).map_err(|m| ImportError::invalid(path, Location::File, m))?;
         let scene = validated(scene, path, Location::File)?;
         notes.merge(local);
         Ok(scene)
-    });
-    sink(scene)
+    }
 }
 
 /// Builds the scene of a scenario's rows and map.

@@ -68,6 +68,14 @@ fn map_path(csv: &Path, options: &ImportOptions) -> Result<(String, PathBuf), Im
 
 /// Imports one recording: every window of both parts.
 pub fn import(path: &Path, options: &ImportOptions, notes: &mut Notes, sink: &mut Sink<'_>) -> Result<(), ImportError> {
+    check_windows(path, options)?;
+    let (location, map_file) = map_path(path, options)?;
+    let osm = std::fs::read(&map_file).map_err(|e| ImportError::io(&map_file, e))?;
+    let csv = std::fs::read(path).map_err(|e| ImportError::io(path, e))?;
+    import_from(path, &csv, &location, &map_file, &osm, options, notes, sink)
+}
+
+fn check_windows(path: &Path, options: &ImportOptions) -> Result<(), ImportError> {
     let w = options.window;
     if w.observed == 0 || w.stride == 0 {
         return Err(ImportError::invalid(
@@ -76,12 +84,29 @@ pub fn import(path: &Path, options: &ImportOptions, notes: &mut Notes, sink: &mu
             "windows need at least one observed frame and a stride of at least 1",
         ));
     }
-    let (location, map_file) = map_path(path, options)?;
-    let map = read_map(&map_file)?;
-    let (road_graph, rules) =
-        road_graph(&map, notes).map_err(|m| ImportError::invalid(&map_file, Location::File, m))?;
-    let bytes = std::fs::read(path).map_err(|e| ImportError::io(path, e))?;
-    let rows = parse_tracks(&bytes, path, &mut |e| sink(Err(e)))?;
+    Ok(())
+}
+
+/// Imports one recording from its bytes: the track CSV `csv` (named `path`) of `location`, with
+/// the lanelet2 map `osm` (named `map_file`) — what the browser's importer reads from two dropped
+/// files (`import` finds the map beside the recording).
+#[allow(clippy::too_many_arguments)]
+pub fn import_from(
+    path: &Path,
+    csv: &[u8],
+    location: &str,
+    map_file: &Path,
+    osm: &[u8],
+    options: &ImportOptions,
+    notes: &mut Notes,
+    sink: &mut Sink<'_>,
+) -> Result<(), ImportError> {
+    check_windows(path, options)?;
+    let w = options.window;
+    let location = location.to_string();
+    let map = lanelet_map(parse_osm(osm, map_file)?, map_file)?;
+    let (road_graph, rules) = road_graph(&map, notes).map_err(|m| ImportError::invalid(map_file, Location::File, m))?;
+    let rows = parse_tracks(csv, path, &mut |e| sink(Err(e)))?;
     if rows.is_empty() {
         return Err(ImportError::invalid(path, Location::File, "no track rows"));
     }

@@ -225,8 +225,8 @@ async fn pick_first(client: &Client, name: &str) -> String {
     scene_id
 }
 
-/// An INTERACTION recording opened with its lanelet2 map and an Argoverse 2 scenario opened with
-/// its map archive list their scenes (every window of the recording; the one scenario), which
+/// An INTERACTION recording opened with its lanelet2 map and an Argoverse 2 scenario dropped on
+/// the page with its map archive list their scenes (every window of the recording; the one scenario), which
 /// open with futures; a CSV opened without its map is refused with the reason.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn interaction_and_argoverse_files_opened_with_their_maps_give_their_scenes() {
@@ -259,7 +259,22 @@ async fn interaction_and_argoverse_files_opened_with_their_maps_give_their_scene
     let scene_id = pick_first(&client, "vehicle_tracks_000.csv").await;
     assert!(scene_id.starts_with(location), "{scene_id}");
 
-    open_datasets(&client, &[parquet, archive]).await;
+    // Dropped on the scene list instead of opened: the page reads the drop's files the same way.
+    js(
+        &client,
+        "const i = document.createElement('input'); i.type = 'file'; i.multiple = true; i.id = 'drop-source'; document.body.append(i); return true;",
+    )
+    .await;
+    let source = client.find(Locator::Id("drop-source")).await.expect("the drop's source input");
+    let paths = [parquet, archive].map(|p| p.canonicalize().expect("exists").to_str().expect("UTF-8").to_string());
+    source.send_keys(&paths.join("\n")).await.expect("choose the files to drop");
+    js(
+        &client,
+        "const dt = new DataTransfer(); for (const f of document.getElementById('drop-source').files) dt.items.add(f);
+         document.getElementById('scene-picker').dispatchEvent(new DragEvent('drop', { dataTransfer: dt, bubbles: true, cancelable: true }));
+         return true;",
+    )
+    .await;
     let (scenarios, text) = listed(&client, &format!("scenario_{id}.parquet")).await;
     assert_eq!(scenarios, 1, "{text}");
     let scene_id = pick_first(&client, &format!("scenario_{id}.parquet")).await;

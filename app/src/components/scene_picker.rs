@@ -44,6 +44,18 @@ pub fn ScenePicker() -> impl IntoView {
         // The same file can be opened again.
         input.set_value("");
     };
+    // Dataset files dropped on the scene list go the same way (`DataTransfer` read through
+    // `Reflect`: web-sys's own binding would need another feature).
+    let on_drop = move |ev: leptos::ev::DragEvent| {
+        ev.prevent_default();
+        let list = js_sys::Reflect::get(&ev, &"dataTransfer".into())
+            .and_then(|t| js_sys::Reflect::get(&t, &"files".into()))
+            .ok()
+            .and_then(|f| f.dyn_into::<web_sys::FileList>().ok());
+        if let Some(list) = list {
+            a.import_files((0..list.length()).filter_map(|i| list.get(i)).collect());
+        }
+    };
     let matches = move |item: &SceneListItem| {
         let q = search.get().to_lowercase();
         let s = &item.summary;
@@ -54,7 +66,7 @@ pub fn ScenePicker() -> impl IntoView {
         })
     };
     view! {
-        <section>
+        <section id="scene-picker" on:dragover=|ev: leptos::ev::DragEvent| ev.prevent_default() on:drop=on_drop>
             <h2>"Scenes"</h2>
             <div class="row">
                 <input id="scene-search" type="search" placeholder="search id, source, map"
@@ -67,7 +79,7 @@ pub fn ScenePicker() -> impl IntoView {
             </label>
             {move || file_error.get().map(|e| view! { <div class="error" id="file-error">{e}</div> })}
             <label class="file">
-                "Open a dataset file… "
+                "Open a dataset file (or drop it here)… "
                 <input id="dataset-file" type="file" multiple on:change=on_dataset />
             </label>
             {move || a.awaiting_file.get().map(|(file, scene)| view! {

@@ -20,7 +20,7 @@ mod support;
 use fantoccini::Client;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-use support::{BrowserOptions, js, start_browser, start_server_serving, wait_for};
+use support::{BrowserOptions, Cdp, js, start_browser, start_server_serving, wait_for};
 
 struct Args {
     models: Vec<PathBuf>,
@@ -35,20 +35,6 @@ struct Args {
     /// Record the page thread's CPU profile (Chrome DevTools protocol) over one more drag and
     /// print the functions with the most self time.
     profile: bool,
-}
-
-/// A Chrome DevTools protocol command through ChromeDriver's `goog/cdp/execute` endpoint.
-#[derive(Debug)]
-struct Cdp(&'static str, serde_json::Value);
-
-impl fantoccini::wd::WebDriverCompatibleCommand for Cdp {
-    fn endpoint(&self, base: &url::Url, session: Option<&str>) -> Result<url::Url, url::ParseError> {
-        base.join(&format!("session/{}/goog/cdp/execute", session.unwrap_or_default()))
-    }
-
-    fn method_and_body(&self, _: &url::Url) -> (http::Method, Option<String>) {
-        (http::Method::POST, Some(serde_json::json!({ "cmd": self.0, "params": self.1 }).to_string()))
-    }
 }
 
 /// Self time per function name (ms) of a `Profiler.stop` profile, largest first.

@@ -20,7 +20,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
-use support::{BrowserOptions, js, start_browser, start_server_serving, workspace_root};
+use support::{BrowserOptions, Cdp, js, start_browser, start_server_serving, workspace_root};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 
 struct Args {
@@ -53,20 +53,6 @@ fn args() -> Args {
     }
     assert!(a.rounds > 0, "--rounds must be at least 1");
     a
-}
-
-/// A Chrome DevTools protocol command through ChromeDriver's `goog/cdp/execute` endpoint.
-#[derive(Debug)]
-struct Cdp(&'static str, serde_json::Value);
-
-impl fantoccini::wd::WebDriverCompatibleCommand for Cdp {
-    fn endpoint(&self, base: &url::Url, session: Option<&str>) -> Result<url::Url, url::ParseError> {
-        base.join(&format!("session/{}/goog/cdp/execute", session.unwrap_or_default()))
-    }
-
-    fn method_and_body(&self, _: &url::Url) -> (http::Method, Option<String>) {
-        (http::Method::POST, Some(serde_json::json!({ "cmd": self.0, "params": self.1 }).to_string()))
-    }
 }
 
 /// A TCP proxy on a free loopback port in front of `target`, counting the bytes it passes from

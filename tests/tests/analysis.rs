@@ -21,8 +21,8 @@ use serde_json::Value;
 use std::path::Path;
 use std::time::Duration;
 use support::{
-    BrowserOptions, TempDir, TestServer, dist_dir, js, screenshot, start_browser, start_firefox, start_server_with_app,
-    start_server_with_models, wait_for,
+    BrowserOptions, TempDir, TestServer, dist_dir, drag, js, round_after, screenshot, star, start_browser,
+    start_firefox, start_server_with_app, start_server_with_models, wait_for,
 };
 
 const TINY: &[u8] = include_bytes!("../../app/tests/fixtures/tiny.stw");
@@ -49,17 +49,6 @@ async fn open_scene(client: &Client, server: &TestServer, scene_id: &str, models
     let av_id = entry.scene.agents[entry.scene.av.expect("AV")].id.clone();
     client.goto(&format!("{}/#v=1&scene={scene_id}&models={models}", server.url)).await.expect("open the app");
     (entry.scene.clone(), av_id)
-}
-
-/// The round the page reports once its generation passes `after`.
-async fn round_after(client: &Client, after: u64, what: &str) -> Value {
-    wait_for(Duration::from_secs(120), what, || async {
-        let v = js(client, "const p = document.getElementById('predictions'); return p ? [p.dataset.generation, p.dataset.summary] : null;").await;
-        let a = v.as_array()?;
-        let g: u64 = a[0].as_str()?.parse().ok()?;
-        (g > after).then(|| serde_json::from_str(a[1].as_str()?).ok()).flatten()
-    })
-    .await
 }
 
 fn generation(round: &Value) -> u64 {
@@ -118,32 +107,6 @@ fn native_av_ends(scene: &scene::Scene, goal: Option<[f64; 2]>) -> Vec<[f64; 2]>
     let raw = model::predict::forward(&net, &config, std::slice::from_ref(&features), &device).expect("forward");
     let p = model::predict::Prediction::from_output(&raw, 0, features, prepared.timing.current_step, &[av]);
     p.joint.agents[0].positions.iter().map(|f| p.features.frame.to_world(*f.last().expect("a future step"))).collect()
-}
-
-/// Drags from canvas point `from` to `to` (CSS pixels in the canvas) with pointer events.
-async fn drag(client: &Client, from: (f64, f64), to: (f64, f64)) {
-    let script = format!(
-        "const c = document.querySelector('#map canvas'); const r = c.getBoundingClientRect();
-         const ev = (type, x, y) => c.dispatchEvent(new PointerEvent(type, {{ pointerId: 1, isPrimary: true, button: 0,
-           clientX: r.left + x, clientY: r.top + y, bubbles: true, cancelable: true }}));
-         const [x0, y0, x1, y1] = [{}, {}, {}, {}];
-         ev('pointerdown', x0, y0);
-         for (let i = 1; i <= 8; i++) ev('pointermove', x0 + (x1 - x0) * i / 8, y0 + (y1 - y0) * i / 8);
-         ev('pointerup', x1, y1); return true;",
-        from.0, from.1, to.0, to.1
-    );
-    js(client, &script).await;
-}
-
-/// The AV's goal star on the canvas, as the map reports it.
-async fn star(client: &Client) -> (f64, f64) {
-    wait_for(Duration::from_secs(30), "the goal star", || async {
-        let s = js(client, "return document.getElementById('map').dataset.goalStar;").await;
-        let s = s.as_str()?.to_string();
-        let p: Vec<f64> = s.split(',').filter_map(|x| x.parse().ok()).collect();
-        (p.len() == 2).then(|| (p[0], p[1]))
-    })
-    .await
 }
 
 /// The map's view: centre x, centre y, scale.

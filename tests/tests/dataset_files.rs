@@ -13,18 +13,9 @@ mod skip;
 use fantoccini::{Client, Locator};
 use serde_json::Value;
 use std::time::Duration;
-use support::{BrowserOptions, TempDir, js, screenshot, start_browser, start_server_with_models, wait_for};
-
-/// The page's newest round once its generation passes `after`.
-async fn round_after(client: &Client, after: u64, what: &str) -> Value {
-    wait_for(Duration::from_secs(120), what, || async {
-        let v = js(client, "const p = document.getElementById('predictions'); return p ? [p.dataset.generation, p.dataset.summary] : null;").await;
-        let a = v.as_array()?;
-        let g: u64 = a[0].as_str()?.parse().ok()?;
-        (g > after).then(|| serde_json::from_str(a[1].as_str()?).ok()).flatten()
-    })
-    .await
-}
+use support::{
+    BrowserOptions, TempDir, drag, js, round_after, screenshot, star, start_browser, start_server_with_models, wait_for,
+};
 
 /// Opens `path` through the dataset file input (WebDriver types a file path into it).
 async fn open_dataset(client: &Client, path: &std::path::Path) {
@@ -46,29 +37,6 @@ async fn listed(client: &Client, name: &str) -> (usize, String) {
         Some((a[0].as_u64()? as usize, a[1].as_str()?.to_string()))
     })
     .await
-}
-
-async fn star(client: &Client) -> (f64, f64) {
-    wait_for(Duration::from_secs(30), "the goal star", || async {
-        let s = js(client, "return document.getElementById('map').dataset.goalStar;").await;
-        let p: Vec<f64> = s.as_str()?.split(',').filter_map(|x| x.parse().ok()).collect();
-        (p.len() == 2).then(|| (p[0], p[1]))
-    })
-    .await
-}
-
-async fn drag(client: &Client, from: (f64, f64), to: (f64, f64)) {
-    let script = format!(
-        "const c = document.querySelector('#map canvas'); const r = c.getBoundingClientRect();
-         const ev = (type, x, y) => c.dispatchEvent(new PointerEvent(type, {{ pointerId: 1, isPrimary: true, button: 0,
-           clientX: r.left + x, clientY: r.top + y, bubbles: true, cancelable: true }}));
-         const [x0, y0, x1, y1] = [{}, {}, {}, {}];
-         ev('pointerdown', x0, y0);
-         for (let i = 1; i <= 8; i++) ev('pointermove', x0 + (x1 - x0) * i / 8, y0 + (y1 - y0) * i / 8);
-         ev('pointerup', x1, y1); return true;",
-        from.0, from.1, to.0, to.1
-    );
-    js(client, &script).await;
 }
 
 /// The AV's most likely future end in a round (the first model).

@@ -279,3 +279,56 @@ pub async fn screenshot(client: &Client, name: &str) -> PathBuf {
     std::fs::write(&path, png).expect("write screenshot");
     path
 }
+
+// ---- The analysis page: its rounds and the goal star -------------------------------------------
+
+/// The round the page reports once its generation passes `after`.
+pub async fn round_after(client: &Client, after: u64, what: &str) -> serde_json::Value {
+    wait_for(Duration::from_secs(120), what, || async {
+        let v = js(client, "const p = document.getElementById('predictions'); return p ? [p.dataset.generation, p.dataset.summary] : null;").await;
+        let a = v.as_array()?;
+        let g: u64 = a[0].as_str()?.parse().ok()?;
+        (g > after).then(|| serde_json::from_str(a[1].as_str()?).ok()).flatten()
+    })
+    .await
+}
+
+/// Drags from canvas point `from` to `to` (CSS pixels in the canvas) with pointer events.
+pub async fn drag(client: &Client, from: (f64, f64), to: (f64, f64)) {
+    let script = format!(
+        "const c = document.querySelector('#map canvas'); const r = c.getBoundingClientRect();
+         const ev = (type, x, y) => c.dispatchEvent(new PointerEvent(type, {{ pointerId: 1, isPrimary: true, button: 0,
+           clientX: r.left + x, clientY: r.top + y, bubbles: true, cancelable: true }}));
+         const [x0, y0, x1, y1] = [{}, {}, {}, {}];
+         ev('pointerdown', x0, y0);
+         for (let i = 1; i <= 8; i++) ev('pointermove', x0 + (x1 - x0) * i / 8, y0 + (y1 - y0) * i / 8);
+         ev('pointerup', x1, y1); return true;",
+        from.0, from.1, to.0, to.1
+    );
+    js(client, &script).await;
+}
+
+/// The AV's goal star on the canvas, as the map reports it.
+pub async fn star(client: &Client) -> (f64, f64) {
+    wait_for(Duration::from_secs(30), "the goal star", || async {
+        let s = js(client, "return document.getElementById('map').dataset.goalStar;").await;
+        let s = s.as_str()?.to_string();
+        let p: Vec<f64> = s.split(',').filter_map(|x| x.parse().ok()).collect();
+        (p.len() == 2).then(|| (p[0], p[1]))
+    })
+    .await
+}
+
+/// A Chrome DevTools protocol command through ChromeDriver's `goog/cdp/execute` endpoint.
+#[derive(Debug)]
+pub struct Cdp(pub &'static str, pub serde_json::Value);
+
+impl fantoccini::wd::WebDriverCompatibleCommand for Cdp {
+    fn endpoint(&self, base: &url::Url, session: Option<&str>) -> Result<url::Url, url::ParseError> {
+        base.join(&format!("session/{}/goog/cdp/execute", session.unwrap_or_default()))
+    }
+
+    fn method_and_body(&self, _: &url::Url) -> (http::Method, Option<String>) {
+        (http::Method::POST, Some(serde_json::json!({ "cmd": self.0, "params": self.1 }).to_string()))
+    }
+}

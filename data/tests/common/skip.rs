@@ -42,8 +42,13 @@ pub fn skip(reason: &str) {
     let line = format!("{} --test {} {test}: {reason}", env!("CARGO_PKG_NAME"), env!("CARGO_CRATE_NAME"));
     eprintln!("skipped: {line}");
     let file = skipped_tests_file();
-    let written =
-        std::fs::OpenOptions::new().create(true).append(true).open(&file).and_then(|mut f| writeln!(f, "{line}"));
+    // One write per line: tests skip on several threads at once, and `writeln!` may write the
+    // line and its newline separately, which ran two lines together.
+    let written = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&file)
+        .and_then(|mut f| f.write_all(format!("{line}\n").as_bytes()));
     if let Err(e) = written {
         eprintln!("cannot record the skip in {}: {e}", file.display());
     }

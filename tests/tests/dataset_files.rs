@@ -1,6 +1,6 @@
 //! The researcher's own dataset file, in the page: the WOMD Scenario file of `../shared/data`
-//! opened through the page's file input, listed and imported by the importer worker (no upload:
-//! the server never sees it), its scenario picked, the AV's goal star dragged and futures
+//! dropped on the page (corrupt copies opened through its file input), listed and imported by
+//! the importer worker (no upload: the server never sees it), its scenario picked, the AV's goal star dragged and futures
 //! predicted for it; a corrupt copy says what is wrong (file and byte offset) and the app stays
 //! usable; a share link of the imported scene opened in a new session asks for the file and,
 //! given it, restores the same query. Skips, and says so, without `../shared/data`.
@@ -22,6 +22,30 @@ async fn open_dataset(client: &Client, path: &std::path::Path) {
     let input = client.find(Locator::Id("dataset-file")).await.expect("the dataset file input");
     let path = path.canonicalize().expect("the file exists");
     input.send_keys(path.to_str().expect("a UTF-8 path")).await.expect("choose the file");
+}
+
+/// Drops `paths` on the scene list, as a user drags files onto the page: a `drop` event whose
+/// `DataTransfer` holds the files (picked into a scratch file input, the one way WebDriver has
+/// to hand the page a file).
+async fn drop_files(client: &Client, paths: &[std::path::PathBuf]) {
+    js(
+        client,
+        "let i = document.getElementById('drop-source');
+         if (!i) { i = document.createElement('input'); i.type = 'file'; i.multiple = true; i.id = 'drop-source'; i.hidden = true; document.body.append(i); }
+         return true;",
+    )
+    .await;
+    let source = client.find(Locator::Id("drop-source")).await.expect("the drop's source input");
+    let paths: Vec<String> =
+        paths.iter().map(|p| p.canonicalize().expect("the file exists").to_str().expect("UTF-8").to_string()).collect();
+    source.send_keys(&paths.join("\n")).await.expect("choose the files to drop");
+    js(
+        client,
+        "const dt = new DataTransfer(); for (const f of document.getElementById('drop-source').files) dt.items.add(f);
+         document.getElementById('scene-picker').dispatchEvent(new DragEvent('drop', { dataTransfer: dt, bubbles: true, cancelable: true }));
+         return true;",
+    )
+    .await;
 }
 
 /// Waits until the listing of `name` has finished; gives its `data-scenarios` and the text of
@@ -52,7 +76,7 @@ fn av_end(round: &Value) -> [f64; 2] {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_womd_file_opened_in_the_page_gives_its_scenario_and_futures_for_a_dragged_goal() {
+async fn a_womd_file_dropped_on_the_page_gives_its_scenario_and_futures_for_a_dragged_goal() {
     let Some(womd) = skip::shared_data("womd") else { return };
     let file = womd.join("motion_data_one_scenario.tfrecord");
     let server = start_server_with_models(&[]).await;
@@ -90,8 +114,8 @@ async fn a_womd_file_opened_in_the_page_gives_its_scenario_and_futures_for_a_dra
     assert_eq!(count, 0, "{text}");
     assert!(text.contains("stopped") && text.contains("cut.tfrecord at byte 0"), "{text}");
 
-    // The real file: its one scenario, picked, opens with futures.
-    open_dataset(&client, &file).await;
+    // The real file, dropped on the page: its one scenario, picked, opens with futures.
+    drop_files(&client, std::slice::from_ref(&file)).await;
     let (count, text) = listed(&client, "motion_data_one_scenario.tfrecord").await;
     assert_eq!(count, 1, "{text}");
     let scene_id = js(
@@ -193,8 +217,8 @@ async fn pick_first(client: &Client, name: &str) -> String {
     scene_id
 }
 
-/// An INTERACTION recording opened with its lanelet2 map and an Argoverse 2 scenario dropped on
-/// the page with its map archive list their scenes (every window of the recording; the one scenario), which
+/// An INTERACTION recording and an Argoverse 2 scenario, each opened with its map, list their
+/// scenes (every window of the recording; the one scenario), which
 /// open with futures; a CSV opened without its map is refused with the reason.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn interaction_and_argoverse_files_opened_with_their_maps_give_their_scenes() {
@@ -227,22 +251,7 @@ async fn interaction_and_argoverse_files_opened_with_their_maps_give_their_scene
     let scene_id = pick_first(&client, "vehicle_tracks_000.csv").await;
     assert!(scene_id.starts_with(location), "{scene_id}");
 
-    // Dropped on the scene list instead of opened: the page reads the drop's files the same way.
-    js(
-        &client,
-        "const i = document.createElement('input'); i.type = 'file'; i.multiple = true; i.id = 'drop-source'; document.body.append(i); return true;",
-    )
-    .await;
-    let source = client.find(Locator::Id("drop-source")).await.expect("the drop's source input");
-    let paths = [parquet, archive].map(|p| p.canonicalize().expect("exists").to_str().expect("UTF-8").to_string());
-    source.send_keys(&paths.join("\n")).await.expect("choose the files to drop");
-    js(
-        &client,
-        "const dt = new DataTransfer(); for (const f of document.getElementById('drop-source').files) dt.items.add(f);
-         document.getElementById('scene-picker').dispatchEvent(new DragEvent('drop', { dataTransfer: dt, bubbles: true, cancelable: true }));
-         return true;",
-    )
-    .await;
+    open_datasets(&client, &[parquet, archive]).await;
     let (scenarios, text) = listed(&client, &format!("scenario_{id}.parquet")).await;
     assert_eq!(scenarios, 1, "{text}");
     let scene_id = pick_first(&client, &format!("scenario_{id}.parquet")).await;

@@ -21,7 +21,6 @@ pub struct ImportedFile {
     /// The page's number for it (what the worker's replies name).
     pub id: u32,
     pub name: String,
-    pub size: f64,
     /// Its scenarios in file order, as listed so far.
     pub entries: Vec<Entry>,
     /// Records that could not be listed, in the importer's words (file, byte offset, why).

@@ -47,7 +47,6 @@ impl Analysis {
                 s.files.push(ImportedFile {
                     id,
                     name: names[main].clone(),
-                    size: file.size(),
                     entries: Vec::new(),
                     problems: Vec::new(),
                     finished: None,

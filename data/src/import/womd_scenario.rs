@@ -304,11 +304,8 @@ impl<R: Read> Iterator for Listing<R> {
                 Ok(_) => ListItem::Problem(ImportError::invalid(path, at, "Scenario has no scenario_id")),
                 Err(e) => ListItem::Problem(ImportError::invalid(path, at, format!("not a Scenario protobuf: {e}"))),
             },
-            Err(e @ RecordError::DataCrc { .. }) => {
-                ListItem::Problem(ImportError::invalid(path, at, format!("TFRecord record: {e}")))
-            }
-            Err(RecordError::Io(e)) => ListItem::Fatal(ImportError::io(path, e)),
-            Err(e) => ListItem::Fatal(ImportError::invalid(path, at, format!("TFRecord framing: {e}"))),
+            Err(e) if e.is_recoverable() => ListItem::Problem(record_error(path, offset, e)),
+            Err(e) => ListItem::Fatal(record_error(path, offset, e)),
         })
     }
 }
@@ -327,9 +324,19 @@ pub fn scene_at_offset(
     let mut reader = tfrecord::Reader::new(input);
     match reader.next_record() {
         Some((_, Ok(data))) => scene_at(&data, path, offset, split, notes),
-        Some((_, Err(RecordError::Io(e)))) => Err(ImportError::io(path, e)),
-        Some((_, Err(e))) => Err(ImportError::invalid(path, at, format!("TFRecord record: {e}"))),
+        Some((_, Err(e))) => Err(record_error(path, offset, e)),
         None => Err(ImportError::invalid(path, at, "no record at this offset")),
+    }
+}
+
+/// A TFRecord reading error of the record at `offset` as an import error naming file and offset:
+/// a corrupt record ([`RecordError::is_recoverable`]; the next record can be read) or the
+/// framing or reading failure that ends the file.
+fn record_error(path: &Path, offset: u64, e: RecordError) -> ImportError {
+    match e {
+        RecordError::Io(e) => ImportError::io(path, e),
+        e if e.is_recoverable() => ImportError::invalid(path, Location::Byte(offset), format!("TFRecord record: {e}")),
+        e => ImportError::invalid(path, Location::Byte(offset), format!("TFRecord framing: {e}")),
     }
 }
 
@@ -353,14 +360,10 @@ fn for_each_record_in(
 ) -> Result<(), ImportError> {
     let mut reader = tfrecord::Reader::new(input);
     while let Some((offset, record)) = reader.next_record() {
-        let at = Location::Byte(offset);
         match record {
             Ok(data) => each(offset, &data, sink)?,
-            Err(e @ RecordError::DataCrc { .. }) => {
-                sink(Err(ImportError::invalid(path, at, format!("TFRecord record: {e}"))))?
-            }
-            Err(RecordError::Io(e)) => return Err(ImportError::io(path, e)),
-            Err(e) => return Err(ImportError::invalid(path, at, format!("TFRecord framing: {e}"))),
+            Err(e) if e.is_recoverable() => sink(Err(record_error(path, offset, e)))?,
+            Err(e) => return Err(record_error(path, offset, e)),
         }
     }
     Ok(())

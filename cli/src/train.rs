@@ -109,6 +109,11 @@ pub struct TrainArgs {
     /// --counterfactual-pairs.
     #[arg(long, default_value_t = 0.0, value_name = "W")]
     reaction_weight: f64,
+    /// Weight of the road loss: every future's predicted vehicle centres beyond half a lane (or
+    /// the recorded position's own distance) from the lane centre lines are pulled back toward
+    /// them (0: none).
+    #[arg(long, default_value_t = 0.0, value_name = "W")]
+    road_weight: f64,
     /// A counterfactual pair's two samples take one best future together (the least summed
     /// loss), so that a future fits both only by reading the shown future. Joint loss; needs
     /// --counterfactual-pairs.
@@ -176,9 +181,10 @@ impl Observer for Progress {
     fn step(&mut self, r: &StepRecord) {
         self.bar.set_position(r.step as u64);
         self.bar.set_message(format!(
-            "loss {:.2}{}  lr {:.1e}  |g| {:.1}  {:.1} scenes/s  input {:.0} %",
+            "loss {:.2}{}{}  lr {:.1e}  |g| {:.1}  {:.1} scenes/s  input {:.0} %",
             r.loss,
             if r.reaction > 0.0 { format!(" (reaction {:.1})", r.reaction) } else { String::new() },
+            if r.road > 0.0 { format!(" (road {:.2})", r.road) } else { String::new() },
             r.learning_rate,
             r.grad_norm,
             r.scenes_per_second,
@@ -232,6 +238,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .with_label_smoothing(args.label_smoothing)
         .with_counterfactual_pairs(args.counterfactual_pairs)
         .with_reaction_weight(args.reaction_weight)
+        .with_road_weight(args.road_weight)
         .with_pair_minimum(args.pair_minimum)
         .with_init_weights(args.init.as_ref().map(|p| p.display().to_string()))
         .with_classification_weight(args.classification_weight)
@@ -292,19 +299,27 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                     None => train_set.describe(),
                     Some(init) => format!("{}, starting from the weights {}", train_set.describe(), init.display()),
                 },
-                tasks: match args.counterfactual_pairs {
-                    0 => args.tasks.as_str().to_string(),
-                    p => format!(
-                        "{}, {p} counterfactual pairs (CMP) per batch{}{}",
-                        args.tasks.as_str(),
-                        if args.pair_minimum { ", one best future per pair" } else { "" },
-                        if args.reaction_weight > 0.0 {
-                            format!(", reaction loss weight {}", args.reaction_weight)
-                        } else {
-                            String::new()
-                        }
-                    ),
-                },
+                tasks: format!(
+                    "{}{}",
+                    match args.counterfactual_pairs {
+                        0 => args.tasks.as_str().to_string(),
+                        p => format!(
+                            "{}, {p} counterfactual pairs (CMP) per batch{}{}",
+                            args.tasks.as_str(),
+                            if args.pair_minimum { ", one best future per pair" } else { "" },
+                            if args.reaction_weight > 0.0 {
+                                format!(", reaction loss weight {}", args.reaction_weight)
+                            } else {
+                                String::new()
+                            }
+                        ),
+                    },
+                    if args.road_weight > 0.0 {
+                        format!(", road loss weight {}", args.road_weight)
+                    } else {
+                        String::new()
+                    }
+                ),
                 steps: outcome.steps,
                 batch_size: args.batch_size,
                 seed: args.seed,

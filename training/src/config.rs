@@ -125,6 +125,11 @@ pub struct TrainingConfig {
     /// [`Self::counterfactual_pairs`]. Default: false.
     #[config(default = false)]
     pub pair_minimum: bool,
+    /// Weight of the road loss (`crate::road_loss`): every future's predicted vehicle centres
+    /// beyond half a lane (or the recorded position's own distance) from the lane centre lines
+    /// are pulled back toward them. Default: 0 (the paper's loss only).
+    #[config(default = 0.0)]
+    pub road_weight: f64,
     /// Start from these weights (a `.stw` file, e.g. a shipped model) instead of a fresh
     /// initialisation; their configuration must be [`Self::model`]. A resumed run starts from its
     /// checkpoint. Default: none.
@@ -148,6 +153,7 @@ impl TrainingConfig {
         given.entry("counterfactual_pairs").or_insert(defaults.counterfactual_pairs.into());
         given.entry("reaction_weight").or_insert(defaults.reaction_weight.into());
         given.entry("pair_minimum").or_insert(defaults.pair_minimum.into());
+        given.entry("road_weight").or_insert(defaults.road_weight.into());
         given.entry("init_weights").or_insert(serde_json::Value::Null);
     }
 
@@ -203,6 +209,9 @@ impl TrainingConfig {
         }
         if !(self.reaction_weight >= 0.0 && self.reaction_weight.is_finite()) {
             return Err(format!("reaction weight {} is not a non-negative number", self.reaction_weight));
+        }
+        if !(self.road_weight >= 0.0 && self.road_weight.is_finite()) {
+            return Err(format!("road weight {} is not a non-negative number", self.road_weight));
         }
         if self.reaction_weight > 0.0 && self.counterfactual_pairs == 0 {
             return Err("a reaction weight needs counterfactual pairs (--counterfactual-pairs P)".into());
@@ -305,6 +314,8 @@ mod tests {
         let err = c.clone().with_batch_size(7).with_shards(2).check().unwrap_err();
         assert!(err.contains("cut counterfactual pair 0 in two"), "{err}");
         assert!(c.clone().with_reaction_weight(-1.0).check().unwrap_err().contains("not a non-negative number"));
+        assert!(c.clone().with_road_weight(f64::NAN).check().unwrap_err().contains("road weight NaN"));
+        assert!(c.clone().with_road_weight(10.0).check().is_ok());
         assert!(c.clone().with_pair_minimum(true).check().is_ok());
         let marginal = TrainingConfig { loss: LossFormulation::Marginal, ..c.with_pair_minimum(true) };
         assert!(marginal.check().unwrap_err().contains("the joint loss"));

@@ -14,6 +14,7 @@ pub mod goal_path;
 pub mod optimizer;
 pub mod reaction_loss;
 pub mod report;
+pub mod road_loss;
 pub mod sampler;
 pub mod shards;
 pub mod trainer;

@@ -13,6 +13,7 @@ use crate::config::{Tasks, TrainingConfig};
 use crate::counterfactual::{PairError, PairIndex, is_counterfactual, pair_indices};
 use crate::dataset::{DatasetError, SceneSet, sample_scene};
 use crate::reaction_loss::PairSlots;
+use crate::road_loss::RoadSample;
 use model::input::features::{FeatureError, SceneFeatures, scene_features};
 use model::input::masks::{TaskMask, sample_agent_dropout, sample_task_mask};
 use rand::{Rng, SeedableRng};
@@ -90,6 +91,11 @@ impl<'a> Sampler<'a> {
     /// Ordinary sample `sample`: a scene, a task mask drawn from the run's tasks, agent dropout and
     /// a rotation of the scene frame.
     pub fn ordinary_features(&self, sample: u64) -> Result<SceneFeatures, SampleError> {
+        Ok(self.ordinary_sample(sample)?.0)
+    }
+
+    /// [`Self::ordinary_features`] and the scene they were built from (prepared).
+    fn ordinary_sample(&self, sample: u64) -> Result<(SceneFeatures, Scene), SampleError> {
         let config = self.config;
         let index = self.ordinary[sample_scene(config.seed, sample, self.ordinary.len())];
         let scene = config.model.prepare(&self.set.get(index)?);
@@ -100,13 +106,18 @@ impl<'a> Sampler<'a> {
         };
         mask.drop_agents(&sample_agent_dropout(&scene, config.agent_dropout, &mut rng));
         let rotation = self.rotation(&mut rng);
-        features(config, &scene, &mask, rotation)
+        Ok((features(config, &scene, &mask, rotation)?, scene))
     }
 
     /// Pair `sample`: the factual scene's features, then the counterfactual's, both under CMP on
     /// the intervened agent, with one rotation and the same agents (by id) dropped; and the
     /// `(factual slot, counterfactual slot)` of every agent in both, matched by id.
     pub fn pair_features(&self, sample: u64) -> Result<([SceneFeatures; 2], SlotPairs), SampleError> {
+        self.pair_sample(sample).map(|(pair, slots, _)| (pair, slots))
+    }
+
+    /// [`Self::pair_features`] and the two scenes they were built from (prepared).
+    fn pair_sample(&self, sample: u64) -> Result<([SceneFeatures; 2], SlotPairs, [Scene; 2]), SampleError> {
         let config = self.config;
         let pair = &self.pairs[sample_scene(config.seed ^ PAIR_STREAM, sample, self.pairs.len())];
         let factual = config.model.prepare(&self.set.get(pair.factual)?);
@@ -139,7 +150,7 @@ impl<'a> Sampler<'a> {
                     .map(|sc| (sf, sc))
             })
             .collect();
-        Ok((pair, slots))
+        Ok((pair, slots, [factual, counterfactual]))
     }
 
     fn rotation(&self, rng: &mut ChaCha8Rng) -> f64 {
@@ -154,16 +165,23 @@ impl<'a> Sampler<'a> {
         let p = self.config.counterfactual_pairs as u64;
         let ordinary = self.config.batch_size as u64 - 2 * p;
         let step = step as u64;
-        let mut features = (step * ordinary..(step + 1) * ordinary)
-            .map(|sample| self.ordinary_features(sample))
-            .collect::<Result<Vec<_>, _>>()?;
+        let road = |scene: &Scene, features: &SceneFeatures| {
+            (self.config.road_weight > 0.0).then(|| RoadSample::new(scene, features))
+        };
+        let (mut features, mut roads) = (Vec::new(), Vec::new());
+        for sample in step * ordinary..(step + 1) * ordinary {
+            let (one, scene) = self.ordinary_sample(sample)?;
+            roads.push(road(&scene, &one));
+            features.push(one);
+        }
         let mut pairs = Vec::new();
         for sample in step * p..(step + 1) * p {
-            let (two, slots) = self.pair_features(sample)?;
+            let (two, slots, scenes) = self.pair_sample(sample)?;
             pairs.push(PairSlots { factual: features.len(), counterfactual: features.len() + 1, slots });
+            roads.extend(two.iter().zip(&scenes).map(|(f, s)| road(s, f)));
             features.extend(two);
         }
-        Ok(StepBatch { features, pairs })
+        Ok(StepBatch { features, pairs, roads })
     }
 }
 
@@ -174,6 +192,9 @@ pub struct StepBatch {
     pub features: Vec<SceneFeatures>,
     /// Where the pairs are in [`Self::features`], with their agents' slots.
     pub pairs: Vec<PairSlots>,
+    /// One per sample of [`Self::features`]: what the road loss needs (`None` without
+    /// [`TrainingConfig::road_weight`]).
+    pub roads: Vec<Option<RoadSample>>,
 }
 
 fn features(

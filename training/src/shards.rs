@@ -18,6 +18,7 @@ use model::input::features::{FeatureError, SceneFeatures};
 use model::nn::loss::LossConfig;
 
 use crate::reaction_loss::{PairSlots, reaction_loss};
+use crate::road_loss::{RoadSample, road_loss};
 use crate::sampler::StepBatch;
 
 /// The gradients of one step and the loss terms they came from (means over the batch).
@@ -28,10 +29,12 @@ pub struct StepGradients {
     pub classification: f32,
     /// The reaction loss of the batch's counterfactual pairs (0 without pairs or weight).
     pub reaction: f32,
+    /// The road loss of the batch (0 without its weight).
+    pub road: f32,
 }
 
 /// The loss a step minimises: the paper's, plus the reaction loss of the counterfactual pairs
-/// weighted by `reaction_weight`.
+/// weighted by `reaction_weight` and the road loss weighted by `road_weight`.
 #[derive(Debug, Clone)]
 pub struct StepLoss {
     pub loss: LossConfig,
@@ -39,6 +42,8 @@ pub struct StepLoss {
     /// A counterfactual pair's two samples share their best future (joint loss:
     /// [`LossConfig::forward_paired`]).
     pub pair_minimum: bool,
+    /// Weight of the road loss ([`crate::road_loss`]).
+    pub road_weight: f64,
 }
 
 /// Adds every gradient of `from` into `into`.
@@ -63,6 +68,7 @@ fn one_shard(
     model: &SceneTransformer,
     features: &[SceneFeatures],
     pairs: &[PairSlots],
+    roads: &[Option<RoadSample>],
     embedding_dim: usize,
     loss: &StepLoss,
     device: &Device,
@@ -86,10 +92,17 @@ fn one_shard(
         reaction = scalar(&term);
         total = total.add(term.mul_scalar(loss.reaction_weight));
     }
+    let mut road = 0.0;
+    if loss.road_weight > 0.0 {
+        let (term, _) = road_loss(&output.trajectories, features, roads, device);
+        let term = term.div_scalar(features.len() as f64);
+        road = scalar(&term);
+        total = total.add(term.mul_scalar(loss.road_weight));
+    }
     let (value, regression, classification) =
         (scalar(&total), scalar(&terms.regression), scalar(&terms.classification));
     let grads = GradientsParams::from_grads(total.backward(), model);
-    Ok(StepGradients { grads, loss: value, regression, classification, reaction })
+    Ok(StepGradients { grads, loss: value, regression, classification, reaction, road })
 }
 
 /// The gradients of the batch on `shards` threads (1, or 0: on this one, no replica; never more
@@ -106,10 +119,10 @@ pub fn step_gradients(
     let features = &step.features;
     let shards = shards.clamp(1, features.len().max(1));
     if shards == 1 {
-        return one_shard(model, features, &step.pairs, embedding_dim, loss, device);
+        return one_shard(model, features, &step.pairs, &step.roads, embedding_dim, loss, device);
     }
     let per_shard = features.len().div_ceil(shards);
-    let parts: Vec<(&[SceneFeatures], Vec<PairSlots>)> = features
+    let parts: Vec<(&[SceneFeatures], Vec<PairSlots>, &[Option<RoadSample>])> = features
         .chunks(per_shard)
         .enumerate()
         .map(|(i, part)| {
@@ -124,25 +137,32 @@ pub fn step_gradients(
                     slots: p.slots.clone(),
                 })
                 .collect();
-            (part, pairs)
+            let roads = step.roads.get(range).unwrap_or(&[]);
+            (part, pairs, roads)
         })
         .collect();
     let results: Vec<Result<StepGradients, FeatureError>> = std::thread::scope(|scope| {
         let handles: Vec<_> = parts
             .iter()
             .enumerate()
-            .map(|(i, (part, pairs))| {
+            .map(|(i, (part, pairs, roads))| {
                 // The first shard runs on the model itself, the others on replicas; gradients are
                 // keyed by parameter id, which a replica shares with `model`.
                 let replica = if i == 0 { model.clone() } else { model.clone().fork(device) };
-                scope.spawn(move || one_shard(&replica, part, pairs, embedding_dim, loss, device))
+                scope.spawn(move || one_shard(&replica, part, pairs, roads, embedding_dim, loss, device))
             })
             .collect();
         handles.into_iter().map(|h| h.join().expect("a shard's thread panicked")).collect()
     });
-    let mut total =
-        StepGradients { grads: GradientsParams::new(), loss: 0.0, regression: 0.0, classification: 0.0, reaction: 0.0 };
-    for ((part, _), result) in parts.iter().zip(results) {
+    let mut total = StepGradients {
+        grads: GradientsParams::new(),
+        loss: 0.0,
+        regression: 0.0,
+        classification: 0.0,
+        reaction: 0.0,
+        road: 0.0,
+    };
+    for ((part, _, _), result) in parts.iter().zip(results) {
         let mut shard = result?;
         let share = part.len() as f64 / features.len() as f64;
         scale_gradients(model, &mut shard.grads, share);
@@ -152,6 +172,7 @@ pub fn step_gradients(
         total.regression += share * shard.regression;
         total.classification += share * shard.classification;
         total.reaction += share * shard.reaction;
+        total.road += share * shard.road;
     }
     Ok(total)
 }
@@ -177,9 +198,17 @@ mod tests {
         let scene = config.prepare(&data::synthetic::generate(&generator, 0, data::synthetic::Split::Train, 1));
         let mask = TaskMask::motion_prediction(&scene);
         let one = scene_features(&scene, &mask, &config.features()).expect("features");
-        let step = StepBatch { features: vec![one.clone(), one.clone(), one.clone(), one], pairs: Vec::new() };
-        let loss =
-            StepLoss { loss: LossConfig::new(LossFormulation::Joint), reaction_weight: 0.0, pair_minimum: false };
+        let step = StepBatch {
+            features: vec![one.clone(), one.clone(), one.clone(), one],
+            pairs: Vec::new(),
+            roads: Vec::new(),
+        };
+        let loss = StepLoss {
+            loss: LossConfig::new(LossFormulation::Joint),
+            reaction_weight: 0.0,
+            pair_minimum: false,
+            road_weight: 0.0,
+        };
         let whole = step_gradients(&model, &step, 1, config.embedding_dim, &loss, &device).unwrap();
         let split = step_gradients(&model, &step, 2, config.embedding_dim, &loss, &device).unwrap();
         assert!(

@@ -56,6 +56,8 @@ pub struct StepRecord {
     pub classification: f32,
     /// The counterfactual pairs' reaction loss (unweighted; 0 without `reaction_weight`).
     pub reaction: f32,
+    /// The road loss (unweighted; 0 without `road_weight`).
+    pub road: f32,
     pub learning_rate: f64,
     pub grad_norm: f64,
     pub scenes_per_second: f64,
@@ -232,6 +234,7 @@ pub fn train(
             .with_label_smoothing(config.label_smoothing),
         reaction_weight: config.reaction_weight,
         pair_minimum: config.pair_minimum,
+        road_weight: config.road_weight,
     };
     let warmup = config.warmup_steps(train_set.len());
     let eval_options = EvalOptions::default();
@@ -261,7 +264,7 @@ pub fn train(
             let waiting = Instant::now();
             let step_features = features.recv().expect("the feature thread runs to the last step")?;
             input_seconds += waiting.elapsed().as_secs_f64();
-            let StepGradients { mut grads, loss: value, regression, classification, reaction } =
+            let StepGradients { mut grads, loss: value, regression, classification, reaction, road } =
                 step_gradients(&model, &step_features, config.shards, config.model.embedding_dim, &loss_config, &ad)
                     .map_err(SampleError::from)?;
             if !value.is_finite() {
@@ -277,6 +280,7 @@ pub fn train(
                 regression,
                 classification,
                 reaction,
+                road,
                 learning_rate,
                 grad_norm,
                 scenes_per_second: ((step + 1 - start) * config.batch_size) as f64 / seconds.max(1e-9),

@@ -29,7 +29,7 @@ pub enum Definition {
 }
 
 /// A polygon or polyline with its bounding box, for quick rejection.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 struct Shape {
     points: Vec<[f64; 2]>,
     min: [f64; 2],
@@ -67,8 +67,14 @@ impl Shape {
     }
 
     fn distance(&self, p: [f64; 2]) -> f64 {
+        self.nearest(p).1
+    }
+
+    /// The point of the polyline nearest to `p`, and its distance.
+    fn nearest(&self, p: [f64; 2]) -> ([f64; 2], f64) {
         if self.points.len() == 1 {
-            return (self.points[0][0] - p[0]).hypot(self.points[0][1] - p[1]);
+            let q = self.points[0];
+            return (q, (q[0] - p[0]).hypot(q[1] - p[1]));
         }
         self.points
             .windows(2)
@@ -78,9 +84,53 @@ impl Shape {
                 let len2 = dx * dx + dy * dy;
                 let t =
                     if len2 > 0.0 { (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0) } else { 0.0 };
-                (a[0] + t * dx - p[0]).hypot(a[1] + t * dy - p[1])
+                let q = [a[0] + t * dx, a[1] + t * dy];
+                (q, (q[0] - p[0]).hypot(q[1] - p[1]))
             })
-            .fold(f64::INFINITY, f64::min)
+            .fold(([f64::NAN; 2], f64::INFINITY), |best, c| if c.1 < best.1 { c } else { best })
+    }
+}
+
+/// The vehicle lane centre lines of one scene's map (world coordinates; bike lanes left out),
+/// for the distance from a point to the nearest of them: the training's road loss
+/// (`training::road_loss`) pulls predicted vehicle centres back toward them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LaneCentres {
+    shapes: Vec<Shape>,
+}
+
+impl LaneCentres {
+    /// The lane centre lines of `scene`.
+    pub fn of(scene: &Scene) -> LaneCentres {
+        let shapes = scene
+            .road_graph
+            .polylines
+            .iter()
+            .filter(|p| p.kind.family() == PolylineFamily::Lane && p.kind != PolylineKind::LaneBike)
+            .map(|p| Shape::new(p.points.iter().map(|q| [q[0], q[1]]).collect(), 0.0))
+            .collect();
+        LaneCentres { shapes }
+    }
+
+    /// Whether the map has no lane.
+    pub fn is_empty(&self) -> bool {
+        self.shapes.is_empty()
+    }
+
+    /// Whether some lane centre line passes within `radius` of `p` (cheap: bounding boxes first).
+    pub fn within(&self, p: [f64; 2], radius: f64) -> bool {
+        self.shapes.iter().any(|s| {
+            p[0] >= s.min[0] - radius
+                && p[0] <= s.max[0] + radius
+                && p[1] >= s.min[1] - radius
+                && p[1] <= s.max[1] + radius
+                && s.distance(p) <= radius
+        })
+    }
+
+    /// The point on the lane centre lines nearest to `p` and its distance; `None` without lanes.
+    pub fn nearest(&self, p: [f64; 2]) -> Option<([f64; 2], f64)> {
+        self.shapes.iter().map(|s| s.nearest(p)).reduce(|best, c| if c.1 < best.1 { c } else { best })
     }
 }
 
@@ -209,5 +259,25 @@ mod tests {
         let none = DrivableArea::of(&scene_with(vec![line(1, PolylineKind::Crosswalk, &[[0.0, 0.0], [1.0, 1.0]])]));
         assert_eq!(none.definition(), None);
         assert_eq!(none.is_offroad([0.0, 0.0]), None);
+    }
+
+    #[test]
+    fn the_nearest_lane_point_is_on_the_nearest_vehicle_lane() {
+        let s = scene_with(vec![
+            line(1, PolylineKind::LaneSurfaceStreet, &[[0.0, 0.0], [50.0, 0.0]]),
+            line(2, PolylineKind::LaneSurfaceStreet, &[[0.0, 10.0], [0.0, 60.0]]),
+            line(3, PolylineKind::LaneBike, &[[0.0, 4.0], [50.0, 4.0]]),
+        ]);
+        let lanes = LaneCentres::of(&s);
+        let (q, d) = lanes.nearest([20.0, 3.0]).expect("lanes");
+        assert_eq!((q, d), ([20.0, 0.0], 3.0), "the street lane, not the nearer bike lane");
+        let (q, d) = lanes.nearest([3.0, 30.0]).expect("lanes");
+        assert_eq!((q, d), ([0.0, 30.0], 3.0));
+        let (q, d) = lanes.nearest([53.0, -4.0]).expect("lanes");
+        assert_eq!((q, d), ([50.0, 0.0], 5.0), "past its end: the end point");
+        assert!(lanes.within([20.0, 3.0], 3.0) && !lanes.within([20.0, 3.0], 2.9));
+        assert!(!lanes.within([200.0, 200.0], 10.0));
+        let none = LaneCentres::of(&scene_with(vec![line(1, PolylineKind::Crosswalk, &[[0.0, 0.0], [1.0, 1.0]])]));
+        assert!(none.is_empty() && none.nearest([0.0, 0.0]).is_none());
     }
 }

@@ -105,6 +105,14 @@ fn one_shard(
     Ok(StepGradients { grads, loss: value, regression, classification, reaction, road })
 }
 
+/// One shard's part of a step: its samples, its pairs (indices within the shard) and its
+/// samples' road targets.
+struct Shard<'a> {
+    features: &'a [SceneFeatures],
+    pairs: Vec<PairSlots>,
+    roads: &'a [Option<RoadSample>],
+}
+
 /// The gradients of the batch on `shards` threads (1, or 0: on this one, no replica; never more
 /// shards than scenes). A pair cut by the split loses its reaction term (the config check
 /// refuses such splits).
@@ -122,7 +130,7 @@ pub fn step_gradients(
         return one_shard(model, features, &step.pairs, &step.roads, embedding_dim, loss, device);
     }
     let per_shard = features.len().div_ceil(shards);
-    let parts: Vec<(&[SceneFeatures], Vec<PairSlots>, &[Option<RoadSample>])> = features
+    let parts: Vec<Shard> = features
         .chunks(per_shard)
         .enumerate()
         .map(|(i, part)| {
@@ -138,14 +146,14 @@ pub fn step_gradients(
                 })
                 .collect();
             let roads = step.roads.get(range).unwrap_or(&[]);
-            (part, pairs, roads)
+            Shard { features: part, pairs, roads }
         })
         .collect();
     let results: Vec<Result<StepGradients, FeatureError>> = std::thread::scope(|scope| {
         let handles: Vec<_> = parts
             .iter()
             .enumerate()
-            .map(|(i, (part, pairs, roads))| {
+            .map(|(i, Shard { features: part, pairs, roads })| {
                 // The first shard runs on the model itself, the others on replicas; gradients are
                 // keyed by parameter id, which a replica shares with `model`.
                 let replica = if i == 0 { model.clone() } else { model.clone().fork(device) };
@@ -162,9 +170,9 @@ pub fn step_gradients(
         reaction: 0.0,
         road: 0.0,
     };
-    for ((part, _, _), result) in parts.iter().zip(results) {
+    for (part, result) in parts.iter().zip(results) {
         let mut shard = result?;
-        let share = part.len() as f64 / features.len() as f64;
+        let share = part.features.len() as f64 / features.len() as f64;
         scale_gradients(model, &mut shard.grads, share);
         model.visit(&mut Sum { into: &mut total.grads, from: &mut shard.grads });
         let share = share as f32;

@@ -33,6 +33,12 @@ pub struct RerunRow {
     /// Mean distance between the model's predicted change and the true change over the model's
     /// future steps (reacting agents the model predicts).
     pub reaction_error_m: Option<f64>,
+    /// On the same steps: the largest length of the model's predicted change (its most likely
+    /// future with the edit minus with the recorded future shown) — does it react at all?
+    pub predicted_change_m: Option<f64>,
+    /// On the same steps: the mean length of the true change, the reaction error of a model
+    /// that does not react (a reaction error below it is a change toward the re-run).
+    pub no_reaction_error_m: Option<f64>,
 }
 
 /// A finished re-run with the page's figures.
@@ -191,6 +197,8 @@ pub fn view_of(
             end_speed: ag.end_speed,
             end: ag.future.iter().rev().find_map(|p| *p),
             reaction_error_m: None,
+            predicted_change_m: None,
+            no_reaction_error_m: None,
         };
         if ag.max_shift_m > REACTION_THRESHOLD_M {
             reacting += 1;
@@ -198,7 +206,7 @@ pub fn view_of(
                 (base.and_then(|b| best_world(b, i)), best_world(with_edit, i), base)
             {
                 let t = &scene.agents[i].track;
-                let (mut e, mut k) = (0.0, 0usize);
+                let (mut e, mut k, mut largest, mut still) = (0.0, 0usize, 0.0f64, 0.0);
                 for (j, s) in b.stride.future_steps(scene.timing.num_steps).enumerate() {
                     let (Some(p0), Some(p1), Some(Some(r))) = (base.get(j), now.get(j), ag.future.get(s - c - 1))
                     else {
@@ -213,10 +221,14 @@ pub fn view_of(
                     e += d;
                     err += d;
                     none += truth[0].hypot(truth[1]);
+                    still += truth[0].hypot(truth[1]);
+                    largest = largest.max(predicted[0].hypot(predicted[1]));
                     k += 1;
                     n += 1;
                 }
                 row.reaction_error_m = (k > 0).then(|| e / k as f64);
+                row.predicted_change_m = (k > 0).then_some(largest);
+                row.no_reaction_error_m = (k > 0).then(|| still / k as f64);
             }
         }
         rows.push(row);

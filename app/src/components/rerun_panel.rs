@@ -40,11 +40,14 @@ pub fn RerunPanel() -> impl IntoView {
                 <ol class="influence">
                     {v.rows.iter().filter(|r| r.max_shift_m > 0.5).map(|r| view! {
                         <li data-agent-id=r.id.clone()>{format!(
-                            "{} really moves {:.2} m (at most {:.1} m){}",
+                            "{} really moves {:.2} m (at most {:.1} m){}{}",
                             r.id,
                             r.mean_shift_m,
                             r.max_shift_m,
-                            r.reaction_error_m.map(|e| format!("; the model's reaction is off by {e:.2} m")).unwrap_or_default()
+                            r.predicted_change_m
+                                .map(|c| format!("; the model's most likely future moves up to {c:.1} m"))
+                                .unwrap_or_default(),
+                            r.reaction_error_m.map(|e| format!(", its reaction is off by {e:.2} m")).unwrap_or_default()
                         )}</li>
                     }).collect_view()}
                 </ol>

@@ -1,5 +1,6 @@
-//! The shipped models (`static/models`) were written before the input settings were nested in
-//! `ModelConfig::input`: their weights headers and cards still load, as the small preset.
+//! The shipped models (`static/models`) load as the small preset, and the one written before the
+//! input settings were nested in `ModelConfig::input` (the marginal model; the joint one was
+//! retrained since) still reads with its older, flat header.
 
 use burn::tensor::Device;
 use model::ModelConfig;
@@ -13,17 +14,21 @@ fn shipped(name: &str) -> std::path::PathBuf {
 
 #[test]
 fn shipped_weights_and_cards_with_flat_configurations_load_as_the_small_preset() {
+    let mut flat = Vec::new();
     for id in ["joint", "marginal"] {
         let bytes = std::fs::read(shipped(&format!("{id}.stw"))).expect("shipped weights");
         let header_len = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize;
         let raw: serde_json::Value = serde_json::from_slice(&bytes[12..12 + header_len]).expect("header JSON");
-        assert!(raw["config"].get("time_stride").is_some(), "{id}: expected an older, flat header");
+        if raw["config"].get("time_stride").is_some() {
+            flat.push(id);
+        }
         assert_eq!(read_header(&bytes).expect("header").config, ModelConfig::small(), "{id}");
         let (config, _) = from_bytes(&bytes, &Device::flex()).expect("weights load");
         assert_eq!(config, ModelConfig::small());
         let card = std::fs::read_to_string(shipped(&format!("{id}.card.json"))).expect("shipped card");
         assert_eq!(ModelCard::from_json(&card).expect("card").config, ModelConfig::small(), "{id}");
     }
+    assert!(!flat.is_empty(), "no shipped model has the older flat header left: keep one to test that it still reads");
 }
 
 /// `static/models-f16` (what the release bundle serves) is the f16 conversion of the shipped

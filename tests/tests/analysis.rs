@@ -4,7 +4,8 @@
 //! and its recorded future is what is drawn; the joint and the marginal model run side by side
 //! with both overlap figures; a share link restores the same state and predictions in a new
 //! session; a corrupted link says what it could not restore; the simulator's re-run of the AV
-//! stopped shows its follower stopping too; a link pasted into the open tab and Back/Forward restore
+//! stopped shows its follower stopping too, and the shipped joint model's follower with it (a
+//! yielding AV's partner: ignored until a model reacts to it); a link pasted into the open tab and Back/Forward restore
 //! in place; the view saved as an SVG figure has one path per drawn future, and as a PNG twice the
 //! canvas' size; the timeline recorded as WebM lasts as long as asked. Screenshots go to `tests/artifacts/`.
 //!
@@ -404,13 +405,116 @@ async fn stopping_the_av_shows_the_simulators_rerun_in_which_its_follower_stops(
         summary["reaction_error_m"],
         summary["no_reaction_error_m"]
     );
+    println!(
+        "the model's most likely future for the follower moves up to {} m; its reaction error {} m against {} m without reaction",
+        row["predicted_change_m"], row["reaction_error_m"], row["no_reaction_error_m"]
+    );
     assert!(row["max_shift_m"].as_f64().expect("shift") > 3.0, "the follower reacts: {row}");
     assert!(row["end_speed"].as_f64().expect("speed") < 0.5, "the follower stops too: {row}");
     assert!(ahead_of_av < 0.0, "it stops behind the AV: {row}");
+    // Issue 18: the shipped joint model reacts too — its most likely future for the follower
+    // moves by more than 3 m, toward the re-run (a reaction error below not reacting).
+    let change = row["predicted_change_m"].as_f64().expect("the model predicts the follower");
+    assert!(change > 3.0, "the model's follower moves more than 3 m: {row}");
+    let (error, none) =
+        (row["reaction_error_m"].as_f64().expect("error"), row["no_reaction_error_m"].as_f64().expect("none"));
+    assert!(error < none, "the model's change is toward the re-run: {row}");
     assert!(summary["reaction_error_m"].as_f64().is_some(), "the reaction error is shown: {summary}");
     let hash = js(&client, "return location.hash;").await;
     assert!(hash.as_str().is_some_and(|h| h.contains("rerun=1")), "the share link keeps the toggle: {hash}");
     screenshot(&client, "analysis-rerun-av-stopped").await;
+    client.close().await.expect("close");
+}
+
+/// A default scene whose AV can yield to its interacting partner with the partner reacting: the
+/// simulator's own yield re-run (`data::synthetic::counterfactual`, intervention yield) moves the
+/// partner's future by more than 2 m. Returns the scene id, the partner and where the AV waits in
+/// that re-run (its slowest future step): the star dragged there stops the AV at its yield.
+fn yield_case(server: &TestServer) -> Option<(&'static str, usize, [f64; 2])> {
+    use data::synthetic::counterfactual::{Intervention, counterfactual};
+    let ids = [
+        "synthetic-unsignalised-0",
+        "synthetic-unsignalised-1",
+        "synthetic-signalised-0",
+        "synthetic-signalised-1",
+        "synthetic-merge-0",
+        "synthetic-merge-1",
+    ];
+    ids.into_iter().find_map(|id| {
+        let scene = &server.scenes.get(id).expect("default scene").scene;
+        let av = scene.av?;
+        let [p, q] = scene.interacting_pair?;
+        let partner = if p == av {
+            q
+        } else if q == av {
+            p
+        } else {
+            return None;
+        };
+        let cf = counterfactual(scene, av, &Intervention::Yield).ok()?;
+        let c = scene.timing.current_step;
+        let (t, r) = (&scene.agents[partner].track, &cf.scene.agents[partner].track);
+        let shift = (c + 1..scene.timing.num_steps)
+            .filter(|&s| t.valid[s] && r.valid[s])
+            .map(|s| (t.x[s] - r.x[s]).hypot(t.y[s] - r.y[s]))
+            .fold(0.0, f64::max);
+        let a = &cf.scene.agents[cf.agent].track;
+        let wait = (c + 1..scene.timing.num_steps)
+            .filter(|&s| a.valid[s])
+            .min_by(|&i, &j| a.vx[i].hypot(a.vy[i]).total_cmp(&a.vx[j].hypot(a.vy[j])))?;
+        println!("{id}: the AV's yield re-run moves its partner up to {shift:.1} m; the AV waits at step {wait}");
+        (shift > 2.0).then_some((id, partner, [a.x[wait], a.y[wait]]))
+    })
+}
+
+/// The app half of issue 18's second target: the AV's star dragged to where the AV waits when
+/// it yields to its interacting partner ([`yield_case`]), the partner's predicted future changes
+/// by more than 1 m and toward the simulator's re-run.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "issue 18: the shipped joint model does not react to a yield yet (its partner's future moves 0.23 m where the re-run's moves 21 m)"]
+async fn a_yielding_av_lets_its_partner_go_and_the_model_predicts_it() {
+    let server = start_server_with_models(&[]).await;
+    let (_driver, client) = start_browser(BrowserOptions { webgpu: false }).await;
+    let (scene_id, partner, goal) =
+        yield_case(&server).expect("a default scene whose AV's yield makes its partner react");
+    let (scene, _) = open_scene(&client, &server, scene_id, "joint").await;
+    let partner_id = scene.agents[partner].id.clone();
+    let first = round_after(&client, 0, "the shipped joint model's first prediction").await;
+    let state = "return document.getElementById('rerun').dataset.state;";
+    js(&client, "document.getElementById('show-rerun').click(); return true;").await;
+    wait_for(Duration::from_secs(30), "the re-run waiting for an edit", || async {
+        (js(&client, state).await == "idle").then_some(())
+    })
+    .await;
+    let from = star(&client).await;
+    let to = to_screen(&client, goal).await;
+    drag(&client, from, to).await;
+    let _ = round_after(&client, generation(&first), "the prediction with the AV yielding").await;
+    let summary: Value = wait_for(Duration::from_secs(60), "the simulator's re-run", || async {
+        let v = js(&client, "const r = document.getElementById('rerun'); return [r.dataset.state, r.dataset.summary];")
+            .await;
+        let a = v.as_array()?;
+        (a[0] == "ready").then(|| serde_json::from_str(a[1].as_str()?).ok()).flatten()
+    })
+    .await;
+    let row = summary["rows"]
+        .as_array()
+        .expect("rows")
+        .iter()
+        .find(|r| r["id"] == partner_id.as_str())
+        .unwrap_or_else(|| panic!("the partner {partner_id} in {summary}"))
+        .clone();
+    println!(
+        "{scene_id}: the AV's goal {goal:?} (where it waits in its yield re-run); partner {partner_id} really moves up to {} m; the model's most likely future for it moves up to {} m, reaction error {} m against {} m without reaction",
+        row["max_shift_m"], row["predicted_change_m"], row["reaction_error_m"], row["no_reaction_error_m"]
+    );
+    assert!(row["max_shift_m"].as_f64().expect("shift") > 2.0, "the partner reacts in the re-run: {row}");
+    let change = row["predicted_change_m"].as_f64().expect("the model predicts the partner");
+    assert!(change > 1.0, "the model's partner moves more than 1 m: {row}");
+    let (error, none) =
+        (row["reaction_error_m"].as_f64().expect("error"), row["no_reaction_error_m"].as_f64().expect("none"));
+    assert!(error < none, "the change is toward the re-run: {row}");
+    screenshot(&client, "analysis-rerun-av-yields").await;
     client.close().await.expect("close");
 }
 

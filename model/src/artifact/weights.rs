@@ -102,16 +102,37 @@ fn config_summary(c: &ModelConfig) -> String {
     )
 }
 
-/// Casts every floating parameter of two or more dimensions (the weight matrices) to `dtype`;
-/// vectors (biases, norms, running statistics) keep theirs.
-struct CastMatricesTo(DType);
+/// Modules whose matrices keep full precision under [`Precision::F16`]: the input embeddings
+/// (they see coordinates in metres, so their rounding is amplified) and the output heads (Z2's
+/// position offsets are multiplied by up to 8 s of anchor gap) — 6 % of the f16 file. Measured
+/// on the joint model shipped 2026-12-20 (206 scenes, MP / CMP / GCP, both heads): futures moved
+/// up to 2.66 cm with every matrix in f16, 2.52 cm with only the heads kept, 0.72 cm with these
+/// (README "The release bundle").
+const FULL_PRECISION_MODULES: [&str; 5] =
+    ["agent_embedding", "dynamic_embedding", "static_pointnet", "trajectory_head", "score_head"];
+
+/// Casts every floating parameter of two or more dimensions (the weight matrices) to `dtype`,
+/// except in [`FULL_PRECISION_MODULES`]; vectors (biases, norms, running statistics) keep theirs.
+struct CastMatricesTo {
+    dtype: DType,
+    /// The modules entered, outermost first.
+    path: Vec<String>,
+}
 
 impl ModuleMapper for CastMatricesTo {
+    fn enter_module(&mut self, name: &str, _container_type: &str) {
+        self.path.push(name.to_string());
+    }
+
+    fn exit_module(&mut self, _name: &str, _container_type: &str) {
+        self.path.pop();
+    }
+
     fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
-        if D < 2 {
+        if D < 2 || self.path.iter().any(|m| FULL_PRECISION_MODULES.contains(&m.as_str())) {
             return param;
         }
-        let dtype = self.0;
+        let dtype = self.dtype;
         param.map(|t| t.cast(dtype))
     }
 }
@@ -124,7 +145,7 @@ pub fn to_bytes(model: &SceneTransformer, config: &ModelConfig, precision: Preci
     let model = model.valid();
     let model = match precision {
         Precision::F32 => model,
-        Precision::F16 => model.map(&mut CastMatricesTo(DType::F16)),
+        Precision::F16 => model.map(&mut CastMatricesTo { dtype: DType::F16, path: Vec::new() }),
     };
     let payload = model.into_record().into_bytes().map_err(|e| WeightsError::Record(e.to_string()))?;
     let header = WeightsHeader {
@@ -280,6 +301,18 @@ mod tests {
         for (x, y) in parameter_values(&model).iter().zip(parameter_values(&loaded)) {
             assert!((x - y).abs() <= x.abs() * 1e-3 + 1e-7, "{x} vs {y}");
         }
+        // The output heads (and the input embeddings) keep full precision; a matrix elsewhere is
+        // rounded.
+        let values = |t: Tensor<2>| t.into_data().convert::<f32>().try_to_vec::<f32>().expect("f32");
+        let exact =
+            |a: Tensor<2>, b: Tensor<2>| values(a).iter().zip(values(b)).all(|(x, y)| x.to_bits() == y.to_bits());
+        let heads = [
+            (model.decoder.trajectory_head.weight.val(), loaded.decoder.trajectory_head.weight.val()),
+            (model.decoder.score_head.hidden.weight.val(), loaded.decoder.score_head.hidden.weight.val()),
+            (model.decoder.score_head.output.weight.val(), loaded.decoder.score_head.output.weight.val()),
+        ];
+        assert!(heads.into_iter().all(|(a, b)| exact(a, b)), "Z1 and Z2 stay f32");
+        assert!(!exact(model.decoder.future_mlp.weight.val(), loaded.decoder.future_mlp.weight.val()), "T is rounded");
     }
 
     #[test]

@@ -358,6 +358,22 @@ fn follower(scene: &scene::Scene, av: usize) -> (usize, [f64; 2], [f64; 2]) {
     (behind.expect("the AV has a follower").1, p, h)
 }
 
+/// Drags the AV's star to the world point `to`, waits for the prediction after `first` and for
+/// the simulator's re-run of the edit, and returns the re-run's summary.
+async fn drag_star_to_rerun(client: &Client, to: [f64; 2], first: &Value, what: &str) -> Value {
+    let from = star(client).await;
+    let to = to_screen(client, to).await;
+    drag(client, from, to).await;
+    let _ = round_after(client, generation(first), what).await;
+    wait_for(Duration::from_secs(60), "the simulator's re-run", || async {
+        let v = js(client, "const r = document.getElementById('rerun'); return [r.dataset.state, r.dataset.summary];")
+            .await;
+        let a = v.as_array()?;
+        (a[0] == "ready").then(|| serde_json::from_str(a[1].as_str()?).ok()).flatten()
+    })
+    .await
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn stopping_the_av_shows_the_simulators_rerun_in_which_its_follower_stops() {
     let server = start_server_with_models(&[]).await;
@@ -375,17 +391,7 @@ async fn stopping_the_av_shows_the_simulators_rerun_in_which_its_follower_stops(
     let av = scene.av.expect("AV");
     let (follower, here, heading) = follower(&scene, av);
     let follower_id = scene.agents[follower].id.clone();
-    let from = star(&client).await;
-    let to = to_screen(&client, here).await;
-    drag(&client, from, to).await;
-    let _ = round_after(&client, generation(&first), "the prediction with the AV stopped").await;
-    let summary: Value = wait_for(Duration::from_secs(60), "the simulator's re-run", || async {
-        let v = js(&client, "const r = document.getElementById('rerun'); return [r.dataset.state, r.dataset.summary];")
-            .await;
-        let a = v.as_array()?;
-        (a[0] == "ready").then(|| serde_json::from_str(a[1].as_str()?).ok()).flatten()
-    })
-    .await;
+    let summary = drag_star_to_rerun(&client, here, &first, "the prediction with the AV stopped").await;
     assert_eq!(summary["agent"], av_id.as_str(), "{summary}");
     let row = summary["rows"]
         .as_array()
@@ -486,17 +492,7 @@ async fn a_yielding_av_lets_its_partner_go_and_the_model_predicts_it() {
         (js(&client, state).await == "idle").then_some(())
     })
     .await;
-    let from = star(&client).await;
-    let to = to_screen(&client, goal).await;
-    drag(&client, from, to).await;
-    let _ = round_after(&client, generation(&first), "the prediction with the AV yielding").await;
-    let summary: Value = wait_for(Duration::from_secs(60), "the simulator's re-run", || async {
-        let v = js(&client, "const r = document.getElementById('rerun'); return [r.dataset.state, r.dataset.summary];")
-            .await;
-        let a = v.as_array()?;
-        (a[0] == "ready").then(|| serde_json::from_str(a[1].as_str()?).ok()).flatten()
-    })
-    .await;
+    let summary = drag_star_to_rerun(&client, goal, &first, "the prediction with the AV yielding").await;
     let row = summary["rows"]
         .as_array()
         .expect("rows")

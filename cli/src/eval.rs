@@ -12,7 +12,7 @@ use model::artifact::model_card::{CARD_FILE_SUFFIX, ModelCard};
 use model::artifact::weights;
 use model::output::metrics::{MetricsReport, MissCriterion, POOLED, TYPE_MEAN};
 use std::path::{Path, PathBuf};
-use training::counterfactual::{CounterfactualMetrics, evaluate_counterfactuals, pair_up};
+use training::counterfactual::{Conditioning, CounterfactualMetrics, evaluate_counterfactuals, pair_up};
 use training::evaluate::{EvalOptions, EvalReport, EvalTask, ScoredView, evaluate_views_into};
 use training::goal_path::{GoalPathReport, goal_path_report};
 use training::report::ReportWriter;
@@ -100,6 +100,10 @@ pub struct EvalArgs {
     /// factual future, the other agents' predicted reaction scored against the simulator's re-run.
     #[arg(long, value_name = "DIR", conflicts_with_all = ["findings", "scene_dirs", "synthetic", "plot"])]
     counterfactuals: Option<PathBuf>,
+    /// How --counterfactuals shows the intervened agent: its whole future (CMP, the paper's) or
+    /// its goal only (GCP without heading, as the app's star).
+    #[arg(long, value_enum, default_value = "future", requires = "counterfactuals")]
+    conditioning: ConditioningArg,
     /// Also write a browsable report here: one JSON per evaluated scene (its metrics, the task's
     /// query, the futures) with the scene itself, and an index sorted worst first
     /// (`server --reports DIR` serves it; the app lists and opens its scenes without inference).
@@ -366,6 +370,13 @@ fn print_counterfactual(name: &str, m: &CounterfactualMetrics) {
     );
 }
 
+/// `--conditioning`.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum ConditioningArg {
+    Future,
+    Goal,
+}
+
 /// `eval --counterfactuals DIR`.
 fn run_counterfactuals(
     dir: &Path,
@@ -379,7 +390,11 @@ fn run_counterfactuals(
     let scenes = (0..set.len()).map(|i| set.get(i)).collect::<Result<Vec<_>, _>>()?;
     let pairs = pair_up(&scenes).with_context(|| format!("{}", dir.display()))?;
     let options = EvalOptions { task: EvalTask::CmpOthers, batch_size: 8, ..EvalOptions::default() };
-    let report = evaluate_counterfactuals(model, config, formulation, &pairs, &options, device)?;
+    let conditioning = match args.conditioning {
+        ConditioningArg::Future => Conditioning::Future,
+        ConditioningArg::Goal => Conditioning::Goal,
+    };
+    let report = evaluate_counterfactuals(model, config, formulation, &pairs, conditioning, &options, device)?;
     // Goals on another branch: the re-runs in which the AV took another route.
     let other_route: Vec<scene::Scene> =
         pairs.iter().filter(|p| p.intervention == "other-route").map(|p| p.counterfactual.clone()).collect();
@@ -390,10 +405,14 @@ fn run_counterfactuals(
         return Ok(());
     }
     println!(
-        "{} ({:?} loss) on the counterfactuals of {}: {} pairs, scored over {} s",
+        "{} ({:?} loss) on the counterfactuals of {}, conditioned on the intervened agent's {}: {} pairs, scored over {} s",
         args.weights.display(),
         formulation,
         dir.display(),
+        match conditioning {
+            Conditioning::Future => "future (CMP)",
+            Conditioning::Goal => "goal (GCP, no heading)",
+        },
         report.model.pairs,
         report.model.horizon_s
     );

@@ -119,6 +119,15 @@ pub struct TrainArgs {
     /// --counterfactual-pairs.
     #[arg(long)]
     pair_minimum: bool,
+    /// How often the pairs of one intervention are drawn against 1 for the others, as NAME=K
+    /// (e.g. `--pair-weight go-first=3 --pair-weight other-route=3`; 0 leaves it out). Needs
+    /// --counterfactual-pairs.
+    #[arg(long = "pair-weight", value_name = "NAME=K")]
+    pair_weights: Vec<training::config::PairWeight>,
+    /// The share of pairs conditioned on the intervened agent's goal (GCP without heading, as the
+    /// app's star) instead of its whole future (CMP). Needs --counterfactual-pairs.
+    #[arg(long, default_value_t = 0.0, value_name = "SHARE")]
+    pair_goal_share: f64,
     /// Start from these weights (`.stw`, e.g. `static/models/joint.stw`) instead of a fresh
     /// initialisation: the model is the file's (the preset and its overrides must agree with it).
     #[arg(long, value_name = "WEIGHTS")]
@@ -240,6 +249,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .with_reaction_weight(args.reaction_weight)
         .with_road_weight(args.road_weight)
         .with_pair_minimum(args.pair_minimum)
+        .with_pair_weights(args.pair_weights.clone())
+        .with_pair_goal_share(args.pair_goal_share)
         .with_init_weights(args.init.as_ref().map(|p| p.display().to_string()))
         .with_classification_weight(args.classification_weight)
         .with_seed(args.seed)
@@ -304,8 +315,23 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                     match args.counterfactual_pairs {
                         0 => args.tasks.as_str().to_string(),
                         p => format!(
-                            "{}, {p} counterfactual pairs (CMP) per batch{}{}",
+                            "{}, {p} counterfactual pairs ({}) per batch{}{}{}",
                             args.tasks.as_str(),
+                            if args.pair_goal_share > 0.0 {
+                                format!("CMP, {:.0} % GCP on the goal", 100.0 * args.pair_goal_share)
+                            } else {
+                                "CMP".to_string()
+                            },
+                            if args.pair_weights.is_empty() {
+                                String::new()
+                            } else {
+                                let w: Vec<String> = args
+                                    .pair_weights
+                                    .iter()
+                                    .map(|w| format!("{}×{}", w.intervention, w.weight))
+                                    .collect();
+                                format!(" drawn {}", w.join(", "))
+                            },
                             if args.pair_minimum { ", one best future per pair" } else { "" },
                             if args.reaction_weight > 0.0 {
                                 format!(", reaction loss weight {}", args.reaction_weight)

@@ -39,6 +39,33 @@ impl Tasks {
     }
 }
 
+/// How often the counterfactual pairs of one intervention are drawn ([`TrainingConfig::pair_weights`]).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PairWeight {
+    /// The intervention's name, as the re-runs carry it (`metadata.extra["intervention"]`).
+    pub intervention: String,
+    /// Draws of each such pair per draw of an unlisted one.
+    pub weight: usize,
+}
+
+impl std::str::FromStr for PairWeight {
+    type Err = String;
+    /// `NAME=K`, e.g. `go-first=3`.
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (name, weight) =
+            s.split_once('=').ok_or_else(|| format!("pair weight {s:?} is not NAME=K (e.g. go-first=3)"))?;
+        let weight = weight
+            .trim()
+            .parse()
+            .map_err(|_| format!("pair weight {s:?}: {weight:?} is not a whole number of draws"))?;
+        let name = name.trim();
+        if name.is_empty() {
+            return Err(format!("pair weight {s:?} names no intervention"));
+        }
+        Ok(PairWeight { intervention: name.to_string(), weight })
+    }
+}
+
 /// A training run.
 #[derive(Config, Debug)]
 pub struct TrainingConfig {
@@ -130,6 +157,18 @@ pub struct TrainingConfig {
     /// are pulled back toward them. Default: 0 (the paper's loss only).
     #[config(default = 0.0)]
     pub road_weight: f64,
+    /// How often a pair of each intervention is drawn, against 1 for every intervention not
+    /// listed (`crate::sampler`): `("go-first", 3)` makes each go-first pair three times as
+    /// likely as a stop pair, 0 leaves an intervention out. Needs
+    /// [`Self::counterfactual_pairs`]; a name no pair of the training set has is an error when
+    /// the sampler is built. Default: none (every pair alike).
+    #[config(default = "Vec::new()")]
+    pub pair_weights: Vec<PairWeight>,
+    /// The share of counterfactual pairs conditioned on the intervened agent's goal (GCP on its
+    /// last valid future step, without heading: what the app's star gives) instead of its whole
+    /// future (CMP). Needs [`Self::counterfactual_pairs`]. Default: 0 (every pair CMP).
+    #[config(default = 0.0)]
+    pub pair_goal_share: f64,
     /// Start from these weights (a `.stw` file, e.g. a shipped model) instead of a fresh
     /// initialisation; their configuration must be [`Self::model`]. A resumed run starts from its
     /// checkpoint. Default: none.
@@ -154,6 +193,8 @@ impl TrainingConfig {
         given.entry("reaction_weight").or_insert(defaults.reaction_weight.into());
         given.entry("pair_minimum").or_insert(defaults.pair_minimum.into());
         given.entry("road_weight").or_insert(defaults.road_weight.into());
+        given.entry("pair_weights").or_insert(serde_json::Value::Array(Vec::new()));
+        given.entry("pair_goal_share").or_insert(defaults.pair_goal_share.into());
         given.entry("init_weights").or_insert(serde_json::Value::Null);
     }
 
@@ -215,6 +256,19 @@ impl TrainingConfig {
         }
         if self.reaction_weight > 0.0 && self.counterfactual_pairs == 0 {
             return Err("a reaction weight needs counterfactual pairs (--counterfactual-pairs P)".into());
+        }
+        if (!self.pair_weights.is_empty() || self.pair_goal_share > 0.0) && self.counterfactual_pairs == 0 {
+            return Err(
+                "pair weights and a pair goal share need counterfactual pairs (--counterfactual-pairs P)".into()
+            );
+        }
+        if !(0.0..=1.0).contains(&self.pair_goal_share) {
+            return Err(format!("pair goal share {} is not in [0, 1]", self.pair_goal_share));
+        }
+        for (i, w) in self.pair_weights.iter().enumerate() {
+            if self.pair_weights[..i].iter().any(|v| v.intervention == w.intervention) {
+                return Err(format!("intervention {:?} is weighted twice", w.intervention));
+            }
         }
         if self.pair_minimum && (self.counterfactual_pairs == 0 || self.loss != LossFormulation::Joint) {
             return Err("a pair minimum needs counterfactual pairs and the joint loss".into());
@@ -319,5 +373,23 @@ mod tests {
         assert!(c.clone().with_pair_minimum(true).check().is_ok());
         let marginal = TrainingConfig { loss: LossFormulation::Marginal, ..c.with_pair_minimum(true) };
         assert!(marginal.check().unwrap_err().contains("the joint loss"));
+    }
+
+    #[test]
+    fn pair_weights_read_name_equals_draws_and_need_pairs() {
+        let w: PairWeight = "go-first=3".parse().expect("parse");
+        assert_eq!(w, PairWeight { intervention: "go-first".into(), weight: 3 });
+        assert!("go-first".parse::<PairWeight>().unwrap_err().contains("is not NAME=K"));
+        assert!("go-first=x".parse::<PairWeight>().unwrap_err().contains("not a whole number"));
+        assert!("=2".parse::<PairWeight>().unwrap_err().contains("names no intervention"));
+        let c = TrainingConfig::new(ModelConfig::small(), LossFormulation::Joint, Tasks::Multitask, 10)
+            .with_batch_size(8)
+            .with_pair_weights(vec![w.clone()]);
+        assert!(c.check().unwrap_err().contains("need counterfactual pairs"));
+        let c = c.with_counterfactual_pairs(2);
+        assert!(c.check().is_ok());
+        assert!(c.clone().with_pair_weights(vec![w.clone(), w]).check().unwrap_err().contains("weighted twice"));
+        assert!(c.clone().with_pair_goal_share(1.5).check().unwrap_err().contains("not in [0, 1]"));
+        assert!(c.with_pair_goal_share(0.5).check().is_ok());
     }
 }

@@ -176,9 +176,23 @@ impl Sums {
     }
 }
 
+/// How the intervened agent is shown to the model in both scenes of a pair.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Conditioning {
+    /// Its whole future (CMP): the paper's conditional motion prediction.
+    #[default]
+    Future,
+    /// Its goal only (GCP on its last valid future step, without heading): what the app's star
+    /// gives, so the reaction must be read from where it ends, not how it gets there.
+    Goal,
+}
+
 /// The counterfactual report of a model beside constant velocity, pooled and by intervention.
 #[derive(Debug, Clone, Serialize)]
 pub struct CounterfactualReport {
+    /// How the intervened agent was shown.
+    pub conditioning: Conditioning,
     #[serde(flatten)]
     pub model: CounterfactualMetrics,
     pub constant_velocity: CounterfactualMetrics,
@@ -345,8 +359,10 @@ impl CounterfactualScorer {
         add_pair(&mut self.baseline, pair, &said, truths, counterfactual);
     }
 
+    /// The report, with [`Conditioning::Future`] (the evaluation sets the one it used).
     pub fn finish(self) -> CounterfactualReport {
         CounterfactualReport {
+            conditioning: Conditioning::Future,
             model: self.model.report(),
             constant_velocity: self.baseline.report(),
             by_intervention: self.by_intervention.into_iter().map(|(k, v)| (k, v.report())).collect(),
@@ -354,19 +370,28 @@ impl CounterfactualScorer {
     }
 }
 
-/// The masks and scored agents of one scene of a pair: CMP on the intervened agent, the other
-/// agents to predict scored.
-fn task(scene: &Scene, agent: usize) -> (TaskMask, Vec<usize>) {
-    (TaskMask::conditional(scene, &[agent]), scene.to_predict.iter().copied().filter(|&a| a != agent).collect())
+/// The masks and scored agents of one scene of a pair: the intervened agent shown as
+/// `conditioning` says, the other agents to predict scored.
+fn task(scene: &Scene, agent: usize, conditioning: Conditioning) -> (TaskMask, Vec<usize>) {
+    let mask = match conditioning {
+        Conditioning::Future => TaskMask::conditional(scene, &[agent]),
+        Conditioning::Goal => {
+            let mut mask = TaskMask::goal_conditioned(scene, &[agent]);
+            mask.goals.iter_mut().for_each(|g| g.heading = None);
+            mask
+        }
+    };
+    (mask, scene.to_predict.iter().copied().filter(|&a| a != agent).collect())
 }
 
 /// Runs `model` on every pair (both scenes prepared for the model, conditioned on the
-/// intervened agent's future) and scores them.
+/// intervened agent's future or goal) and scores them.
 pub fn evaluate_counterfactuals(
     model: &SceneTransformer,
     config: &ModelConfig,
     formulation: LossFormulation,
     pairs: &[CounterfactualPair],
+    conditioning: Conditioning,
     options: &EvalOptions,
     device: &Device,
 ) -> Result<CounterfactualReport, PredictError> {
@@ -387,7 +412,7 @@ pub fn evaluate_counterfactuals(
         let mut scored = Vec::new();
         for p in &prepared {
             for (scene, agent) in [(&p.factual, p.factual_agent), (&p.counterfactual, p.counterfactual_agent)] {
-                let (mask, agents) = task(scene, agent);
+                let (mask, agents) = task(scene, agent, conditioning);
                 scenes.push(scene.clone());
                 masks.push(mask);
                 scored.push(agents);
@@ -398,5 +423,7 @@ pub fn evaluate_counterfactuals(
             scorer.add(p, &two[0], &two[1]);
         }
     }
-    Ok(scorer.finish())
+    let mut report = scorer.finish();
+    report.conditioning = conditioning;
+    Ok(report)
 }

@@ -1,13 +1,15 @@
 //! The reaction loss of counterfactual pairs (`train --reaction-weight W`).
 //!
-//! A pair shows the model one past twice, under CMP on one agent, with two futures of that agent:
-//! the recorded one and a simulator's re-run in which that agent was intervened on and everybody
-//! else reacted, keeping their own parameters, routes and rules. The minimum-over-futures loss
-//! alone does not ask a model to read the shown future: six futures can cover both reactions
-//! without conditioning on anything (measured: the predictions of the others move 4–18 cm where
-//! the re-run's move 5.4 m). This loss asks for the conditional change itself: for every other
-//! predicted agent, every hidden step and **every** future `k`, the change of the predicted
-//! position between the two samples should be the change of the ground truth,
+//! A pair shows the model one past twice, under CMP on one agent (or GCP: its goal only), with
+//! two futures of that agent: the recorded one and a simulator's re-run in which that agent was
+//! intervened on and everybody else reacted, keeping their own parameters, routes and rules. The
+//! minimum-over-futures loss alone does not ask a model to read the shown future: six futures can
+//! cover both reactions without conditioning on anything (measured: the predictions of the others
+//! move 4–18 cm where the re-run's move 5.4 m). This loss asks for the conditional change itself:
+//! for every other predicted agent (never the intervened one: its change is the intervention, and
+//! under GCP its hidden path is the likelihood's to learn), every hidden step and **every** future
+//! `k`, the change of the predicted position between the two samples should be the change of the
+//! ground truth,
 //!
 //! `Σ_{agents, steps} (1/F) Σ_k huber(Δpredicted_k − Δtrue)`, with `Δ = counterfactual − factual`,
 //!
@@ -34,6 +36,10 @@ pub struct PairSlots {
     pub counterfactual: usize,
     /// `(factual slot, counterfactual slot)` of each agent in both.
     pub slots: Vec<(usize, usize)>,
+    /// The intervened agent's `(factual slot, counterfactual slot)`, left out of the reaction
+    /// loss: its change is the intervention, not a reaction, and its own hidden steps (those a
+    /// goal-conditioned pair hides) are the likelihood's to supervise.
+    pub intervened: Option<(usize, usize)>,
 }
 
 /// The host-side targets of one pair, built from the two samples' features.
@@ -65,7 +71,7 @@ fn target(features: &[SceneFeatures], pair: &PairSlots) -> Option<PairTarget> {
         weight: Vec::new(),
     };
     for &(sf, sc) in &pair.slots {
-        if !(f.predicted[sf] && c.predicted[sc]) {
+        if !(f.predicted[sf] && c.predicted[sc]) || pair.intervened == Some((sf, sc)) {
             continue;
         }
         let mut any = false;

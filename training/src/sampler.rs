@@ -37,6 +37,10 @@ pub enum SampleError {
         "{pairs} counterfactual pairs per batch were asked for, but {reason} (write counterfactuals beside their scenes with `generate --counterfactuals K` and train on that directory)"
     )]
     NoPairs { pairs: usize, reason: String },
+    #[error(
+        "a pair weight names the intervention {name:?}, which no pair of the training set has (they have: {known})"
+    )]
+    UnknownIntervention { name: String, known: String },
 }
 
 /// `(factual slot, counterfactual slot)` of each agent a pair's two samples share.
@@ -58,6 +62,9 @@ pub struct Sampler<'a> {
     ordinary: Vec<usize>,
     /// The set's counterfactual pairs (only with pairs).
     pairs: Vec<PairIndex>,
+    /// What a pair draw picks from: each pair's index into [`Self::pairs`] as many times as its
+    /// intervention's weight ([`TrainingConfig::pair_weights`]; once each without weights).
+    draws: Vec<usize>,
 }
 
 impl<'a> Sampler<'a> {
@@ -66,7 +73,13 @@ impl<'a> Sampler<'a> {
     pub fn new(config: &'a TrainingConfig, set: &'a SceneSet) -> Result<Self, SampleError> {
         let p = config.counterfactual_pairs;
         if p == 0 {
-            return Ok(Sampler { config, set, ordinary: (0..set.len()).collect(), pairs: Vec::new() });
+            return Ok(Sampler {
+                config,
+                set,
+                ordinary: (0..set.len()).collect(),
+                pairs: Vec::new(),
+                draws: Vec::new(),
+            });
         }
         let no_pairs = |reason: String| SampleError::NoPairs { pairs: p, reason };
         let SceneSet::Loaded { scenes, .. } = set else {
@@ -80,7 +93,28 @@ impl<'a> Sampler<'a> {
         if ordinary.is_empty() && 2 * p < config.batch_size {
             return Err(no_pairs("the training set has no factual scene for the rest of the batch".into()));
         }
-        Ok(Sampler { config, set, ordinary, pairs })
+        let mut known: Vec<&str> = pairs.iter().map(|p| p.intervention.as_str()).collect();
+        known.sort_unstable();
+        known.dedup();
+        if let Some(w) = config.pair_weights.iter().find(|w| !known.contains(&w.intervention.as_str())) {
+            return Err(SampleError::UnknownIntervention { name: w.intervention.clone(), known: known.join(", ") });
+        }
+        let weight = |name: &str| config.pair_weights.iter().find(|w| w.intervention == name).map_or(1, |w| w.weight);
+        let draws: Vec<usize> =
+            (0..pairs.len()).flat_map(|i| std::iter::repeat_n(i, weight(&pairs[i].intervention))).collect();
+        if draws.is_empty() {
+            return Err(no_pairs("the pair weights leave every intervention out".into()));
+        }
+        Ok(Sampler { config, set, ordinary, pairs, draws })
+    }
+
+    /// How many times each intervention's pairs are in the sampler's draws (its pairs × weight).
+    pub fn pair_draws(&self) -> std::collections::BTreeMap<&str, usize> {
+        let mut out = std::collections::BTreeMap::new();
+        for &i in &self.draws {
+            *out.entry(self.pairs[i].intervention.as_str()).or_default() += 1;
+        }
+        out
     }
 
     /// The counterfactual pairs the sampler draws from.
@@ -113,20 +147,33 @@ impl<'a> Sampler<'a> {
     /// the intervened agent, with one rotation and the same agents (by id) dropped; and the
     /// `(factual slot, counterfactual slot)` of every agent in both, matched by id.
     pub fn pair_features(&self, sample: u64) -> Result<([SceneFeatures; 2], SlotPairs), SampleError> {
-        self.pair_sample(sample).map(|(pair, slots, _)| (pair, slots))
+        self.pair_sample(sample).map(|(pair, slots, _, _)| (pair, slots))
     }
 
-    /// [`Self::pair_features`] and the two scenes they were built from (prepared).
-    fn pair_sample(&self, sample: u64) -> Result<([SceneFeatures; 2], SlotPairs, [Scene; 2]), SampleError> {
+    /// [`Self::pair_features`], the intervened agent's two slots (when both samples keep it) and
+    /// the two scenes they were built from (prepared).
+    #[allow(clippy::type_complexity)]
+    fn pair_sample(
+        &self,
+        sample: u64,
+    ) -> Result<([SceneFeatures; 2], SlotPairs, Option<(usize, usize)>, [Scene; 2]), SampleError> {
         let config = self.config;
-        let pair = &self.pairs[sample_scene(config.seed ^ PAIR_STREAM, sample, self.pairs.len())];
-        let factual = config.model.prepare(&self.set.get(pair.factual)?);
-        let counterfactual = config.model.prepare(&self.set.get(pair.counterfactual)?);
+        let index = &self.pairs[self.draws[sample_scene(config.seed ^ PAIR_STREAM, sample, self.draws.len())]];
+        let factual = config.model.prepare(&self.set.get(index.factual)?);
+        let counterfactual = config.model.prepare(&self.set.get(index.counterfactual)?);
         let mut rng = sample_rng(config.seed ^ PAIR_STREAM, sample);
         let dropped = sample_agent_dropout(&factual, config.agent_dropout, &mut rng);
         let rotation = self.rotation(&mut rng);
+        // Drawn only with a goal share, so runs without one keep their streams.
+        let by_goal = config.pair_goal_share > 0.0 && rng.random_bool(config.pair_goal_share);
         let mask = |scene: &Scene, agent: usize, dropped: &[usize]| {
-            let mut mask = TaskMask::conditional(scene, &[agent]);
+            let mut mask = if by_goal {
+                let mut mask = TaskMask::goal_conditioned(scene, &[agent]);
+                mask.goals.iter_mut().for_each(|g| g.heading = None);
+                mask
+            } else {
+                TaskMask::conditional(scene, &[agent])
+            };
             mask.drop_agents(dropped);
             mask
         };
@@ -134,11 +181,11 @@ impl<'a> Sampler<'a> {
         let dropped_cf: Vec<usize> =
             (0..counterfactual.agents.len()).filter(|&a| ids.contains(&counterfactual.agents[a].id.as_str())).collect();
         let pair = [
-            features(config, &factual, &mask(&factual, pair.factual_agent, &dropped), rotation)?,
+            features(config, &factual, &mask(&factual, index.factual_agent, &dropped), rotation)?,
             features(
                 config,
                 &counterfactual,
-                &mask(&counterfactual, pair.counterfactual_agent, &dropped_cf),
+                &mask(&counterfactual, index.counterfactual_agent, &dropped_cf),
                 rotation,
             )?,
         ];
@@ -150,7 +197,9 @@ impl<'a> Sampler<'a> {
                     .map(|sc| (sf, sc))
             })
             .collect();
-        Ok((pair, slots, [factual, counterfactual]))
+        let slot_of = |x: &SceneFeatures, agent: usize| x.agent_indices.iter().position(|&i| i == agent);
+        let intervened = slot_of(&pair[0], index.factual_agent).zip(slot_of(&pair[1], index.counterfactual_agent));
+        Ok((pair, slots, intervened, [factual, counterfactual]))
     }
 
     fn rotation(&self, rng: &mut ChaCha8Rng) -> f64 {
@@ -176,8 +225,8 @@ impl<'a> Sampler<'a> {
         }
         let mut pairs = Vec::new();
         for sample in step * p..(step + 1) * p {
-            let (two, slots, scenes) = self.pair_sample(sample)?;
-            pairs.push(PairSlots { factual: features.len(), counterfactual: features.len() + 1, slots });
+            let (two, slots, intervened, scenes) = self.pair_sample(sample)?;
+            pairs.push(PairSlots { factual: features.len(), counterfactual: features.len() + 1, slots, intervened });
             roads.extend(two.iter().zip(&scenes).map(|(f, s)| road(s, f)));
             features.extend(two);
         }
@@ -274,6 +323,7 @@ mod tests {
             let (av, av_cf) = (shown(f), shown(cf));
             assert_eq!((av.len(), av_cf.len()), (1, 1), "CMP on one agent");
             assert!(slots.slots.contains(&(av[0], av_cf[0])), "the intervened agent is matched to itself");
+            assert_eq!(slots.intervened, Some((av[0], av_cf[0])), "and known as the intervened one");
             // … every agent seen in the past is matched to itself by id (agents that enter only
             // after the current step may differ: the re-run's later draws shift) …
             for a in (0..f.agent_indices.len()).filter(|&a| f.agent_present[a]) {
@@ -295,17 +345,68 @@ mod tests {
         assert!(config.with_batch_size(3).check().unwrap_err().contains("more than the batch of 3"));
     }
 
+    #[test]
+    fn pair_weights_repeat_an_interventions_pairs_and_a_goal_share_shows_only_the_goal() {
+        let set = with_counterfactuals();
+        let config = TrainingConfig::new(ModelConfig::new(16, 2, 8), LossFormulation::Joint, Tasks::Multitask, 10)
+            .with_batch_size(4)
+            .with_counterfactual_pairs(2);
+        let plain = Sampler::new(&config, &set).expect("sampler");
+        let n = plain.pairs();
+        assert_eq!(plain.pair_draws().into_iter().collect::<Vec<_>>(), [("stop", n)]);
+        let weighted = |w: &str| config.clone().with_pair_weights(vec![w.parse().expect("weight")]);
+        let three = weighted("stop=3");
+        assert_eq!(Sampler::new(&three, &set).expect("sampler").pair_draws()["stop"], 3 * n);
+        let err = Sampler::new(&weighted("go-first=2"), &set).err().expect("unknown").to_string();
+        assert!(err.contains("\"go-first\", which no pair of the training set has (they have: stop)"), "{err}");
+        let err = Sampler::new(&weighted("stop=0"), &set).err().expect("none left").to_string();
+        assert!(err.contains("leave every intervention out"), "{err}");
+
+        // With a goal share of 1 every pair shows the intervened agent's goal only: of what CMP
+        // shows, its future steps but the last are hidden, and nothing else changes.
+        let goal = config.clone().with_pair_goal_share(1.0);
+        let by_goal = Sampler::new(&goal, &set).expect("sampler").step_features(1).expect("features");
+        let by_future = plain.step_features(1).expect("features");
+        for pair in &by_goal.pairs {
+            for i in [pair.factual, pair.counterfactual] {
+                let (g, c) = (&by_goal.features[i], &by_future.features[i]);
+                let t = c.num_steps;
+                let shown = |x: &SceneFeatures| (0..x.hidden.len()).filter(|&k| !x.hidden[k]).collect::<Vec<_>>();
+                let (g_shown, c_shown) = (shown(g), shown(c));
+                assert!(g_shown.iter().all(|k| c_shown.contains(k)), "GCP shows nothing CMP does not");
+                let cut: Vec<usize> = c_shown.iter().copied().filter(|k| !g_shown.contains(k)).collect();
+                assert!(!cut.is_empty(), "the goal hides some of the shown future");
+                let slot = cut[0] / t;
+                assert!(cut.iter().all(|k| k / t == slot), "only the intervened agent's steps are hidden");
+                let last = *c_shown.iter().filter(|&&k| k / t == slot).max().expect("shown");
+                assert!(g_shown.contains(&last), "its goal, the last shown step, stays");
+            }
+        }
+    }
+
     /// The reaction loss on trajectories made of the ground truth: 0 when each future moves by the
     /// true change, and the Huber of the true change itself when the re-run's prediction is the
     /// factual one (no reaction) — with a followed AV stopping, someone reacts.
     #[test]
     fn the_reaction_loss_is_zero_for_the_true_change_and_the_change_itself_without_reaction() {
+        check_reaction_loss(0.0);
+    }
+
+    /// The same with the pairs conditioned on the AV's goal: its hidden path changes between the
+    /// two samples, but that is the intervention, not a reaction, and stays out of the loss.
+    #[test]
+    fn the_reaction_loss_of_goal_conditioned_pairs_leaves_the_intervened_agent_out() {
+        check_reaction_loss(1.0);
+    }
+
+    fn check_reaction_loss(goal_share: f64) {
         use crate::reaction_loss::{REACTION_HUBER_DELTA, reaction_loss};
         use burn::tensor::{Device, Tensor, TensorData};
         let set = with_counterfactuals();
         let config = TrainingConfig::new(ModelConfig::new(16, 2, 8), LossFormulation::Joint, Tasks::Multitask, 10)
             .with_batch_size(4)
-            .with_counterfactual_pairs(2);
+            .with_counterfactual_pairs(2)
+            .with_pair_goal_share(goal_share);
         let sampler = Sampler::new(&config, &set).expect("sampler");
         let step = sampler.step_features(0).expect("features");
         let device = Device::flex();
@@ -348,9 +449,12 @@ mod tests {
             0.5 * c * c + REACTION_HUBER_DELTA * (e - c)
         };
         let mut expected = 0.0;
+        let mut intervened_steps = 0;
         for p in &step.pairs {
             let (x, y) = (&step.features[p.factual], &step.features[p.counterfactual]);
-            for &(sf, sc) in &p.slots {
+            let (av, av_cf) = p.intervened.expect("both samples keep the intervened agent");
+            intervened_steps += (0..t).filter(|&s| x.hidden[av * t + s] && y.hidden[av_cf * t + s]).count();
+            for &(sf, sc) in p.slots.iter().filter(|&&s| Some(s) != p.intervened) {
                 for s in 0..t {
                     let (i, j) = (sf * t + s, sc * t + s);
                     if x.predicted[sf]
@@ -369,6 +473,12 @@ mod tests {
         }
         assert!(expected > 1.0, "somebody reacts to the AV stopping ({expected})");
         assert!((loss - expected).abs() <= 1e-3 * expected, "no reaction costs {loss}, expected {expected}");
+        if goal_share == 0.0 {
+            assert_eq!(intervened_steps, 0, "CMP shows the intervened agent's whole future");
+        } else {
+            assert!(intervened_steps > 10, "its goal alone leaves its path hidden ({intervened_steps} steps)");
+            return; // its anchors are quadratics to two goals: not the same in both samples
+        }
         // The anchors of the others are their past's, the same in both samples: no reaction.
         let (x, y) = (&step.features[step.pairs[0].factual], &step.features[step.pairs[0].counterfactual]);
         let n = x.agent_indices.len();

@@ -143,6 +143,7 @@ pub fn step_gradients(
                     factual: p.factual - range.start,
                     counterfactual: p.counterfactual - range.start,
                     slots: p.slots.clone(),
+                    intervened: p.intervened,
                 })
                 .collect();
             let roads = step.roads.get(range).unwrap_or(&[]);

@@ -128,6 +128,11 @@ pub struct TrainArgs {
     /// app's star) instead of its whole future (CMP). Needs --counterfactual-pairs.
     #[arg(long, default_value_t = 0.0, value_name = "SHARE")]
     pair_goal_share: f64,
+    /// Count the intervened agent's own change in the reaction loss too (by default it is left
+    /// out: its change is the intervention). Only matters with --pair-goal-share; reproduces the
+    /// first goal-conditioned run of the shipped joint model.
+    #[arg(long)]
+    reaction_of_intervened: bool,
     /// Start from these weights (`.stw`, e.g. `static/models/joint.stw`) instead of a fresh
     /// initialisation: the model is the file's (the preset and its overrides must agree with it).
     #[arg(long, value_name = "WEIGHTS")]
@@ -251,6 +256,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .with_pair_minimum(args.pair_minimum)
         .with_pair_weights(args.pair_weights.clone())
         .with_pair_goal_share(args.pair_goal_share)
+        .with_reaction_of_intervened(args.reaction_of_intervened)
         .with_init_weights(args.init.as_ref().map(|p| p.display().to_string()))
         .with_classification_weight(args.classification_weight)
         .with_seed(args.seed)

@@ -475,9 +475,10 @@ fn yield_case(server: &TestServer) -> Option<(&'static str, usize, [f64; 2])> {
 
 /// The app half of issue 18's second target: the AV's star dragged to where the AV waits when
 /// it yields to its interacting partner ([`yield_case`]), the partner's predicted future changes
-/// by more than 1 m and toward the simulator's re-run.
+/// by more than 1 m and toward the simulator's re-run (`synthetic-unsignalised-1`, the joint
+/// model shipped with goal-conditioned pairs: 2.06 m, reaction error 4.20 m against 4.82 m
+/// without reaction; the model shipped before it moved the partner 0.23 m).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-#[ignore = "issue 18: the shipped joint model does not react to a yield yet (its partner's future moves 0.23 m where the re-run's moves 21 m)"]
 async fn a_yielding_av_lets_its_partner_go_and_the_model_predicts_it() {
     let server = start_server_with_models(&[]).await;
     let (_driver, client) = start_browser(BrowserOptions { webgpu: false }).await;

@@ -169,6 +169,13 @@ pub struct TrainingConfig {
     /// future (CMP). Needs [`Self::counterfactual_pairs`]. Default: 0 (every pair CMP).
     #[config(default = 0.0)]
     pub pair_goal_share: f64,
+    /// The intervened agent's own change counts in the reaction loss (it never does otherwise:
+    /// its change is the intervention). Only goal-conditioned pairs hide any of its path, so
+    /// this changes nothing without [`Self::pair_goal_share`]; kept to reproduce the first
+    /// goal-conditioned run of the shipped joint model (README), trained before it was left out.
+    /// Default: false.
+    #[config(default = false)]
+    pub reaction_of_intervened: bool,
     /// Start from these weights (a `.stw` file, e.g. a shipped model) instead of a fresh
     /// initialisation; their configuration must be [`Self::model`]. A resumed run starts from its
     /// checkpoint. Default: none.
@@ -195,6 +202,7 @@ impl TrainingConfig {
         given.entry("road_weight").or_insert(defaults.road_weight.into());
         given.entry("pair_weights").or_insert(serde_json::Value::Array(Vec::new()));
         given.entry("pair_goal_share").or_insert(defaults.pair_goal_share.into());
+        given.entry("reaction_of_intervened").or_insert(defaults.reaction_of_intervened.into());
         given.entry("init_weights").or_insert(serde_json::Value::Null);
     }
 

@@ -150,7 +150,8 @@ impl<'a> Sampler<'a> {
         self.pair_sample(sample).map(|(pair, slots, _, _)| (pair, slots))
     }
 
-    /// [`Self::pair_features`], the intervened agent's two slots (when both samples keep it) and
+    /// [`Self::pair_features`], the intervened agent's two slots (when both samples keep it, for
+    /// the reaction loss to leave out: none with [`TrainingConfig::reaction_of_intervened`]) and
     /// the two scenes they were built from (prepared).
     #[allow(clippy::type_complexity)]
     fn pair_sample(
@@ -198,7 +199,9 @@ impl<'a> Sampler<'a> {
             })
             .collect();
         let slot_of = |x: &SceneFeatures, agent: usize| x.agent_indices.iter().position(|&i| i == agent);
-        let intervened = slot_of(&pair[0], index.factual_agent).zip(slot_of(&pair[1], index.counterfactual_agent));
+        let intervened = slot_of(&pair[0], index.factual_agent)
+            .zip(slot_of(&pair[1], index.counterfactual_agent))
+            .filter(|_| !config.reaction_of_intervened);
         Ok((pair, slots, intervened, [factual, counterfactual]))
     }
 
@@ -366,6 +369,10 @@ mod tests {
         // shows, its future steps but the last are hidden, and nothing else changes.
         let goal = config.clone().with_pair_goal_share(1.0);
         let by_goal = Sampler::new(&goal, &set).expect("sampler").step_features(1).expect("features");
+        let counted = goal.clone().with_reaction_of_intervened(true);
+        let with_intervened = Sampler::new(&counted, &set).expect("sampler").step_features(1).expect("features");
+        assert!(by_goal.pairs.iter().all(|p| p.intervened.is_some()), "the reaction loss knows whom to leave out");
+        assert!(with_intervened.pairs.iter().all(|p| p.intervened.is_none()), "… unless told to count it");
         let by_future = plain.step_features(1).expect("features");
         for pair in &by_goal.pairs {
             for i in [pair.factual, pair.counterfactual] {

@@ -103,13 +103,23 @@ fn config_summary(c: &ModelConfig) -> String {
 }
 
 /// Modules whose matrices keep full precision under [`Precision::F16`]: the input embeddings
-/// (they see coordinates in metres, so their rounding is amplified) and the output heads (Z2's
-/// position offsets are multiplied by up to 8 s of anchor gap) — 6 % of the f16 file. Measured
-/// on the joint model shipped 2026-12-20 (206 scenes, MP / CMP / GCP, both heads): futures moved
-/// up to 2.66 cm with every matrix in f16, 2.52 cm with only the heads kept, 0.72 cm with these
-/// (README "The release bundle").
-const FULL_PRECISION_MODULES: [&str; 5] =
-    ["agent_embedding", "dynamic_embedding", "static_pointnet", "trajectory_head", "score_head"];
+/// (they see coordinates in metres, so their rounding is amplified), the output heads (Z2's
+/// position offsets are multiplied by up to 8 s of anchor gap), and the layers nearest them
+/// (the encoder's last pair P, Q, the decoder's T and its last pair W, X) — 21 % of the f16 file.
+/// Measured on 206 scenes, MP / CMP / GCP, both heads (README "The release bundle"): the joint
+/// model shipped first on 2026-12-20 moved up to 2.66 cm with every matrix in f16, 2.52 cm with
+/// only the heads kept, 0.72 cm with the heads and embeddings; the one shipped after it (goal-
+/// conditioned pairs) 1.24 cm with those, 1.07 cm with T and W, X too, 0.89 cm with these.
+const FULL_PRECISION_MODULES: [&str; 8] = [
+    "agent_embedding",
+    "dynamic_embedding",
+    "static_pointnet",
+    "pair_pq",
+    "future_mlp",
+    "pair_wx",
+    "trajectory_head",
+    "score_head",
+];
 
 /// Casts every floating parameter of two or more dimensions (the weight matrices) to `dtype`,
 /// except in [`FULL_PRECISION_MODULES`]; vectors (biases, norms, running statistics) keep theirs.
@@ -289,20 +299,20 @@ mod tests {
     }
 
     #[test]
-    fn f16_halves_the_size_and_rounds_to_half_precision() {
+    fn f16_shrinks_the_file_and_rounds_to_half_precision() {
         let device = Device::flex();
         // Big enough that burnpack's per-tensor alignment is small beside the data.
         let config = ModelConfig::small();
         let model = config.init(&device);
         let full = to_bytes(&model, &config, Precision::F32).expect("f32");
         let half = to_bytes(&model, &config, Precision::F16).expect("f16");
-        assert!(half.len() * 10 < full.len() * 6, "f16 {} vs f32 {} bytes", half.len(), full.len());
+        assert!(half.len() * 10 < full.len() * 7, "f16 {} vs f32 {} bytes", half.len(), full.len());
         let loaded = load(&half, &config, &device).expect("load f16");
         for (x, y) in parameter_values(&model).iter().zip(parameter_values(&loaded)) {
             assert!((x - y).abs() <= x.abs() * 1e-3 + 1e-7, "{x} vs {y}");
         }
-        // The output heads (and the input embeddings) keep full precision; a matrix elsewhere is
-        // rounded.
+        // The output heads (and the input embeddings, the layers nearest them) keep full
+        // precision; a matrix elsewhere is rounded.
         let values = |t: Tensor<2>| t.into_data().convert::<f32>().try_to_vec::<f32>().expect("f32");
         let exact =
             |a: Tensor<2>, b: Tensor<2>| values(a).iter().zip(values(b)).all(|(x, y)| x.to_bits() == y.to_bits());
@@ -312,7 +322,9 @@ mod tests {
             (model.decoder.score_head.output.weight.val(), loaded.decoder.score_head.output.weight.val()),
         ];
         assert!(heads.into_iter().all(|(a, b)| exact(a, b)), "Z1 and Z2 stay f32");
-        assert!(!exact(model.decoder.future_mlp.weight.val(), loaded.decoder.future_mlp.weight.val()), "T is rounded");
+        assert!(exact(model.decoder.future_mlp.weight.val(), loaded.decoder.future_mlp.weight.val()), "T stays f32");
+        let (d, e) = (&model.encoder.pair_de.across_time, &loaded.encoder.pair_de.across_time);
+        assert!(!exact(d.key.weight.val(), e.key.weight.val()), "D's keys are rounded");
     }
 
     #[test]

@@ -46,6 +46,18 @@ pub enum SampleError {
 /// `(factual slot, counterfactual slot)` of each agent a pair's two samples share.
 pub type SlotPairs = Vec<(usize, usize)>;
 
+/// One counterfactual pair of a batch, as [`Sampler`] builds it.
+struct PairSample {
+    /// The factual scene's features, then the counterfactual's.
+    features: [SceneFeatures; 2],
+    slots: SlotPairs,
+    /// The intervened agent's slot in each, when both keep it (none with
+    /// [`TrainingConfig::reaction_of_intervened`]).
+    intervened: Option<(usize, usize)>,
+    /// The two scenes the features were built from (prepared).
+    scenes: [Scene; 2],
+}
+
 /// The random stream of sample `sample` of the run seeded `seed`.
 fn sample_rng(seed: u64, sample: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x2545_f491_4f6c_dd1d) ^ sample.wrapping_add(0x7a11_5eed))
@@ -147,17 +159,13 @@ impl<'a> Sampler<'a> {
     /// the intervened agent, with one rotation and the same agents (by id) dropped; and the
     /// `(factual slot, counterfactual slot)` of every agent in both, matched by id.
     pub fn pair_features(&self, sample: u64) -> Result<([SceneFeatures; 2], SlotPairs), SampleError> {
-        self.pair_sample(sample).map(|(pair, slots, _, _)| (pair, slots))
+        self.pair_sample(sample).map(|p| (p.features, p.slots))
     }
 
     /// [`Self::pair_features`], the intervened agent's two slots (when both samples keep it, for
     /// the reaction loss to leave out: none with [`TrainingConfig::reaction_of_intervened`]) and
     /// the two scenes they were built from (prepared).
-    #[allow(clippy::type_complexity)]
-    fn pair_sample(
-        &self,
-        sample: u64,
-    ) -> Result<([SceneFeatures; 2], SlotPairs, Option<(usize, usize)>, [Scene; 2]), SampleError> {
+    fn pair_sample(&self, sample: u64) -> Result<PairSample, SampleError> {
         let config = self.config;
         let index = &self.pairs[self.draws[sample_scene(config.seed ^ PAIR_STREAM, sample, self.draws.len())]];
         let factual = config.model.prepare(&self.set.get(index.factual)?);
@@ -202,7 +210,7 @@ impl<'a> Sampler<'a> {
         let intervened = slot_of(&pair[0], index.factual_agent)
             .zip(slot_of(&pair[1], index.counterfactual_agent))
             .filter(|_| !config.reaction_of_intervened);
-        Ok((pair, slots, intervened, [factual, counterfactual]))
+        Ok(PairSample { features: pair, slots, intervened, scenes: [factual, counterfactual] })
     }
 
     fn rotation(&self, rng: &mut ChaCha8Rng) -> f64 {
@@ -228,7 +236,7 @@ impl<'a> Sampler<'a> {
         }
         let mut pairs = Vec::new();
         for sample in step * p..(step + 1) * p {
-            let (two, slots, intervened, scenes) = self.pair_sample(sample)?;
+            let PairSample { features: two, slots, intervened, scenes } = self.pair_sample(sample)?;
             pairs.push(PairSlots { factual: features.len(), counterfactual: features.len() + 1, slots, intervened });
             roads.extend(two.iter().zip(&scenes).map(|(f, s)| road(s, f)));
             features.extend(two);

@@ -157,6 +157,24 @@ fn eval_scores_counterfactuals_and_finding_5() {
     let cv = &cf["constant_velocity"];
     assert_eq!(cv["reaction_error_m"], cv["no_reaction_error_m"], "constant velocity cannot react: {v}");
     assert!(cf["by_intervention"].as_object().is_some_and(|m| !m.is_empty()), "{v}");
+    assert_eq!(cf["conditioning"], "future", "{v}");
+    // The same pairs with only the intervened agent's goal shown (the app's star): another input,
+    // so other predictions, the same pairs and reacting agents.
+    let (ok, out, err) =
+        run(bin().arg("eval").arg("--weights").arg(&weights).arg("--counterfactuals").arg(&dir).args([
+            "--conditioning",
+            "goal",
+            "--json",
+        ]));
+    assert!(ok, "{err}");
+    let goal: serde_json::Value = serde_json::from_str(&out).expect("JSON");
+    let g = &goal["counterfactual"];
+    assert_eq!(g["conditioning"], "goal", "{goal}");
+    assert_eq!((&g["pairs"], &g["reacting_agents"]), (&cf["pairs"], &cf["reacting_agents"]), "{goal}");
+    assert_eq!(g["no_reaction_error_m"], cf["no_reaction_error_m"], "{goal}");
+    assert_ne!(g["reaction_error_m"], cf["reaction_error_m"], "a goal is not a future: {goal}");
+    let (ok, _, err) = run(bin().arg("eval").arg("--weights").arg(&weights).args(["--conditioning", "goal"]));
+    assert!(!ok && err.contains("--counterfactuals"), "--conditioning alone: {err}");
     // Finding 5 as numbers on ordinary scenes.
     let (ok, out, err) = run(bin().arg("eval").arg("--weights").arg(&weights).args(["--synthetic", "2", "--json"]));
     assert!(ok, "{err}");

@@ -105,7 +105,8 @@ fn config_summary(c: &ModelConfig) -> String {
 /// Modules whose matrices keep full precision under [`Precision::F16`]: the input embeddings
 /// (they see coordinates in metres, so their rounding is amplified), the output heads (Z2's
 /// position offsets are multiplied by up to 8 s of anchor gap), and the layers nearest them
-/// (the encoder's last pair P, Q, the decoder's T and its last pair W, X) — 21 % of the f16 file.
+/// (the encoder's last pair P, Q, the decoder's T and its last pair W, X): 69,896 of the small
+/// preset's 247,928 parameters, vectors included.
 /// Measured on 206 scenes, MP / CMP / GCP, both heads (README "The release bundle"): the joint
 /// model shipped first on 2026-12-20 moved up to 2.66 cm with every matrix in f16, 2.52 cm with
 /// only the heads kept, 0.72 cm with the heads and embeddings; the one shipped after it (goal-

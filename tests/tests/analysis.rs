@@ -4,9 +4,9 @@
 //! and its recorded future is what is drawn; the joint and the marginal model run side by side
 //! with both overlap figures; a share link restores the same state and predictions in a new
 //! session; a corrupted link says what it could not restore; the simulator's re-run of the AV
-//! stopped shows its follower stopping too, and the shipped joint model's follower with it (a
-//! yielding AV's partner: ignored until a model reacts to it); a link pasted into the open tab and Back/Forward restore
-//! in place; the view saved as an SVG figure has one path per drawn future, and as a PNG twice the
+//! stopped shows its follower stopping too, and the shipped joint model's follower with it, and
+//! a yielding AV's partner going on, in the re-run and in the model's prediction; a link pasted
+//! into the open tab and Back/Forward restore in place; the view saved as an SVG figure has one path per drawn future, and as a PNG twice the
 //! canvas' size; the timeline recorded as WebM lasts as long as asked. Screenshots go to `tests/artifacts/`.
 //!
 //! The model is the committed cross-backend fixture (`app/tests/fixtures/tiny.stw`, random

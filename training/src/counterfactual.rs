@@ -318,15 +318,18 @@ fn add_pair(
 #[derive(Debug, Clone)]
 pub struct CounterfactualScorer {
     formulation: LossFormulation,
+    /// How the predictions added were conditioned, for the report.
+    conditioning: Conditioning,
     model: Sums,
     baseline: Sums,
     by_intervention: BTreeMap<String, Sums>,
 }
 
 impl CounterfactualScorer {
-    pub fn new(formulation: LossFormulation) -> Self {
+    pub fn new(formulation: LossFormulation, conditioning: Conditioning) -> Self {
         CounterfactualScorer {
             formulation,
+            conditioning,
             model: Sums::default(),
             baseline: Sums::default(),
             by_intervention: BTreeMap::new(),
@@ -334,7 +337,7 @@ impl CounterfactualScorer {
     }
 
     /// Adds a pair with the model's predictions on its factual and counterfactual scene (each
-    /// made on the prepared scene, conditioned on the intervened agent's future, as
+    /// made on the prepared scene, conditioned on the intervened agent's future or goal, as
     /// [`evaluate_counterfactuals`] makes them; a test may hand-make them).
     pub fn add(&mut self, pair: &CounterfactualPair, factual: &Prediction, counterfactual: &Prediction) {
         let view = |p: &Prediction| match self.formulation {
@@ -359,10 +362,9 @@ impl CounterfactualScorer {
         add_pair(&mut self.baseline, pair, &said, truths, counterfactual);
     }
 
-    /// The report, with [`Conditioning::Future`] (the evaluation sets the one it used).
     pub fn finish(self) -> CounterfactualReport {
         CounterfactualReport {
-            conditioning: Conditioning::Future,
+            conditioning: self.conditioning,
             model: self.model.report(),
             constant_velocity: self.baseline.report(),
             by_intervention: self.by_intervention.into_iter().map(|(k, v)| (k, v.report())).collect(),
@@ -396,7 +398,7 @@ pub fn evaluate_counterfactuals(
     device: &Device,
 ) -> Result<CounterfactualReport, PredictError> {
     let model = model.valid();
-    let mut scorer = CounterfactualScorer::new(formulation);
+    let mut scorer = CounterfactualScorer::new(formulation, conditioning);
     let chunk = options.batch_size.max(2) / 2;
     for group in pairs.chunks(chunk.max(1)) {
         let prepared: Vec<CounterfactualPair> = group
@@ -423,7 +425,5 @@ pub fn evaluate_counterfactuals(
             scorer.add(p, &two[0], &two[1]);
         }
     }
-    let mut report = scorer.finish();
-    report.conditioning = conditioning;
-    Ok(report)
+    Ok(scorer.finish())
 }

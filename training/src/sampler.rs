@@ -121,7 +121,8 @@ impl<'a> Sampler<'a> {
     }
 
     /// How many times each intervention's pairs are in the sampler's draws (its pairs × weight).
-    pub fn pair_draws(&self) -> std::collections::BTreeMap<&str, usize> {
+    #[cfg(test)]
+    fn pair_draws(&self) -> std::collections::BTreeMap<&str, usize> {
         let mut out = std::collections::BTreeMap::new();
         for &i in &self.draws {
             *out.entry(self.pairs[i].intervention.as_str()).or_default() += 1;

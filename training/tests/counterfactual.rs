@@ -9,7 +9,7 @@ use model::input::masks::TaskMask;
 use model::nn::loss::LossFormulation;
 use model::output::forecast::{AgentForecast, AgentTruth, Forecast};
 use scene::Scene;
-use training::counterfactual::{CounterfactualPair, CounterfactualScorer, PairError, pair_up};
+use training::counterfactual::{Conditioning, CounterfactualPair, CounterfactualScorer, PairError, pair_up};
 use training::evaluate::Prediction;
 
 /// Factual scenes with re-runs of the AV stopping, yielding and going first (where they apply).
@@ -70,7 +70,7 @@ fn same(from: &Scene, to: &Scene, a: usize) -> usize {
 }
 
 fn score(pairs: &[CounterfactualPair], ignores: bool) -> training::counterfactual::CounterfactualReport {
-    let mut scorer = CounterfactualScorer::new(LossFormulation::Joint);
+    let mut scorer = CounterfactualScorer::new(LossFormulation::Joint, Conditioning::Future);
     for p in pairs {
         let (f, cf) = (&p.factual, &p.counterfactual);
         let factual = predict_as(f, p.factual_agent, &|a| truth(f, a));

@@ -114,6 +114,11 @@ pub struct TrainArgs {
     /// them (0: none).
     #[arg(long, default_value_t = 0.0, value_name = "W")]
     road_weight: f64,
+    /// Weight of the goal path loss: a goal-conditioned agent's hidden path to its goal (GCP
+    /// tasks and goal-conditioned pairs) supervised in every future, not only the best joint one
+    /// (0: none).
+    #[arg(long, default_value_t = 0.0, value_name = "W")]
+    goal_path_weight: f64,
     /// A counterfactual pair's two samples take one best future together (the least summed
     /// loss), so that a future fits both only by reading the shown future. Joint loss; needs
     /// --counterfactual-pairs.
@@ -195,10 +200,11 @@ impl Observer for Progress {
     fn step(&mut self, r: &StepRecord) {
         self.bar.set_position(r.step as u64);
         self.bar.set_message(format!(
-            "loss {:.2}{}{}  lr {:.1e}  |g| {:.1}  {:.1} scenes/s  input {:.0} %",
+            "loss {:.2}{}{}{}  lr {:.1e}  |g| {:.1}  {:.1} scenes/s  input {:.0} %",
             r.loss,
             if r.reaction > 0.0 { format!(" (reaction {:.1})", r.reaction) } else { String::new() },
             if r.road > 0.0 { format!(" (road {:.2})", r.road) } else { String::new() },
+            if r.goal_path != 0.0 { format!(" (goal path {:.1})", r.goal_path) } else { String::new() },
             r.learning_rate,
             r.grad_norm,
             r.scenes_per_second,
@@ -253,6 +259,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .with_counterfactual_pairs(args.counterfactual_pairs)
         .with_reaction_weight(args.reaction_weight)
         .with_road_weight(args.road_weight)
+        .with_goal_path_weight(args.goal_path_weight)
         .with_pair_minimum(args.pair_minimum)
         .with_pair_weights(args.pair_weights.clone())
         .with_pair_goal_share(args.pair_goal_share)
@@ -317,7 +324,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                     Some(init) => format!("{}, starting from the weights {}", train_set.describe(), init.display()),
                 },
                 tasks: format!(
-                    "{}{}",
+                    "{}{}{}",
                     match args.counterfactual_pairs {
                         0 => args.tasks.as_str().to_string(),
                         p => format!(
@@ -348,6 +355,11 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                     },
                     if args.road_weight > 0.0 {
                         format!(", road loss weight {}", args.road_weight)
+                    } else {
+                        String::new()
+                    },
+                    if args.goal_path_weight > 0.0 {
+                        format!(", goal path loss weight {}", args.goal_path_weight)
                     } else {
                         String::new()
                     }

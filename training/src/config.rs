@@ -157,6 +157,10 @@ pub struct TrainingConfig {
     /// are pulled back toward them. Default: 0 (the paper's loss only).
     #[config(default = 0.0)]
     pub road_weight: f64,
+    /// Weight of the goal path loss (`crate::goal_path_loss`): a goal-conditioned agent's hidden
+    /// path to its goal, supervised in every future. Default: 0 (the paper's loss only).
+    #[config(default = 0.0)]
+    pub goal_path_weight: f64,
     /// How often a pair of each intervention is drawn, against 1 for every intervention not
     /// listed (`crate::sampler`): `("go-first", 3)` makes each go-first pair three times as
     /// likely as a stop pair, 0 leaves an intervention out. Needs
@@ -200,6 +204,7 @@ impl TrainingConfig {
         given.entry("reaction_weight").or_insert(defaults.reaction_weight.into());
         given.entry("pair_minimum").or_insert(defaults.pair_minimum.into());
         given.entry("road_weight").or_insert(defaults.road_weight.into());
+        given.entry("goal_path_weight").or_insert(defaults.goal_path_weight.into());
         given.entry("pair_weights").or_insert(serde_json::Value::Array(Vec::new()));
         given.entry("pair_goal_share").or_insert(defaults.pair_goal_share.into());
         given.entry("reaction_of_intervened").or_insert(defaults.reaction_of_intervened.into());
@@ -261,6 +266,9 @@ impl TrainingConfig {
         }
         if !(self.road_weight >= 0.0 && self.road_weight.is_finite()) {
             return Err(format!("road weight {} is not a non-negative number", self.road_weight));
+        }
+        if !(self.goal_path_weight >= 0.0 && self.goal_path_weight.is_finite()) {
+            return Err(format!("goal path weight {} is not a non-negative number", self.goal_path_weight));
         }
         if self.reaction_weight > 0.0 && self.counterfactual_pairs == 0 {
             return Err("a reaction weight needs counterfactual pairs (--counterfactual-pairs P)".into());
@@ -378,6 +386,9 @@ mod tests {
         assert!(c.clone().with_reaction_weight(-1.0).check().unwrap_err().contains("not a non-negative number"));
         assert!(c.clone().with_road_weight(f64::NAN).check().unwrap_err().contains("road weight NaN"));
         assert!(c.clone().with_road_weight(10.0).check().is_ok());
+        let refused = c.clone().with_goal_path_weight(-0.5).check().unwrap_err();
+        assert!(refused.contains("goal path weight -0.5 is not a non-negative number"), "{refused}");
+        assert!(c.clone().with_goal_path_weight(2.0).check().is_ok());
         assert!(c.clone().with_pair_minimum(true).check().is_ok());
         let marginal = TrainingConfig { loss: LossFormulation::Marginal, ..c.with_pair_minimum(true) };
         assert!(marginal.check().unwrap_err().contains("the joint loss"));

@@ -11,6 +11,7 @@ pub mod counterfactual;
 pub mod dataset;
 pub mod evaluate;
 pub mod goal_path;
+pub mod goal_path_loss;
 pub mod optimizer;
 pub mod reaction_loss;
 pub mod report;

@@ -17,6 +17,7 @@ use model::input::batch::batch;
 use model::input::features::{FeatureError, SceneFeatures};
 use model::nn::loss::LossConfig;
 
+use crate::goal_path_loss::goal_path_loss;
 use crate::reaction_loss::{PairSlots, reaction_loss};
 use crate::road_loss::{RoadSample, road_loss};
 use crate::sampler::StepBatch;
@@ -31,10 +32,13 @@ pub struct StepGradients {
     pub reaction: f32,
     /// The road loss of the batch (0 without its weight).
     pub road: f32,
+    /// The goal path loss of the batch (0 without its weight).
+    pub goal_path: f32,
 }
 
 /// The loss a step minimises: the paper's, plus the reaction loss of the counterfactual pairs
-/// weighted by `reaction_weight` and the road loss weighted by `road_weight`.
+/// weighted by `reaction_weight`, the road loss weighted by `road_weight` and the goal path loss
+/// weighted by `goal_path_weight`.
 #[derive(Debug, Clone)]
 pub struct StepLoss {
     pub loss: LossConfig,
@@ -44,6 +48,8 @@ pub struct StepLoss {
     pub pair_minimum: bool,
     /// Weight of the road loss ([`crate::road_loss`]).
     pub road_weight: f64,
+    /// Weight of the goal path loss ([`crate::goal_path_loss`]).
+    pub goal_path_weight: f64,
 }
 
 /// Adds every gradient of `from` into `into`.
@@ -99,10 +105,17 @@ fn one_shard(
         road = scalar(&term);
         total = total.add(term.mul_scalar(loss.road_weight));
     }
+    let mut goal_path = 0.0;
+    if loss.goal_path_weight > 0.0 {
+        let (term, _) = goal_path_loss(&output.trajectories, &batch.ground_truth, features, device);
+        let term = term.div_scalar(features.len() as f64);
+        goal_path = scalar(&term);
+        total = total.add(term.mul_scalar(loss.goal_path_weight));
+    }
     let (value, regression, classification) =
         (scalar(&total), scalar(&terms.regression), scalar(&terms.classification));
     let grads = GradientsParams::from_grads(total.backward(), model);
-    Ok(StepGradients { grads, loss: value, regression, classification, reaction, road })
+    Ok(StepGradients { grads, loss: value, regression, classification, reaction, road, goal_path })
 }
 
 /// One shard's part of a step: its samples, its pairs (indices within the shard) and its
@@ -170,6 +183,7 @@ pub fn step_gradients(
         classification: 0.0,
         reaction: 0.0,
         road: 0.0,
+        goal_path: 0.0,
     };
     for (part, result) in parts.iter().zip(results) {
         let mut shard = result?;
@@ -182,6 +196,7 @@ pub fn step_gradients(
         total.classification += share * shard.classification;
         total.reaction += share * shard.reaction;
         total.road += share * shard.road;
+        total.goal_path += share * shard.goal_path;
     }
     Ok(total)
 }
@@ -217,6 +232,7 @@ mod tests {
             reaction_weight: 0.0,
             pair_minimum: false,
             road_weight: 0.0,
+            goal_path_weight: 0.0,
         };
         let whole = step_gradients(&model, &step, 1, config.embedding_dim, &loss, &device).unwrap();
         let split = step_gradients(&model, &step, 2, config.embedding_dim, &loss, &device).unwrap();

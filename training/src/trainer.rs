@@ -58,6 +58,8 @@ pub struct StepRecord {
     pub reaction: f32,
     /// The road loss (unweighted; 0 without `road_weight`).
     pub road: f32,
+    /// The goal path loss (unweighted; 0 without `goal_path_weight`).
+    pub goal_path: f32,
     pub learning_rate: f64,
     pub grad_norm: f64,
     pub scenes_per_second: f64,
@@ -235,6 +237,7 @@ pub fn train(
         reaction_weight: config.reaction_weight,
         pair_minimum: config.pair_minimum,
         road_weight: config.road_weight,
+        goal_path_weight: config.goal_path_weight,
     };
     let warmup = config.warmup_steps(train_set.len());
     let eval_options = EvalOptions::default();
@@ -264,7 +267,7 @@ pub fn train(
             let waiting = Instant::now();
             let step_features = features.recv().expect("the feature thread runs to the last step")?;
             input_seconds += waiting.elapsed().as_secs_f64();
-            let StepGradients { mut grads, loss: value, regression, classification, reaction, road } =
+            let StepGradients { mut grads, loss: value, regression, classification, reaction, road, goal_path } =
                 step_gradients(&model, &step_features, config.shards, config.model.embedding_dim, &loss_config, &ad)
                     .map_err(SampleError::from)?;
             if !value.is_finite() {
@@ -281,6 +284,7 @@ pub fn train(
                 classification,
                 reaction,
                 road,
+                goal_path,
                 learning_rate,
                 grad_norm,
                 scenes_per_second: ((step + 1 - start) * config.batch_size) as f64 / seconds.max(1e-9),

@@ -1,7 +1,9 @@
 //! The timeline played with the current futures, recorded as a WebM video: every map on the page
 //! (one, or two side by side when models are compared) is copied each frame onto one canvas
 //! whose stream the browser's `MediaRecorder` encodes. The caller moves the time step; a frame
-//! is copied two animation frames after it, once the maps have drawn it.
+//! is copied two animation frames after it, once the maps have drawn it. A recording always ends
+//! in its `done` callback: with the video, or with an error that names what the browser's
+//! recorder did (an error event, a refused stop, or no video [`FINISH_TIMEOUT`] after the stop).
 
 use crate::draw::offscreen_canvas;
 use std::cell::RefCell;
@@ -13,6 +15,18 @@ use web_sys::{Blob, BlobEvent, CanvasRenderingContext2d, HtmlCanvasElement, Medi
 /// Frame rates a user can pick, and the longest video.
 pub const MAX_FPS: f64 = 30.0;
 pub const MAX_SECONDS: f64 = 60.0;
+/// How long after [`Recorder::stop`] the browser's recorder may take to hand over the video.
+pub const FINISH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(15);
+
+/// What hears the end of a recording, once.
+type Done = Rc<RefCell<Option<Box<dyn FnOnce(Result<Blob, String>)>>>>;
+
+fn finish(done: &Done, result: Result<Blob, String>) {
+    let taken = done.borrow_mut().take();
+    if let Some(done) = taken {
+        done(result);
+    }
+}
 
 /// The steps of a video of `frames` frames from step `from` to step `to`, evenly spread (the
 /// last frame on `to`).
@@ -41,8 +55,10 @@ pub struct Recorder {
     compose: HtmlCanvasElement,
     ctx: CanvasRenderingContext2d,
     maps: Vec<HtmlCanvasElement>,
+    done: Done,
     _on_data: Closure<dyn FnMut(BlobEvent)>,
     _on_stop: Closure<dyn FnMut()>,
+    _on_error: Closure<dyn FnMut(web_sys::Event)>,
 }
 
 /// The canvases of every map on the page, in page order.
@@ -84,17 +100,27 @@ impl Recorder {
                 }
             })
         };
-        let mut done = Some(done);
-        let on_stop = Closure::<dyn FnMut()>::new(move || {
-            let Some(done) = done.take() else { return };
-            let parts: js_sys::Array = chunks.borrow().iter().collect();
-            let options = web_sys::BlobPropertyBag::new();
-            options.set_type("video/webm");
-            done(Blob::new_with_blob_sequence_and_options(&parts, &options).map_err(|e| format!("{e:?}")));
-        });
+        let done: Done = Rc::new(RefCell::new(Some(Box::new(done))));
+        let on_stop = {
+            let done = done.clone();
+            Closure::<dyn FnMut()>::new(move || {
+                let parts: js_sys::Array = chunks.borrow().iter().collect();
+                let options = web_sys::BlobPropertyBag::new();
+                options.set_type("video/webm");
+                finish(&done, Blob::new_with_blob_sequence_and_options(&parts, &options).map_err(|e| format!("{e:?}")));
+            })
+        };
+        let on_error = {
+            let done = done.clone();
+            Closure::<dyn FnMut(web_sys::Event)>::new(move |ev: web_sys::Event| {
+                finish(&done, Err(format!("the browser's recorder stopped with an error ({})", ev.type_())));
+            })
+        };
         recorder.set_ondataavailable(Some(on_data.as_ref().unchecked_ref()));
         recorder.set_onstop(Some(on_stop.as_ref().unchecked_ref()));
-        let this = Recorder { recorder, compose, ctx, maps, _on_data: on_data, _on_stop: on_stop };
+        recorder.set_onerror(Some(on_error.as_ref().unchecked_ref()));
+        let this =
+            Recorder { recorder, compose, ctx, maps, done, _on_data: on_data, _on_stop: on_stop, _on_error: on_error };
         this.copy_frame();
         this.recorder.start().map_err(|e| format!("{e:?}"))?;
         Ok(this)
@@ -112,9 +138,28 @@ impl Recorder {
         }
     }
 
-    /// Ends the recording: the `done` callback gets the video.
-    pub fn stop(&self) {
-        let _ = self.recorder.stop();
+    /// Ends the recording: the `done` callback gets the video, or an error when the recorder
+    /// refuses to stop or has not handed the video over [`FINISH_TIMEOUT`] later (the recorder
+    /// is kept until then).
+    pub fn stop(self: &Rc<Self>) {
+        if let Err(e) = self.recorder.stop() {
+            let state = self.recorder.state();
+            return finish(&self.done, Err(format!("the browser's recorder could not stop (state {state:?}): {e:?}")));
+        }
+        let this = self.clone();
+        leptos::prelude::set_timeout(
+            move || {
+                let state = this.recorder.state();
+                finish(
+                    &this.done,
+                    Err(format!(
+                        "the browser's recorder gave no video {} s after it was stopped (state {state:?})",
+                        FINISH_TIMEOUT.as_secs()
+                    )),
+                )
+            },
+            FINISH_TIMEOUT,
+        );
     }
 }
 

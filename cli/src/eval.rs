@@ -346,11 +346,12 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
 
 fn print_goal_path(name: &str, r: &GoalPathReport) {
     println!(
-        "  the AV's most likely path to its {name} (GCP, {} scenes): {} m from its true future, anchors alone {} m ({})",
+        "  the AV's most likely path to its {name} (GCP, {} scenes): {} m from its true future, anchors alone {} m ({}); its best future's {} m",
         r.scenes,
         fmt(r.model_m),
         fmt(r.anchors_alone_m),
-        r.learned_change().map_or("-".into(), |c| format!("{:+.1} %", 100.0 * c))
+        r.learned_change().map_or("-".into(), |c| format!("{:+.1} %", 100.0 * c)),
+        fmt(r.best_future_m)
     );
 }
 

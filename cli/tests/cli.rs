@@ -181,6 +181,12 @@ fn eval_scores_counterfactuals_and_finding_5() {
     let v: serde_json::Value = serde_json::from_str(&out).expect("JSON");
     assert!(v["findings"]["cmp_others_min_ade"].as_f64().is_some(), "{v}");
     assert!(v["findings"]["mp_others_min_ade"].as_f64().is_some(), "{v}");
+    // The AV's path to its goal: the most likely future's, the anchors', and the best future's,
+    // never farther than the most likely one (it is one of the futures).
+    let path = &v["findings"]["gcp_av_path_m"];
+    let (likely, best) = (path["model_m"].as_f64().expect("scored"), path["best_future_m"].as_f64().expect("scored"));
+    assert!(path["anchors_alone_m"].as_f64().is_some(), "{v}");
+    assert!(best <= likely + 1e-9, "best future {best} farther than the most likely {likely}: {v}");
     // A directory with no counterfactuals says how to make them.
     let plain = temp_dir("cf-eval-plain");
     let (ok, _, err) = run(bin().args(["generate", "--seed", "11", "--count", "1", "--out"]).arg(&plain));

@@ -898,15 +898,29 @@ async fn the_timeline_records_as_a_webm_video_of_the_length_asked_for() {
          document.getElementById('record-webm').click(); return true;",
     )
     .await;
-    let summary: Value = wait_for(Duration::from_secs(60), "the recorded video", || async {
-        let v =
-            js(&client, "const r = document.getElementById('record'); return [r.dataset.state, r.dataset.summary];")
-                .await;
-        let a = v.as_array()?;
+    // The recording ends in "done" or in an error naming what the browser's recorder did; the
+    // page's state goes into the failure if neither comes.
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    let summary: Value = loop {
+        let v = js(
+            &client,
+            "const r = document.getElementById('record');
+             return [r.dataset.state, r.dataset.summary, document.getElementById('map').dataset.step, document.visibilityState];",
+        )
+        .await;
+        let a = v.as_array().expect("an array");
         assert!(!a[0].as_str().unwrap_or_default().starts_with("error"), "{a:?}");
-        (a[0] == "done").then(|| serde_json::from_str(a[1].as_str()?).ok()).flatten()
-    })
-    .await;
+        if a[0] == "done"
+            && let Some(summary) = a[1].as_str().and_then(|s| serde_json::from_str(s).ok())
+        {
+            break summary;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no recorded video after 60 s; the page's [state, summary, step, visibility]: {v}"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    };
     assert_eq!(summary["frames"], 20, "{summary}");
     let (name, bytes) = download(&client, 0).await;
     assert!(name.starts_with("synthetic-signalised-0-steps") && name.ends_with(".webm"), "{name}");

@@ -24,6 +24,9 @@ pub struct GoalPathReport {
     pub model_m: Option<f64>,
     /// The same for the anchors alone.
     pub anchors_alone_m: Option<f64>,
+    /// The same for the model's best future of each scene (the least mean displacement of its
+    /// futures): below [`Self::model_m`] by what picking the most likely future loses.
+    pub best_future_m: Option<f64>,
 }
 
 impl GoalPathReport {
@@ -34,14 +37,14 @@ impl GoalPathReport {
 }
 
 /// Per scene (those with an AV that has a valid future step, in order), the mean displacement
-/// between the AV's most likely path to its true goal and its true future. Scenes are prepared
-/// here.
+/// between the AV's path to its true goal and its true future: of its most likely future, and of
+/// its best future. Scenes are prepared here.
 pub fn goal_path_errors(
     model: &SceneTransformer,
     config: &ModelConfig,
     scenes: &[Scene],
     device: &Device,
-) -> Result<Vec<f64>, PredictError> {
+) -> Result<Vec<(f64, f64)>, PredictError> {
     let mut prepared = Vec::new();
     let mut masks = Vec::new();
     let mut scored = Vec::new();
@@ -63,15 +66,20 @@ pub fn goal_path_errors(
         .iter()
         .filter_map(|p| {
             let (agent, truth) = (p.joint.agents.first()?, p.truths.first()?);
-            let future = &agent.positions[p.joint.best_futures()[0]];
-            let steps: Vec<usize> = (0..truth.valid.len().min(future.len())).filter(|&k| truth.valid[k]).collect();
-            (!steps.is_empty()).then(|| {
-                let d = |k: usize| {
-                    let (a, b) = (future[k], truth.positions[k]);
-                    ((a[0] - b[0]) as f64).hypot((a[1] - b[1]) as f64)
-                };
-                steps.iter().map(|&k| d(k)).sum::<f64>() / steps.len() as f64
-            })
+            let steps: Vec<usize> = (0..truth.valid.len()).filter(|&k| truth.valid[k]).collect();
+            let error = |future: &[[f32; 3]]| {
+                let steps: Vec<usize> = steps.iter().copied().filter(|&k| k < future.len()).collect();
+                (!steps.is_empty()).then(|| {
+                    let d = |k: usize| {
+                        let (a, b) = (future[k], truth.positions[k]);
+                        ((a[0] - b[0]) as f64).hypot((a[1] - b[1]) as f64)
+                    };
+                    steps.iter().map(|&k| d(k)).sum::<f64>() / steps.len() as f64
+                })
+            };
+            let likely = error(&agent.positions[p.joint.best_futures()[0]])?;
+            let best = agent.positions.iter().filter_map(|f| error(f)).fold(f64::INFINITY, f64::min);
+            Some((likely, best))
         })
         .collect())
 }
@@ -86,5 +94,12 @@ pub fn goal_path_report(
     let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
     let learned = goal_path_errors(model, config, scenes, device)?;
     let alone = goal_path_errors(&model.anchors_alone(), config, scenes, device)?;
-    Ok(GoalPathReport { scenes: learned.len(), model_m: mean(&learned), anchors_alone_m: mean(&alone) })
+    let (likely, best): (Vec<f64>, Vec<f64>) = learned.iter().copied().unzip();
+    let alone: Vec<f64> = alone.iter().map(|&(likely, _)| likely).collect();
+    Ok(GoalPathReport {
+        scenes: learned.len(),
+        model_m: mean(&likely),
+        anchors_alone_m: mean(&alone),
+        best_future_m: mean(&best),
+    })
 }

@@ -28,12 +28,10 @@ fn weights(features: &SceneFeatures, agents: usize) -> (Vec<f32>, bool) {
         if !features.predicted[slot] {
             continue;
         }
-        let row = slot * t..(slot + 1) * t;
         let counted = |s: usize| features.hidden[slot * t + s] && features.ground_truth_valid[slot * t + s];
-        let Some(first_hidden) = row.clone().map(|i| i - slot * t).find(|&s| counted(s)) else { continue };
-        let shown_after = (first_hidden + 1..t).any(|s| !features.hidden[slot * t + s]);
-        if !shown_after {
-            continue;
+        let Some(first_hidden) = (0..t).find(|&s| counted(s)) else { continue };
+        if !(first_hidden + 1..t).any(|s| !features.hidden[slot * t + s]) {
+            continue; // nothing shown after its hidden steps: not conditioned on a goal
         }
         for s in first_hidden..t {
             if counted(s) {

@@ -66,19 +66,21 @@ pub fn goal_path_errors(
         .iter()
         .filter_map(|p| {
             let (agent, truth) = (p.joint.agents.first()?, p.truths.first()?);
-            let steps: Vec<usize> = (0..truth.valid.len()).filter(|&k| truth.valid[k]).collect();
+            // Every future has the same steps.
+            let length = agent.positions.first()?.len();
+            let steps: Vec<usize> = (0..truth.valid.len().min(length)).filter(|&k| truth.valid[k]).collect();
+            if steps.is_empty() {
+                return None;
+            }
             let error = |future: &[[f32; 3]]| {
-                let steps: Vec<usize> = steps.iter().copied().filter(|&k| k < future.len()).collect();
-                (!steps.is_empty()).then(|| {
-                    let d = |k: usize| {
-                        let (a, b) = (future[k], truth.positions[k]);
-                        ((a[0] - b[0]) as f64).hypot((a[1] - b[1]) as f64)
-                    };
-                    steps.iter().map(|&k| d(k)).sum::<f64>() / steps.len() as f64
-                })
+                let d = |k: usize| {
+                    let (a, b) = (future[k], truth.positions[k]);
+                    ((a[0] - b[0]) as f64).hypot((a[1] - b[1]) as f64)
+                };
+                steps.iter().map(|&k| d(k)).sum::<f64>() / steps.len() as f64
             };
-            let likely = error(&agent.positions[p.joint.best_futures()[0]])?;
-            let best = agent.positions.iter().filter_map(|f| error(f)).fold(f64::INFINITY, f64::min);
+            let likely = error(&agent.positions[p.joint.best_futures()[0]]);
+            let best = agent.positions.iter().map(|f| error(f)).fold(f64::INFINITY, f64::min);
             Some((likely, best))
         })
         .collect())

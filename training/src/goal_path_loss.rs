@@ -18,29 +18,22 @@ use burn::tensor::{Device, Int, Tensor, TensorData};
 use model::input::features::SceneFeatures;
 use model::nn::loss::step_loss;
 
-/// `[agents, T]` of one sample, padded to `agents`: 1 at the hidden steps with ground truth of
-/// each predicted agent that has a visible step after one of them.
-fn weights(features: &SceneFeatures, agents: usize) -> (Vec<f32>, bool) {
+/// The conditioned agents of one sample: `(slot, [T] weights)` for each predicted agent that
+/// has a visible step after a hidden one, 1 at its hidden steps with ground truth.
+fn conditioned_rows(features: &SceneFeatures) -> Vec<(usize, Vec<f32>)> {
     let t = features.num_steps;
-    let mut weight = vec![0.0; agents * t];
-    let mut any = false;
-    for slot in 0..features.agent_indices.len().min(agents) {
-        if !features.predicted[slot] {
-            continue;
-        }
-        let counted = |s: usize| features.hidden[slot * t + s] && features.ground_truth_valid[slot * t + s];
-        let Some(first_hidden) = (0..t).find(|&s| counted(s)) else { continue };
-        if !(first_hidden + 1..t).any(|s| !features.hidden[slot * t + s]) {
+    let mut rows = Vec::new();
+    for slot in (0..features.agent_indices.len()).filter(|&slot| features.predicted[slot]) {
+        let hidden = &features.hidden[slot * t..(slot + 1) * t];
+        let valid = &features.ground_truth_valid[slot * t..(slot + 1) * t];
+        let Some(first) = (0..t).find(|&s| hidden[s] && valid[s]) else { continue };
+        if !hidden[first + 1..].contains(&false) {
             continue; // nothing shown after its hidden steps: not conditioned on a goal
         }
-        for s in first_hidden..t {
-            if counted(s) {
-                weight[slot * t + s] = 1.0;
-                any = true;
-            }
-        }
+        let weight = (0..t).map(|s| if s >= first && hidden[s] && valid[s] { 1.0 } else { 0.0 }).collect();
+        rows.push((slot, weight));
     }
-    (weight, any)
+    rows
 }
 
 /// The goal path loss of a batch, summed over its samples (the caller averages over the batch's
@@ -52,6 +45,10 @@ fn weights(features: &SceneFeatures, agents: usize) -> (Vec<f32>, bool) {
 /// - `trajectories`: `[batch, futures, agents, time, 7]`, in the batch order of `features`
 /// - `ground_truth`: `[batch, agents, time, 4]` (the batch's)
 /// - output: `[1]`
+///
+/// # Panics
+/// When a sample's step count is not the batch's (`model::input::batch::batch` refuses such a
+/// batch).
 pub fn goal_path_loss(
     trajectories: &Tensor<5>,
     ground_truth: &Tensor<4>,
@@ -59,18 +56,13 @@ pub fn goal_path_loss(
     device: &Device,
 ) -> (Tensor<1>, usize) {
     let [b, f, a, t, _] = trajectories.dims();
+    assert!(features.iter().all(|s| s.num_steps == t), "every sample has the batch's {t} steps");
     // (batch index · agents + slot) of every conditioned agent, and its steps' weights.
     let (mut rows, mut weight) = (Vec::new(), Vec::new());
-    if features.iter().all(|s| s.num_steps == t) {
-        for (i, sample) in features.iter().take(b).enumerate() {
-            let (w, _) = weights(sample, a);
-            for slot in 0..a {
-                let row = &w[slot * t..(slot + 1) * t];
-                if row.iter().any(|&x| x > 0.0) {
-                    rows.push((i * a + slot) as i64);
-                    weight.extend_from_slice(row);
-                }
-            }
+    for (i, sample) in features.iter().take(b).enumerate() {
+        for (slot, w) in conditioned_rows(sample) {
+            rows.push((i * a + slot) as i64);
+            weight.extend(w);
         }
     }
     let counted = weight.iter().filter(|&&w| w > 0.0).count();
@@ -104,6 +96,22 @@ mod tests {
         scene_features(scene, mask, &config.features()).expect("features")
     }
 
+    /// `[futures, agents, T, 7]` of one sample: `output(k, truth)` of every agent-step's ground
+    /// truth `[x, y, z, heading]` in future `k`.
+    fn around_truth(s: &SceneFeatures, futures: usize, output: impl Fn(usize, &[f32]) -> [f32; 7]) -> Vec<f32> {
+        (0..futures).flat_map(|k| s.ground_truth.chunks(4).flat_map(|g| output(k, g)).collect::<Vec<_>>()).collect()
+    }
+
+    /// The `[agents · T]` weights of one sample, 0 outside its conditioned rows.
+    fn weights(f: &SceneFeatures) -> Vec<f32> {
+        let t = f.num_steps;
+        let mut all = vec![0.0; f.agent_indices.len() * t];
+        for (slot, w) in conditioned_rows(f) {
+            all[slot * t..(slot + 1) * t].copy_from_slice(&w);
+        }
+        all
+    }
+
     /// Only a goal-conditioned agent's hidden path counts: nothing under MP or CMP, and under GCP
     /// exactly the conditioned agent's hidden steps with ground truth, never its goal or past.
     #[test]
@@ -111,17 +119,15 @@ mod tests {
         let scene = scene();
         let av = scene.av.expect("an AV");
         for mask in [TaskMask::motion_prediction(&scene), TaskMask::conditional(&scene, &[av])] {
-            let f = features(&mask, &scene);
-            let (w, any) = weights(&f, f.agent_indices.len());
-            assert!(!any && w.iter().all(|&x| x == 0.0), "{:?} counts nothing", mask.kind);
+            assert!(conditioned_rows(&features(&mask, &scene)).is_empty(), "{:?} counts nothing", mask.kind);
         }
         let mask = TaskMask::goal_conditioned(&scene, &[av]);
         let goal = mask.goals[0].step;
         let f = features(&mask, &scene);
         let t = f.num_steps;
-        let (w, any) = weights(&f, f.agent_indices.len());
-        assert!(any);
         let slot = f.agent_indices.iter().position(|&i| i == av).expect("the AV has a slot");
+        assert_eq!(conditioned_rows(&f).iter().map(|(s, _)| *s).collect::<Vec<_>>(), vec![slot]);
+        let w = weights(&f);
         for (i, &x) in w.iter().enumerate() {
             let (s, step) = (i / t, i % t);
             let expected =
@@ -143,14 +149,9 @@ mod tests {
         let (a, t) = (f.agent_indices.len(), f.num_steps);
         let truth = Tensor::<4>::from_data(TensorData::new(f.ground_truth.clone(), [1, a, t, 4]), &device);
         let exact = |futures: usize, shift: f32| {
-            let mut values = Vec::new();
-            for k in 0..futures {
-                for i in 0..a * t {
-                    let g = &f.ground_truth[i * 4..i * 4 + 4];
-                    let dx = if k == 0 { shift } else { 0.0 };
-                    values.extend([g[0] + dx, g[1], g[2], 0.0, 0.0, 0.0, g[3]]);
-                }
-            }
+            let values = around_truth(&f, futures, |k, g| {
+                [g[0] + if k == 0 { shift } else { 0.0 }, g[1], g[2], 0.0, 0.0, 0.0, g[3]]
+            });
             Tensor::<5>::from_data(TensorData::new(values, [1, futures, a, t, 7]), &device)
         };
         let value = |traj: Tensor<5>| goal_path_loss(&traj, &truth, std::slice::from_ref(&f), &device);
@@ -163,10 +164,9 @@ mod tests {
         // Laplace term of that error in the true box's frame (scale softplus(0) + minimum), halved.
         let (shifted, _) = value(exact(2, 3.0));
         let scale = 2.0f64.ln() + model::nn::loss::MIN_SCALE;
-        let (w, _) = weights(&f, a);
-        let added: f64 = (0..a * t)
-            .filter(|&i| w[i] > 0.0)
-            .map(|i| {
+        let added: f64 = (weights(&f).iter().enumerate())
+            .filter(|&(_, &w)| w > 0.0)
+            .map(|(i, _)| {
                 let h = f.ground_truth[i * 4 + 3] as f64;
                 3.0 * (h.cos().abs() + h.sin().abs()) / scale
             })
@@ -186,20 +186,18 @@ mod tests {
         let gcp = features(&TaskMask::goal_conditioned(&scene, &[av]), &scene);
         let mp = features(&TaskMask::motion_prediction(&scene), &scene);
         let (a, t, f) = (gcp.agent_indices.len(), gcp.num_steps, 2);
-        let rows = |s: &SceneFeatures, shift: f32| {
-            let mut v = Vec::new();
-            for k in 0..f {
-                for i in 0..a * t {
-                    let g = &s.ground_truth[i * 4..i * 4 + 4];
-                    v.extend([g[0] + shift * (k as f32 + 1.0), g[1] - 1.0, g[2], 0.3, -0.2, 0.0, g[3] + 0.1]);
-                }
-            }
-            v
-        };
         let value = |samples: &[&SceneFeatures], shifts: &[f32]| {
             let b = samples.len();
             // [batch, futures, agents, time, 7] and [batch, agents, time, 4].
-            let traj: Vec<f32> = samples.iter().zip(shifts).flat_map(|(s, &d)| rows(s, d)).collect();
+            let traj: Vec<f32> = samples
+                .iter()
+                .zip(shifts)
+                .flat_map(|(s, &d)| {
+                    around_truth(s, f, |k, g| {
+                        [g[0] + d * (k as f32 + 1.0), g[1] - 1.0, g[2], 0.3, -0.2, 0.0, g[3] + 0.1]
+                    })
+                })
+                .collect();
             let truth: Vec<f32> = samples.iter().flat_map(|s| s.ground_truth.clone()).collect();
             let traj = Tensor::<5>::from_data(TensorData::new(traj, [b, f, a, t, 7]), &device);
             let truth = Tensor::<4>::from_data(TensorData::new(truth, [b, a, t, 4]), &device);

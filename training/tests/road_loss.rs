@@ -2,14 +2,13 @@
 //! weights it ends with differ from the same run without it (a wired-up term that never moved
 //! anything would leave them bit for bit equal).
 
-use burn::tensor::Device;
+mod common;
+
 use data::synthetic::Split;
 use model::ModelConfig;
-use model::artifact::weights::parameter_values;
 use model::input::InputConfig;
 use model::nn::loss::LossFormulation;
-use training::trainer::Silent;
-use training::{SceneSet, Tasks, TrainingConfig, train};
+use training::{SceneSet, Tasks, TrainingConfig};
 
 fn config(road_weight: f64) -> TrainingConfig {
     TrainingConfig::new(
@@ -30,29 +29,10 @@ fn config(road_weight: f64) -> TrainingConfig {
     .with_road_weight(road_weight)
 }
 
-fn road_terms(run: &std::path::Path) -> Vec<f64> {
-    std::fs::read_to_string(run.join("metrics.jsonl"))
-        .expect("log")
-        .lines()
-        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
-        .filter(|v| v["kind"] == "step")
-        .map(|v| v["road"].as_f64().expect("every step logs its road term"))
-        .collect()
-}
-
 #[test]
 fn the_road_loss_is_logged_and_moves_the_weights() {
-    let device = Device::flex();
     let scenes = SceneSet::synthetic(21, Split::Train, 0, 4).materialize().expect("scenes");
-    let run = |weight: f64| {
-        let dir = std::env::temp_dir().join(format!("training-road-{weight}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        device.seed(7);
-        let outcome = train(&config(weight), &scenes, None, &dir, false, &device, &mut Silent).expect("train");
-        let terms = road_terms(&dir);
-        std::fs::remove_dir_all(&dir).ok();
-        (parameter_values(&outcome.model), terms)
-    };
+    let run = |weight: f64| common::train_logging(&config(weight), &scenes, &format!("road-{weight}"), "road");
     let (without, off) = run(0.0);
     let (with, on) = run(100.0);
     assert_eq!(off, vec![0.0; 3], "no road term without its weight");

@@ -129,6 +129,11 @@ pub struct TrainArgs {
     /// --counterfactual-pairs.
     #[arg(long = "pair-weight", value_name = "NAME=K")]
     pair_weights: Vec<training::config::PairWeight>,
+    /// How much each agent of a kind weighs in the loss against 1 for the others, as KIND=W
+    /// (e.g. `--kind-weight pedestrian=2 --kind-weight cyclist=1.5`): a heavier kind also has
+    /// more say in which future is the joint best.
+    #[arg(long = "kind-weight", value_name = "KIND=W")]
+    kind_weights: Vec<training::config::KindWeight>,
     /// The share of pairs conditioned on the intervened agent's goal (GCP without heading, as the
     /// app's star) instead of its whole future (CMP). Needs --counterfactual-pairs.
     #[arg(long, default_value_t = 0.0, value_name = "SHARE")]
@@ -262,6 +267,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .with_goal_path_weight(args.goal_path_weight)
         .with_pair_minimum(args.pair_minimum)
         .with_pair_weights(args.pair_weights.clone())
+        .with_kind_weights(args.kind_weights.clone())
         .with_pair_goal_share(args.pair_goal_share)
         .with_reaction_of_intervened(args.reaction_of_intervened)
         .with_init_weights(args.init.as_ref().map(|p| p.display().to_string()))
@@ -324,7 +330,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                     Some(init) => format!("{}, starting from the weights {}", train_set.describe(), init.display()),
                 },
                 tasks: format!(
-                    "{}{}{}",
+                    "{}{}{}{}",
                     match args.counterfactual_pairs {
                         0 => args.tasks.as_str().to_string(),
                         p => format!(
@@ -362,6 +368,13 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                         format!(", goal path loss weight {}", args.goal_path_weight)
                     } else {
                         String::new()
+                    },
+                    if args.kind_weights.is_empty() {
+                        String::new()
+                    } else {
+                        let w: Vec<String> =
+                            args.kind_weights.iter().map(|w| format!("{}×{}", w.kind, w.weight)).collect();
+                        format!(", loss weighted {}", w.join(", "))
                     }
                 ),
                 steps: outcome.steps,

@@ -7,6 +7,7 @@
 use burn::config::Config;
 use model::ModelConfig;
 use model::nn::loss::LossFormulation;
+use scene::AgentKind;
 use serde::{Deserialize, Serialize};
 
 /// Which tasks the masks of a run are drawn from.
@@ -63,6 +64,32 @@ impl std::str::FromStr for PairWeight {
             return Err(format!("pair weight {s:?} names no intervention"));
         }
         Ok(PairWeight { intervention: name.to_string(), weight })
+    }
+}
+
+/// How much each agent of one kind weighs in the loss ([`TrainingConfig::kind_weights`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct KindWeight {
+    /// The agent kind, as `AgentKind::as_str` spells it (`vehicle`, `pedestrian`, `cyclist`, `other`).
+    pub kind: String,
+    /// The factor on each such agent's regression loss, against 1 for every kind not listed.
+    pub weight: f64,
+}
+
+impl std::str::FromStr for KindWeight {
+    type Err = String;
+    /// `KIND=W`, e.g. `pedestrian=2`.
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (kind, weight) =
+            s.split_once('=').ok_or_else(|| format!("kind weight {s:?} is not KIND=W (e.g. pedestrian=2)"))?;
+        let weight: f64 =
+            weight.trim().parse().map_err(|_| format!("kind weight {s:?}: {weight:?} is not a number"))?;
+        let kind = kind.trim();
+        if !AgentKind::ALL.iter().any(|k| k.as_str() == kind) {
+            let known: Vec<&str> = AgentKind::ALL.iter().map(|k| k.as_str()).collect();
+            return Err(format!("kind weight {s:?}: {kind:?} is not an agent kind ({})", known.join(", ")));
+        }
+        Ok(KindWeight { kind: kind.to_string(), weight })
     }
 }
 
@@ -168,6 +195,14 @@ pub struct TrainingConfig {
     /// the sampler is built. Default: none (every pair alike).
     #[config(default = "Vec::new()")]
     pub pair_weights: Vec<PairWeight>,
+    /// How much each agent of a kind weighs in the paper's loss, against 1 for every kind not
+    /// listed (ours, not the paper's: [`model::nn::loss::LossConfig::forward_paired`]'s agent
+    /// weight): `("pedestrian", 2)` doubles every pedestrian's regression loss, and so its say in
+    /// which future is the joint best, so that a run does not trade pedestrians and cyclists,
+    /// whose errors are a few decimetres, for the metres of the vehicles. Default: none (every
+    /// agent 1, the paper).
+    #[config(default = "Vec::new()")]
+    pub kind_weights: Vec<KindWeight>,
     /// The share of counterfactual pairs conditioned on the intervened agent's goal (GCP on its
     /// last valid future step, without heading: what the app's star gives) instead of its whole
     /// future (CMP). Needs [`Self::counterfactual_pairs`]. Default: 0 (every pair CMP).
@@ -206,6 +241,7 @@ impl TrainingConfig {
         given.entry("road_weight").or_insert(defaults.road_weight.into());
         given.entry("goal_path_weight").or_insert(defaults.goal_path_weight.into());
         given.entry("pair_weights").or_insert(serde_json::Value::Array(Vec::new()));
+        given.entry("kind_weights").or_insert(serde_json::Value::Array(Vec::new()));
         given.entry("pair_goal_share").or_insert(defaults.pair_goal_share.into());
         given.entry("reaction_of_intervened").or_insert(defaults.reaction_of_intervened.into());
         given.entry("init_weights").or_insert(serde_json::Value::Null);
@@ -228,6 +264,12 @@ impl TrainingConfig {
         let progress = ((step - self.decay_from_step) as f64 / (self.steps - self.decay_from_step) as f64).min(1.0);
         let f = self.decay_final_fraction;
         warm * (f + (1.0 - f) * 0.5 * (1.0 + (std::f64::consts::PI * progress).cos()))
+    }
+
+    /// Each agent kind's loss weight, indexed by `AgentKind::index` (1 for a kind not listed in
+    /// [`Self::kind_weights`]).
+    pub fn kind_weight_table(&self) -> [f64; AgentKind::ALL.len()] {
+        AgentKind::ALL.map(|k| self.kind_weights.iter().find(|w| w.kind == k.as_str()).map_or(1.0, |w| w.weight))
     }
 
     /// Checks the values a run cannot start with.
@@ -284,6 +326,17 @@ impl TrainingConfig {
         for (i, w) in self.pair_weights.iter().enumerate() {
             if self.pair_weights[..i].iter().any(|v| v.intervention == w.intervention) {
                 return Err(format!("intervention {:?} is weighted twice", w.intervention));
+            }
+        }
+        for (i, w) in self.kind_weights.iter().enumerate() {
+            if !AgentKind::ALL.iter().any(|k| k.as_str() == w.kind) {
+                return Err(format!("kind weight: {:?} is not an agent kind", w.kind));
+            }
+            if !(w.weight > 0.0 && w.weight.is_finite()) {
+                return Err(format!("kind weight of {} is {}, not a positive number", w.kind, w.weight));
+            }
+            if self.kind_weights[..i].iter().any(|v| v.kind == w.kind) {
+                return Err(format!("agent kind {:?} is weighted twice", w.kind));
             }
         }
         if self.pair_minimum && (self.counterfactual_pairs == 0 || self.loss != LossFormulation::Joint) {
@@ -392,6 +445,29 @@ mod tests {
         assert!(c.clone().with_pair_minimum(true).check().is_ok());
         let marginal = TrainingConfig { loss: LossFormulation::Marginal, ..c.with_pair_minimum(true) };
         assert!(marginal.check().unwrap_err().contains("the joint loss"));
+    }
+
+    #[test]
+    fn kind_weights_read_kind_equals_weight_and_must_be_positive() {
+        let w: KindWeight = "pedestrian=2".parse().expect("parse");
+        assert_eq!(w, KindWeight { kind: "pedestrian".into(), weight: 2.0 });
+        assert!("pedestrian".parse::<KindWeight>().unwrap_err().contains("is not KIND=W"));
+        assert!("pedestrian=x".parse::<KindWeight>().unwrap_err().contains("is not a number"));
+        assert!("horse=2".parse::<KindWeight>().unwrap_err().contains("is not an agent kind"));
+        let c = TrainingConfig::new(ModelConfig::small(), LossFormulation::Joint, Tasks::Multitask, 10);
+        assert_eq!(c.kind_weight_table(), [1.0; 4]);
+        let c = c.with_kind_weights(vec![w.clone(), "cyclist=1.5".parse().expect("parse")]);
+        assert!(c.check().is_ok());
+        assert_eq!(c.kind_weight_table(), [1.0, 2.0, 1.5, 1.0]);
+        assert!(c.clone().with_kind_weights(vec![w.clone(), w]).check().unwrap_err().contains("weighted twice"));
+        let zero = KindWeight { kind: "vehicle".into(), weight: 0.0 };
+        assert!(c.clone().with_kind_weights(vec![zero]).check().unwrap_err().contains("not a positive number"));
+        let json = serde_json::to_string(&c).expect("json");
+        let mut v: serde_json::Value = serde_json::from_str(&json).expect("parse");
+        v.as_object_mut().expect("object").remove("kind_weights");
+        TrainingConfig::fill_defaults(&mut v);
+        let older: TrainingConfig = serde_json::from_value(v).expect("an older config reads");
+        assert!(older.kind_weights.is_empty());
     }
 
     #[test]

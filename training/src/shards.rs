@@ -50,6 +50,24 @@ pub struct StepLoss {
     pub road_weight: f64,
     /// Weight of the goal path loss ([`crate::goal_path_loss`]).
     pub goal_path_weight: f64,
+    /// Each agent kind's weight in the paper's loss, indexed by `AgentKind::index`
+    /// ([`crate::TrainingConfig::kind_weights`]; all 1 is the paper's loss).
+    pub kind_weights: [f64; scene::AgentKind::ALL.len()],
+}
+
+/// `[batch, agents]`: each slot's kind weight (1 for padding, which the loss masks anyway), or
+/// `None` when every kind weighs 1.
+fn agent_weights(features: &[SceneFeatures], agents: usize, table: &[f64], device: &Device) -> Option<Tensor<2>> {
+    if table.iter().all(|&w| w == 1.0) {
+        return None;
+    }
+    let mut weights = vec![1.0f32; features.len() * agents];
+    for (s, one) in features.iter().enumerate() {
+        for (slot, kind) in one.kinds.iter().enumerate() {
+            weights[s * agents + slot] = table[kind.index()] as f32;
+        }
+    }
+    Some(Tensor::from_data(burn::tensor::TensorData::new(weights, [features.len(), agents]), device))
 }
 
 /// Adds every gradient of `from` into `into`.
@@ -89,7 +107,9 @@ fn one_shard(
         }
         partners
     });
-    let terms = loss.loss.forward_paired(&output, &batch, partners.as_deref());
+    let agents = batch.predicted.dims()[1];
+    let weights = agent_weights(features, agents, &loss.kind_weights, device);
+    let terms = loss.loss.forward_paired(&output, &batch, partners.as_deref(), weights);
     let scalar = |t: &Tensor<1>| t.clone().inner().into_scalar::<f32>();
     let mut total = terms.total;
     let mut reaction = 0.0;
@@ -233,6 +253,7 @@ mod tests {
             pair_minimum: false,
             road_weight: 0.0,
             goal_path_weight: 0.0,
+            kind_weights: [1.0; 4],
         };
         let whole = step_gradients(&model, &step, 1, config.embedding_dim, &loss, &device).unwrap();
         let split = step_gradients(&model, &step, 2, config.embedding_dim, &loss, &device).unwrap();
@@ -244,5 +265,39 @@ mod tests {
         );
         let (a, b) = (global_norm(&model, &whole.grads), global_norm(&model, &split.grads));
         assert!(a > 0.0 && (a - b).abs() <= 1e-3 * a, "gradient norms {a} vs {b}");
+    }
+
+    /// Kind weights scale the regression of the agents of that kind: every kind at 2 doubles it
+    /// (the joint best future is the same), a kind the scene lacks changes nothing.
+    #[test]
+    fn kind_weights_scale_the_regression_of_their_agents() {
+        let device = Device::flex().autodiff();
+        device.seed(4);
+        let config = ModelConfig::small();
+        let model = config.init(&device);
+        let generator = data::synthetic::GeneratorConfig::default();
+        let scene = config.prepare(&data::synthetic::generate(&generator, 0, data::synthetic::Split::Train, 2));
+        let mask = TaskMask::motion_prediction(&scene);
+        let one = scene_features(&scene, &mask, &config.features()).expect("features");
+        let present: Vec<usize> = one.kinds.iter().map(|k| k.index()).collect();
+        let absent = (0..4).find(|k| !present.contains(k)).expect("a scene without some kind");
+        let step = StepBatch { features: vec![one.clone(), one], pairs: Vec::new(), roads: Vec::new() };
+        let with = |table: [f64; 4]| {
+            let loss = StepLoss {
+                loss: LossConfig::new(LossFormulation::Joint),
+                reaction_weight: 0.0,
+                pair_minimum: false,
+                road_weight: 0.0,
+                goal_path_weight: 0.0,
+                kind_weights: table,
+            };
+            step_gradients(&model, &step, 1, config.embedding_dim, &loss, &device).unwrap().regression
+        };
+        let plain = with([1.0; 4]);
+        let doubled = with([2.0; 4]);
+        assert!((doubled - 2.0 * plain).abs() <= 1e-4 * plain.abs().max(1.0), "{doubled} vs 2 x {plain}");
+        let mut table = [1.0; 4];
+        table[absent] = 5.0;
+        assert!((with(table) - plain).abs() <= 1e-5 * plain.abs().max(1.0), "an absent kind changed the loss");
     }
 }

@@ -238,6 +238,7 @@ pub fn train(
         pair_minimum: config.pair_minimum,
         road_weight: config.road_weight,
         goal_path_weight: config.goal_path_weight,
+        kind_weights: config.kind_weight_table(),
     };
     let warmup = config.warmup_steps(train_set.len());
     let eval_options = EvalOptions::default();

@@ -103,18 +103,20 @@ fn config_summary(c: &ModelConfig) -> String {
 }
 
 /// Modules whose matrices keep full precision under [`Precision::F16`]: the input embeddings
-/// (they see coordinates in metres, so their rounding is amplified), the output heads (Z2's
-/// position offsets are multiplied by up to 8 s of anchor gap), and the layers nearest them
-/// (the encoder's last pair P, Q, the decoder's T and its last pair W, X): 69,896 of the small
-/// preset's 247,928 parameters, vectors included.
+/// (they see coordinates in metres, so their rounding is amplified), the encoder's first layer
+/// pair D, E that reads them, the output heads (Z2's position offsets are multiplied by up to 8 s
+/// of anchor gap), and the layers nearest them (the encoder's last pair P, Q, the decoder's T and
+/// its last pair W, X).
 /// Measured on 206 scenes, MP / CMP / GCP, both heads (README "The release bundle"): the joint
 /// model shipped first on 2026-12-20 moved up to 2.66 cm with every matrix in f16, 2.52 cm with
 /// only the heads kept, 0.72 cm with the heads and embeddings; the one shipped after it (goal-
-/// conditioned pairs) 1.24 cm with those, 1.07 cm with T and W, X too, 0.89 cm with these.
-const FULL_PRECISION_MODULES: [&str; 8] = [
+/// conditioned pairs) 1.24 cm with those, 1.07 cm with T and W, X too, 0.89 cm with P, Q too; the
+/// one shipped after that (kind weights) 1.63 cm with those, 0.80 cm with D, E too.
+const FULL_PRECISION_MODULES: [&str; 9] = [
     "agent_embedding",
     "dynamic_embedding",
     "static_pointnet",
+    "pair_de",
     "pair_pq",
     "future_mlp",
     "pair_wx",
@@ -307,7 +309,7 @@ mod tests {
         let model = config.init(&device);
         let full = to_bytes(&model, &config, Precision::F32).expect("f32");
         let half = to_bytes(&model, &config, Precision::F16).expect("f16");
-        assert!(half.len() * 10 < full.len() * 7, "f16 {} vs f32 {} bytes", half.len(), full.len());
+        assert!(half.len() * 4 < full.len() * 3, "f16 {} vs f32 {} bytes", half.len(), full.len());
         let loaded = load(&half, &config, &device).expect("load f16");
         for (x, y) in parameter_values(&model).iter().zip(parameter_values(&loaded)) {
             assert!((x - y).abs() <= x.abs() * 1e-3 + 1e-7, "{x} vs {y}");
@@ -325,7 +327,9 @@ mod tests {
         assert!(heads.into_iter().all(|(a, b)| exact(a, b)), "Z1 and Z2 stay f32");
         assert!(exact(model.decoder.future_mlp.weight.val(), loaded.decoder.future_mlp.weight.val()), "T stays f32");
         let (d, e) = (&model.encoder.pair_de.across_time, &loaded.encoder.pair_de.across_time);
-        assert!(!exact(d.key.weight.val(), e.key.weight.val()), "D's keys are rounded");
+        assert!(exact(d.key.weight.val(), e.key.weight.val()), "D, the first layer after the embeddings, stays f32");
+        let (f, g) = (&model.encoder.pair_fg.across_time, &loaded.encoder.pair_fg.across_time);
+        assert!(!exact(f.key.weight.val(), g.key.weight.val()), "F's keys are rounded");
     }
 
     #[test]

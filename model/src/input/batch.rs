@@ -57,6 +57,7 @@ pub fn batch(scenes: &[SceneFeatures], embedding_dim: usize, device: &Device) ->
             && s.ground_truth.len() == n * t * 4
             && s.ground_truth_valid.len() == n * t
             && s.predicted.len() == n
+            && s.kinds.len() == n
             && s.anchors.len() == s.num_futures * n * t * 4
             && s.anchor_gap.len() == n * t
             && s.static_points.len() == s.num_polylines * p * fs

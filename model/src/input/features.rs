@@ -128,6 +128,8 @@ pub struct SceneFeatures {
     pub ground_truth_valid: Vec<bool>,
     /// `[agents]`: the agent is one the scene asks to predict.
     pub predicted: Vec<bool>,
+    /// `[agents]`: each slot's agent kind (what a per-kind loss weight reads).
+    pub kinds: Vec<AgentKind>,
     /// Futures `F` of [`Self::anchors`].
     pub num_futures: usize,
     /// `[F, agents, T, 4]`: each future's anchor of each agent, x, y, z and heading in the frame,
@@ -345,6 +347,7 @@ pub fn scene_features(scene: &Scene, mask: &TaskMask, config: &FeatureConfig) ->
         }
     }
 
+    let kinds = agent_indices.iter().map(|&i| scene.agents[i].kind).collect();
     Ok(SceneFeatures {
         agent_indices,
         num_steps: t_len,
@@ -355,6 +358,7 @@ pub fn scene_features(scene: &Scene, mask: &TaskMask, config: &FeatureConfig) ->
         ground_truth,
         ground_truth_valid,
         predicted,
+        kinds,
         num_futures: f,
         anchors,
         anchor_gap,

@@ -105,7 +105,7 @@ impl LossConfig {
     /// - `batch.ground_truth`: `[batch, agents, time, 4]`
     /// - output: one-element tensors
     pub fn forward(&self, output: &SceneTransformerOutput, batch: &Batch) -> LossOutput {
-        self.forward_paired(output, batch, None)
+        self.forward_paired(output, batch, None, None)
     }
 
     /// The loss of a batch in which sample `i` and sample `partners[i]` are two worlds of one
@@ -114,17 +114,30 @@ impl LossConfig {
     /// for the regression and for the classification target. The marginal formulation ignores
     /// `partners` (its minimum is per agent, and a pair's agent slots need not line up).
     ///
+    /// `agent_weight` (`[batch, agents]`, ours, not the paper's) scales each agent's regression
+    /// loss before the minimum over futures, so a heavier agent also weighs more in which
+    /// future is the joint best; in the marginal formulation it scales the agent's
+    /// classification term too. `None` weighs every agent 1 (the paper).
+    ///
     /// # Panics
-    /// When `partners` does not have one valid index per sample.
+    /// When `partners` does not have one valid index per sample, or `agent_weight` is not
+    /// `[batch, agents]`.
     pub fn forward_paired(
         &self,
         output: &SceneTransformerOutput,
         batch: &Batch,
         partners: Option<&[usize]>,
+        agent_weight: Option<Tensor<2>>,
     ) -> LossOutput {
         let [b, f, a, t, _] = output.trajectories.dims();
-        let weight =
-            batch.ground_truth_valid.clone().mul(batch.predicted.clone().reshape([b, a, 1])).reshape([b, 1, a, t]);
+        let predicted = match agent_weight {
+            Some(w) => {
+                assert_eq!(w.dims(), [b, a], "one weight per agent slot");
+                batch.predicted.clone().mul(w)
+            }
+            None => batch.predicted.clone(),
+        };
+        let weight = batch.ground_truth_valid.clone().mul(predicted.clone().reshape([b, a, 1])).reshape([b, 1, a, t]);
         let per_agent = step_loss(output.trajectories.clone(), batch.ground_truth.clone())
             .mul(weight)
             .sum_dim(3)
@@ -157,7 +170,7 @@ impl LossConfig {
                 let regression = per_agent.mul(target.clone()).sum();
                 let logits = log_softmax(output.marginal_logits.clone(), 1).swap_dims(1, 2).reshape([b * a, f]);
                 let target = smooth(target.swap_dims(1, 2).reshape([b * a, f]));
-                let ce = target.mul(logits).sum_dim(1).neg().mul(batch.predicted.clone().reshape([b * a, 1]));
+                let ce = target.mul(logits).sum_dim(1).neg().mul(predicted.reshape([b * a, 1]));
                 (regression, ce.sum())
             }
         };
@@ -280,6 +293,46 @@ mod formulation_tests {
         assert!((joint.regression.into_scalar::<f32>() - exact).abs() < 1e-4);
     }
 
+    /// An agent weight scales that agent's loss and so decides the joint best future: with the
+    /// first agent three times as heavy, the future exact for it wins the tie of `case`.
+    #[test]
+    fn an_agent_weight_scales_its_loss_and_picks_the_joint_best() {
+        let d = Device::flex();
+        let (output, batch) = case(&d);
+        let exact = step_loss(
+            Tensor::from_data(TensorData::new(vec![0.0f32; 7], [1, 1, 1, 1, 7]), &d),
+            Tensor::zeros([1, 1, 1, 4], &d),
+        )
+        .into_scalar::<f32>();
+        let off = 10.0 / (std::f32::consts::LN_2 + MIN_SCALE as f32);
+        let heavy_first = || Some(Tensor::<2>::from_data(TensorData::new(vec![3.0f32, 1.0], [1, 2]), &d));
+        let joint = LossConfig::new(LossFormulation::Joint);
+        let weighted = joint.forward_paired(&output, &batch, None, heavy_first());
+        let regression = weighted.regression.into_scalar::<f32>();
+        assert!((regression - (4.0 * exact + off)).abs() < 1e-3, "{regression} vs {}", 4.0 * exact + off);
+        // The tie is broken: the classification target is future 0 alone (a shared tie would
+        // cost logits favouring either future the same).
+        let favour = |k: usize| {
+            let mut logits = vec![0.0f32; 2];
+            logits[k] = 2.0;
+            SceneTransformerOutput {
+                joint_logits: Tensor::from_data(TensorData::new(logits, [1, 2]), &d),
+                ..output.clone()
+            }
+        };
+        let ce = |k: usize| {
+            joint.forward_paired(&favour(k), &batch, None, heavy_first()).classification.into_scalar::<f32>()
+        };
+        assert!(ce(0) < ce(1), "{} vs {}", ce(0), ce(1));
+        let unit = Some(Tensor::<2>::ones([1, 2], &d));
+        let plain = joint.forward(&output, &batch).regression.into_scalar::<f32>();
+        let ones = joint.forward_paired(&output, &batch, None, unit).regression.into_scalar::<f32>();
+        assert!((plain - ones).abs() < 1e-6, "unit weights are the paper's loss: {plain} vs {ones}");
+        let marginal = LossConfig::new(LossFormulation::Marginal).forward_paired(&output, &batch, None, heavy_first());
+        let regression = marginal.regression.into_scalar::<f32>();
+        assert!((regression - 4.0 * exact).abs() < 1e-4, "{regression} vs {}", 4.0 * exact);
+    }
+
     /// A pair of samples: alone, each takes its own best future; paired, both take the future
     /// with the least summed loss, so one of them pays for it.
     #[test]
@@ -305,10 +358,10 @@ mod formulation_tests {
             hidden: Tensor::zeros([2, 1, 1], &d),
         };
         let loss = LossConfig::new(LossFormulation::Joint);
-        let alone = loss.forward_paired(&output, &batch, Some(&[0, 1])).regression.into_scalar::<f32>();
+        let alone = loss.forward_paired(&output, &batch, Some(&[0, 1]), None).regression.into_scalar::<f32>();
         let plain = loss.forward(&output, &batch).regression.into_scalar::<f32>();
         assert!((alone - plain).abs() < 1e-5, "partners of themselves are the plain loss");
-        let paired = loss.forward_paired(&output, &batch, Some(&[1, 0])).regression.into_scalar::<f32>();
+        let paired = loss.forward_paired(&output, &batch, Some(&[1, 0]), None).regression.into_scalar::<f32>();
         // Alone both are exact; paired, one sample is 10 m off: the Laplace NLL of 10 m at scale
         // softplus(0) + 0.01 is 10 / 0.703 ≈ 14.2 more, averaged over the two samples.
         let s = std::f32::consts::LN_2 + MIN_SCALE as f32;

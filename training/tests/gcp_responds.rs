@@ -104,7 +104,7 @@ fn moving_the_goal_moves_the_av_toward_it() {
 /// goals. The anchors alone score 1.0 against themselves, so this fails for any weights that
 /// leave the anchors as they are.
 #[test]
-#[ignore = "issue 18: the shipped joint model's path is farther from the true one than the anchor's (factual goals +5.2 %; the model shipped before it +12.4 %); runs once a model that learned it ships"]
+#[ignore = "issue 18: the shipped joint model's path is only 5.5 % closer to the true one than the anchor's on the factual goals (20 % asked; the models shipped before it +5.2 % and +12.4 %); runs once a model that learned it ships"]
 fn the_learned_path_to_a_goal_follows_the_road_better_than_the_anchor() {
     use data::synthetic::counterfactual::{Intervention, counterfactual};
     use data::synthetic::{GeneratorConfig, Split, generate};

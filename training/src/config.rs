@@ -40,6 +40,11 @@ impl Tasks {
     }
 }
 
+/// `s` split at its `=` into a name and a value, or an error naming `what` and the `form` expected.
+fn name_equals<'a>(s: &'a str, what: &str, form: &str) -> Result<(&'a str, &'a str), String> {
+    s.split_once('=').ok_or_else(|| format!("{what} {s:?} is not {form}"))
+}
+
 /// How often the counterfactual pairs of one intervention are drawn ([`TrainingConfig::pair_weights`]).
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct PairWeight {
@@ -53,8 +58,7 @@ impl std::str::FromStr for PairWeight {
     type Err = String;
     /// `NAME=K`, e.g. `go-first=3`.
     fn from_str(s: &str) -> Result<Self, String> {
-        let (name, weight) =
-            s.split_once('=').ok_or_else(|| format!("pair weight {s:?} is not NAME=K (e.g. go-first=3)"))?;
+        let (name, weight) = name_equals(s, "pair weight", "NAME=K (e.g. go-first=3)")?;
         let weight = weight
             .trim()
             .parse()
@@ -80,17 +84,21 @@ impl std::str::FromStr for KindWeight {
     type Err = String;
     /// `KIND=W`, e.g. `pedestrian=2`.
     fn from_str(s: &str) -> Result<Self, String> {
-        let (kind, weight) =
-            s.split_once('=').ok_or_else(|| format!("kind weight {s:?} is not KIND=W (e.g. pedestrian=2)"))?;
+        let (kind, weight) = name_equals(s, "kind weight", "KIND=W (e.g. pedestrian=2)")?;
         let weight: f64 =
             weight.trim().parse().map_err(|_| format!("kind weight {s:?}: {weight:?} is not a number"))?;
         let kind = kind.trim();
-        if !AgentKind::ALL.iter().any(|k| k.as_str() == kind) {
+        if !is_agent_kind(kind) {
             let known: Vec<&str> = AgentKind::ALL.iter().map(|k| k.as_str()).collect();
             return Err(format!("kind weight {s:?}: {kind:?} is not an agent kind ({})", known.join(", ")));
         }
         Ok(KindWeight { kind: kind.to_string(), weight })
     }
+}
+
+/// `name` is an agent kind as `AgentKind::as_str` spells it.
+fn is_agent_kind(name: &str) -> bool {
+    AgentKind::ALL.iter().any(|k| k.as_str() == name)
 }
 
 /// A training run.
@@ -329,7 +337,7 @@ impl TrainingConfig {
             }
         }
         for (i, w) in self.kind_weights.iter().enumerate() {
-            if !AgentKind::ALL.iter().any(|k| k.as_str() == w.kind) {
+            if !is_agent_kind(&w.kind) {
                 return Err(format!("kind weight: {:?} is not an agent kind", w.kind));
             }
             if !(w.weight > 0.0 && w.weight.is_finite()) {

@@ -230,31 +230,42 @@ mod tests {
     use model::input::masks::TaskMask;
     use model::nn::loss::LossFormulation;
 
-    /// Two shards give the whole batch's gradient up to batch norm's per-shard statistics: with
-    /// the same scene in both halves, those statistics are the whole batch's too.
-    #[test]
-    fn two_shards_of_a_repeated_scene_give_the_batch_gradient() {
+    /// A small model seeded with `seed` and the features of synthetic train scene `index` under MP.
+    fn model_and_scene(seed: u64, index: u64) -> (ModelConfig, SceneTransformer, SceneFeatures, Device) {
         let device = Device::flex().autodiff();
-        device.seed(3);
+        device.seed(seed);
         let config = ModelConfig::small();
         let model = config.init(&device);
         let generator = data::synthetic::GeneratorConfig::default();
-        let scene = config.prepare(&data::synthetic::generate(&generator, 0, data::synthetic::Split::Train, 1));
+        let scene = config.prepare(&data::synthetic::generate(&generator, 0, data::synthetic::Split::Train, index));
         let mask = TaskMask::motion_prediction(&scene);
         let one = scene_features(&scene, &mask, &config.features()).expect("features");
-        let step = StepBatch {
-            features: vec![one.clone(), one.clone(), one.clone(), one],
-            pairs: Vec::new(),
-            roads: Vec::new(),
-        };
-        let loss = StepLoss {
+        (config, model, one, device)
+    }
+
+    /// The paper's joint loss, each kind weighted by `kind_weights`.
+    fn joint_loss(kind_weights: [f64; 4]) -> StepLoss {
+        StepLoss {
             loss: LossConfig::new(LossFormulation::Joint),
             reaction_weight: 0.0,
             pair_minimum: false,
             road_weight: 0.0,
             goal_path_weight: 0.0,
-            kind_weights: [1.0; 4],
+            kind_weights,
+        }
+    }
+
+    /// Two shards give the whole batch's gradient up to batch norm's per-shard statistics: with
+    /// the same scene in both halves, those statistics are the whole batch's too.
+    #[test]
+    fn two_shards_of_a_repeated_scene_give_the_batch_gradient() {
+        let (config, model, one, device) = model_and_scene(3, 1);
+        let step = StepBatch {
+            features: vec![one.clone(), one.clone(), one.clone(), one],
+            pairs: Vec::new(),
+            roads: Vec::new(),
         };
+        let loss = joint_loss([1.0; 4]);
         let whole = step_gradients(&model, &step, 1, config.embedding_dim, &loss, &device).unwrap();
         let split = step_gradients(&model, &step, 2, config.embedding_dim, &loss, &device).unwrap();
         assert!(
@@ -271,27 +282,12 @@ mod tests {
     /// (the joint best future is the same), a kind the scene lacks changes nothing.
     #[test]
     fn kind_weights_scale_the_regression_of_their_agents() {
-        let device = Device::flex().autodiff();
-        device.seed(4);
-        let config = ModelConfig::small();
-        let model = config.init(&device);
-        let generator = data::synthetic::GeneratorConfig::default();
-        let scene = config.prepare(&data::synthetic::generate(&generator, 0, data::synthetic::Split::Train, 2));
-        let mask = TaskMask::motion_prediction(&scene);
-        let one = scene_features(&scene, &mask, &config.features()).expect("features");
+        let (config, model, one, device) = model_and_scene(4, 2);
         let present: Vec<usize> = one.kinds.iter().map(|k| k.index()).collect();
         let absent = (0..4).find(|k| !present.contains(k)).expect("a scene without some kind");
         let step = StepBatch { features: vec![one.clone(), one], pairs: Vec::new(), roads: Vec::new() };
         let with = |table: [f64; 4]| {
-            let loss = StepLoss {
-                loss: LossConfig::new(LossFormulation::Joint),
-                reaction_weight: 0.0,
-                pair_minimum: false,
-                road_weight: 0.0,
-                goal_path_weight: 0.0,
-                kind_weights: table,
-            };
-            step_gradients(&model, &step, 1, config.embedding_dim, &loss, &device).unwrap().regression
+            step_gradients(&model, &step, 1, config.embedding_dim, &joint_loss(table), &device).unwrap().regression
         };
         let plain = with([1.0; 4]);
         let doubled = with([2.0; 4]);

@@ -240,6 +240,15 @@ mod formulation_tests {
     use crate::nn::encoder::EncoderInput;
     use burn::tensor::{Device, TensorData};
 
+    /// The step loss of an exact prediction at raw scale 0 (the scale terms alone).
+    fn exact_step_loss(device: &Device) -> f32 {
+        step_loss(
+            Tensor::from_data(TensorData::new(vec![0.0f32; 7], [1, 1, 1, 1, 7]), device),
+            Tensor::zeros([1, 1, 1, 4], device),
+        )
+        .into_scalar::<f32>()
+    }
+
     /// Two futures, two predicted agents, one step at the origin: future 0 is exact for agent 0
     /// and 10 m off for agent 1; future 1 the other way round.
     fn case(device: &Device) -> (SceneTransformerOutput, Batch) {
@@ -272,11 +281,7 @@ mod formulation_tests {
     fn marginal_takes_the_minimum_per_agent_joint_per_scene() {
         let d = Device::flex();
         let (output, batch) = case(&d);
-        let exact = step_loss(
-            Tensor::from_data(TensorData::new(vec![0.0f32; 7], [1, 1, 1, 1, 7]), &d),
-            Tensor::zeros([1, 1, 1, 4], &d),
-        )
-        .into_scalar::<f32>();
+        let exact = exact_step_loss(&d);
         let marginal = LossConfig::new(LossFormulation::Marginal).forward(&output, &batch);
         let joint = LossConfig::new(LossFormulation::Joint).forward(&output, &batch);
         let marginal_reg = marginal.regression.into_scalar::<f32>();
@@ -299,11 +304,7 @@ mod formulation_tests {
     fn an_agent_weight_scales_its_loss_and_picks_the_joint_best() {
         let d = Device::flex();
         let (output, batch) = case(&d);
-        let exact = step_loss(
-            Tensor::from_data(TensorData::new(vec![0.0f32; 7], [1, 1, 1, 1, 7]), &d),
-            Tensor::zeros([1, 1, 1, 4], &d),
-        )
-        .into_scalar::<f32>();
+        let exact = exact_step_loss(&d);
         let off = 10.0 / (std::f32::consts::LN_2 + MIN_SCALE as f32);
         let heavy_first = || Some(Tensor::<2>::from_data(TensorData::new(vec![3.0f32, 1.0], [1, 2]), &d));
         let joint = LossConfig::new(LossFormulation::Joint);

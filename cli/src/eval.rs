@@ -109,6 +109,14 @@ pub struct EvalArgs {
     /// (`server --reports DIR` serves it; the app lists and opens its scenes without inference).
     #[arg(long, value_name = "DIR", conflicts_with = "findings")]
     report: Option<PathBuf>,
+    /// Evaluate the anchors alone of every model given: its learned position offsets removed
+    /// (`SceneTransformer::anchors_alone`: Z2's position outputs zeroed), its learned scores,
+    /// scales and headings kept. The same command's figures then say what the anchors give
+    /// without the learned part, deterministically for given weights: a minimum over futures is
+    /// that of the anchors whatever the weights, a figure that reads the most likely future
+    /// (reaction, order, off-road) is the model's own choice among its anchors.
+    #[arg(long)]
+    anchors_alone: bool,
     /// CPU backend.
     #[arg(long, value_enum, default_value = "flex")]
     backend: Backend,
@@ -210,17 +218,23 @@ fn print_agent_counts(report: &EvalReport) {
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     if args.findings {
         let device = args.backend.device();
-        let joint = crate::findings::load(&args.weights, &device)?;
-        let marginal_path = args.marginal_weights.as_ref().expect("clap requires it");
-        let marginal = crate::findings::load(marginal_path, &device)?;
-        let flat = args.flat_weights.as_ref().map(|p| crate::findings::load(p, &device)).transpose()?;
+        let load = |path: &Path| {
+            crate::findings::load(path, &device).map(|m| if args.anchors_alone { m.anchors_alone() } else { m })
+        };
+        let joint = load(&args.weights)?;
+        let marginal = load(args.marginal_weights.as_ref().expect("clap requires it"))?;
+        let flat = args.flat_weights.as_deref().map(load).transpose()?;
         let set = scene_set(&args.scene_dirs, args.synthetic, args.split, args.data_seed)?.materialize()?;
         let found =
             crate::findings::findings(&joint, &marginal, flat.as_ref(), &set, parse_miss(&args.miss)?, &device)?;
         if args.json {
-            println!("{}", serde_json::to_string_pretty(&found)?);
+            let mut value = serde_json::to_value(&found)?;
+            if args.anchors_alone {
+                value["anchors_alone"] = serde_json::Value::Bool(true);
+            }
+            println!("{}", serde_json::to_string_pretty(&value)?);
         } else {
-            println!("findings on {}", set.describe());
+            println!("findings on {}{}", set.describe(), anchors_alone_label(&args));
             crate::findings::print(&found);
         }
         return Ok(());
@@ -229,6 +243,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let device = args.backend.device();
     let (config, model) =
         weights::from_bytes(&bytes, &device).with_context(|| format!("{}", args.weights.display()))?;
+    let model = if args.anchors_alone { model.anchors_alone() } else { model };
     let card = card_beside(&args.weights)?;
     let formulation = match (args.loss, &card) {
         (Some(loss), _) => loss.formulation(),
@@ -255,6 +270,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let model_id = card.as_ref().map(|c| c.id.clone()).unwrap_or_else(|| {
         args.weights.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "model".into())
     });
+    let model_id = if args.anchors_alone { format!("{model_id}-anchors-alone") } else { model_id };
     let mut writer = args
         .report
         .as_ref()
@@ -297,6 +313,9 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     }
     if args.json {
         let mut value = serde_json::to_value(&report)?;
+        if args.anchors_alone {
+            value["anchors_alone"] = serde_json::Value::Bool(true);
+        }
         if let Some((cmp, mp, goal_path)) = findings {
             value["findings"] = serde_json::json!({
                 "cmp_others_min_ade": cmp,
@@ -307,8 +326,9 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&value)?);
     } else {
         let title = format!(
-            "{} ({:?} loss) on {}, task {:?}: {} scenes",
+            "{}{} ({:?} loss) on {}, task {:?}: {} scenes",
             args.weights.display(),
+            anchors_alone_label(&args),
             formulation,
             set.describe(),
             options.task,
@@ -378,6 +398,11 @@ enum ConditioningArg {
     Goal,
 }
 
+/// What the tables' titles add under `--anchors-alone`.
+fn anchors_alone_label(args: &EvalArgs) -> &'static str {
+    if args.anchors_alone { ", its anchors alone (learned offsets removed)" } else { "" }
+}
+
 /// `eval --counterfactuals DIR`.
 fn run_counterfactuals(
     dir: &Path,
@@ -401,13 +426,17 @@ fn run_counterfactuals(
         pairs.iter().filter(|p| p.intervention == "other-route").map(|p| p.counterfactual.clone()).collect();
     let goal_path = goal_path_report(model, config, &other_route, device)?;
     if args.json {
-        let value = serde_json::json!({ "counterfactual": report, "gcp_other_route_path_m": goal_path });
+        let mut value = serde_json::json!({ "counterfactual": report, "gcp_other_route_path_m": goal_path });
+        if args.anchors_alone {
+            value["anchors_alone"] = serde_json::Value::Bool(true);
+        }
         println!("{}", serde_json::to_string_pretty(&value)?);
         return Ok(());
     }
     println!(
-        "{} ({:?} loss) on the counterfactuals of {}, conditioned on the intervened agent's {}: {} pairs, scored over {} s",
+        "{}{} ({:?} loss) on the counterfactuals of {}, conditioned on the intervened agent's {}: {} pairs, scored over {} s",
         args.weights.display(),
+        anchors_alone_label(args),
         formulation,
         dir.display(),
         match conditioning {

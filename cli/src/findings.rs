@@ -30,6 +30,13 @@ pub struct Loaded {
     pub loss: LossFormulation,
 }
 
+impl Loaded {
+    /// The same model without its learned position offsets ([`SceneTransformer::anchors_alone`]).
+    pub fn anchors_alone(self) -> Loaded {
+        Loaded { model: self.model.anchors_alone(), ..self }
+    }
+}
+
 pub fn load(path: &Path, device: &Device) -> anyhow::Result<Loaded> {
     let bytes = std::fs::read(path).map_err(|e| anyhow::anyhow!("cannot read {}: {e}", path.display()))?;
     let (config, model) =

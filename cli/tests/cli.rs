@@ -195,6 +195,42 @@ fn eval_scores_counterfactuals_and_finding_5() {
     assert!(!ok && err.contains("generate --counterfactuals"), "{err}");
 }
 
+/// `eval --anchors-alone`: the learned offsets removed, so a minimum over futures is the anchors'
+/// whatever the weights — the joint and the marginal model (same anchors, other weights) score
+/// the same minADE and minFDE, and their models do not.
+#[test]
+fn eval_anchors_alone_scores_the_anchors_whatever_the_weights() {
+    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("../static/models");
+    let eval = |name: &str, alone: bool| {
+        let mut cmd = bin();
+        cmd.arg("eval").arg("--weights").arg(models.join(format!("{name}.stw"))).args(["--synthetic", "3", "--json"]);
+        if alone {
+            cmd.arg("--anchors-alone");
+        }
+        let (ok, out, err) = run(&mut cmd);
+        assert!(ok, "{err}");
+        serde_json::from_str::<serde_json::Value>(&out).expect("JSON")
+    };
+    let pooled = |v: &serde_json::Value, metric: &str| -> Vec<f64> {
+        let rows = v["model"]["marginal"].as_array().expect("marginal rows");
+        rows.iter().filter(|r| r["kind"] == "all").map(|r| r[metric].as_f64().expect("scored")).collect()
+    };
+    let (joint, marginal) = (eval("joint", true), eval("marginal", true));
+    assert_eq!(joint["anchors_alone"], true, "{joint}");
+    for metric in ["minADE", "minFDE"] {
+        let (j, m) = (pooled(&joint, metric), pooled(&marginal, metric));
+        assert!(!j.is_empty(), "{joint}");
+        for (a, b) in j.iter().zip(&m) {
+            assert!((a - b).abs() < 1e-4, "anchors alone {metric}: joint {j:?}, marginal {m:?}");
+        }
+    }
+    let (trained_joint, trained_marginal) = (eval("joint", false), eval("marginal", false));
+    assert!(trained_joint.get("anchors_alone").is_none(), "{trained_joint}");
+    let (j, m) = (pooled(&trained_joint, "minADE"), pooled(&trained_marginal, "minADE"));
+    assert!(j.iter().zip(&m).any(|(a, b)| (a - b).abs() > 1e-3), "the trained models differ: {j:?} {m:?}");
+    assert!(pooled(&joint, "minADE").iter().zip(&j).any(|(a, b)| (a - b).abs() > 1e-3), "offsets removed");
+}
+
 #[test]
 fn generate_without_output_or_stats_says_so() {
     let (ok, _, err) = run(bin().args(["generate", "--count", "1"]));

@@ -2,8 +2,9 @@
 # ETH/UCY leave-one-out against the published table: imports ../shared/data/eth_ucy, then for
 # each held-out scene trains a marginal MP small model with F = 20 at every 0.4 s step on the
 # other scenes' train/ (validating on 100 of val/) and evaluates best-of-20 ADE/FDE at 4.8 s on
-# the held-out test/. Usage: scripts/eth-ucy-loo.sh [STEPS] [SCENE...] (default 250 steps, all
-# five scenes); writes runs/eth-ucy/. Skips with a message without ../shared/data.
+# the held-out test/, beside the anchors alone and scored jointly too. Usage:
+# scripts/eth-ucy-loo.sh [STEPS] [SCENE...] (default 250 steps, all five scenes); writes
+# runs/eth-ucy/. Skips with a message without ../shared/data.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DATA=../shared/data/eth_ucy
@@ -26,5 +27,28 @@ for s in "${SCENES[@]}"; do
     --train "$OUT/$s/train" --val "$OUT/$s/val100" --steps "$STEPS" --batch-size 8 --lr 1e-3 \
     --validate-every "$STEPS" --checkpoint-every 100 --run "$OUT/$s/run" --export "$OUT/$s" --id "$s" > "$OUT/$s/train.log" 2>&1
   echo "$s: trained in $(( $(date +%s) - start )) s"
-  $B eval --weights "$OUT/$s/$s.stw" --scenes "$OUT/$s/test" --horizons 4.8 --miss 2.0
+  # Best-of-20 per pedestrian (the published protocol), the same for the anchors alone (the
+  # learned offsets removed), and scored jointly: one future index for every pedestrian of a
+  # window (the joint view's minSADE / minSFDE).
+  ev() { $B eval --weights "$OUT/$s/$s.stw" --scenes "$OUT/$s/test" --horizons 4.8 --miss 2.0 --json "$@"; }
+  ev > "$OUT/$s/eval.json"
+  ev --anchors-alone > "$OUT/$s/eval-anchors-alone.json"
+  ev --loss joint > "$OUT/$s/eval-joint.json"
+  ev --loss joint --anchors-alone > "$OUT/$s/eval-joint-anchors-alone.json"
+  python3 - "$OUT/$s" "$s" <<'PY'
+import json, sys
+d, s = sys.argv[1], sys.argv[2]
+def load(name): return json.load(open(f"{d}/{name}.json"))
+def marginal(v, src="model"):
+    r = next(r for r in v[src]["marginal"] if r["kind"] == "all")
+    return r["agents"], r["minADE"], r["minFDE"]
+def joint(v):
+    r = v["model"]["joint"][-1]
+    return r["minSADE"], r["minSFDE"]
+m, a = load("eval"), load("eval-anchors-alone")
+(n, ade, fde), (_, aade, afde), (_, cade, cfde) = marginal(m), marginal(a), marginal(m, "constantVelocity")
+(jade, jfde), (ajade, ajfde) = joint(load("eval-joint")), joint(load("eval-joint-anchors-alone"))
+print(f"{s}: {n} pedestrians, best-of-20 ADE/FDE {ade:.3f}/{fde:.3f} (anchors alone {aade:.3f}/{afde:.3f}, "
+      f"constant velocity {cade:.3f}/{cfde:.3f}); jointly {jade:.3f}/{jfde:.3f} (anchors alone {ajade:.3f}/{ajfde:.3f})")
+PY
 done

@@ -27,14 +27,13 @@ for s in "${SCENES[@]}"; do
     --train "$OUT/$s/train" --val "$OUT/$s/val100" --steps "$STEPS" --batch-size 8 --lr 1e-3 \
     --validate-every "$STEPS" --checkpoint-every 100 --run "$OUT/$s/run" --export "$OUT/$s" --id "$s" > "$OUT/$s/train.log" 2>&1
   echo "$s: trained in $(( $(date +%s) - start )) s"
-  # Best-of-20 per pedestrian (the published protocol), the same for the anchors alone (the
-  # learned offsets removed), and scored jointly: one future index for every pedestrian of a
-  # window (the joint view's minSADE / minSFDE).
-  ev() { $B eval --weights "$OUT/$s/$s.stw" --scenes "$OUT/$s/test" --horizons 4.8 --miss 2.0 --json "$@"; }
+  # Best-of-20 per pedestrian (the published protocol) and scored jointly, one future index for
+  # every pedestrian of a window (the joint view's minSADE / minSFDE): a minimum over futures
+  # reads no scores, so one evaluation of the futures as joint ones gives both; then the same for
+  # the anchors alone (the learned offsets removed).
+  ev() { $B eval --weights "$OUT/$s/$s.stw" --scenes "$OUT/$s/test" --horizons 4.8 --miss 2.0 --loss joint --json "$@"; }
   ev > "$OUT/$s/eval.json"
   ev --anchors-alone > "$OUT/$s/eval-anchors-alone.json"
-  ev --loss joint > "$OUT/$s/eval-joint.json"
-  ev --loss joint --anchors-alone > "$OUT/$s/eval-joint-anchors-alone.json"
   python3 - "$OUT/$s" "$s" <<'PY'
 import json, sys
 d, s = sys.argv[1], sys.argv[2]
@@ -47,7 +46,7 @@ def joint(v):
     return r["minSADE"], r["minSFDE"]
 m, a = load("eval"), load("eval-anchors-alone")
 (n, ade, fde), (_, aade, afde), (_, cade, cfde) = marginal(m), marginal(a), marginal(m, "constantVelocity")
-(jade, jfde), (ajade, ajfde) = joint(load("eval-joint")), joint(load("eval-joint-anchors-alone"))
+(jade, jfde), (ajade, ajfde) = joint(m), joint(a)
 print(f"{s}: {n} pedestrians, best-of-20 ADE/FDE {ade:.3f}/{fde:.3f} (anchors alone {aade:.3f}/{afde:.3f}, "
       f"constant velocity {cade:.3f}/{cfde:.3f}); jointly {jade:.3f}/{jfde:.3f} (anchors alone {ajade:.3f}/{ajfde:.3f})")
 PY

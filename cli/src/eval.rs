@@ -228,11 +228,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         let found =
             crate::findings::findings(&joint, &marginal, flat.as_ref(), &set, parse_miss(&args.miss)?, &device)?;
         if args.json {
-            let mut value = serde_json::to_value(&found)?;
-            if args.anchors_alone {
-                value["anchors_alone"] = serde_json::Value::Bool(true);
-            }
-            println!("{}", serde_json::to_string_pretty(&value)?);
+            println!("{}", serde_json::to_string_pretty(&tagged(serde_json::to_value(&found)?, &args))?);
         } else {
             println!("findings on {}{}", set.describe(), anchors_alone_label(&args));
             crate::findings::print(&found);
@@ -312,10 +308,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         );
     }
     if args.json {
-        let mut value = serde_json::to_value(&report)?;
-        if args.anchors_alone {
-            value["anchors_alone"] = serde_json::Value::Bool(true);
-        }
+        let mut value = tagged(serde_json::to_value(&report)?, &args);
         if let Some((cmp, mp, goal_path)) = findings {
             value["findings"] = serde_json::json!({
                 "cmp_others_min_ade": cmp,
@@ -403,6 +396,14 @@ fn anchors_alone_label(args: &EvalArgs) -> &'static str {
     if args.anchors_alone { ", its anchors alone (learned offsets removed)" } else { "" }
 }
 
+/// A `--json` object with `"anchors_alone": true` under `--anchors-alone`.
+fn tagged(mut value: serde_json::Value, args: &EvalArgs) -> serde_json::Value {
+    if args.anchors_alone {
+        value["anchors_alone"] = serde_json::Value::Bool(true);
+    }
+    value
+}
+
 /// `eval --counterfactuals DIR`.
 fn run_counterfactuals(
     dir: &Path,
@@ -426,11 +427,8 @@ fn run_counterfactuals(
         pairs.iter().filter(|p| p.intervention == "other-route").map(|p| p.counterfactual.clone()).collect();
     let goal_path = goal_path_report(model, config, &other_route, device)?;
     if args.json {
-        let mut value = serde_json::json!({ "counterfactual": report, "gcp_other_route_path_m": goal_path });
-        if args.anchors_alone {
-            value["anchors_alone"] = serde_json::Value::Bool(true);
-        }
-        println!("{}", serde_json::to_string_pretty(&value)?);
+        let value = serde_json::json!({ "counterfactual": report, "gcp_other_route_path_m": goal_path });
+        println!("{}", serde_json::to_string_pretty(&tagged(value, args))?);
         return Ok(());
     }
     println!(

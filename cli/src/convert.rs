@@ -5,12 +5,16 @@
 use crate::eval::card_beside;
 use crate::scene_sets::scene_set;
 use anyhow::Context;
+use burn::tensor::Device;
 use data::synthetic::Split;
+use model::ModelConfig;
+use model::SceneTransformer;
 use model::artifact::model_card::CARD_FILE_SUFFIX;
 use model::artifact::weights::{self, Precision};
 use model::input::masks::TaskMask;
 use model::output::forecast::Forecast;
 use std::path::PathBuf;
+use training::SceneSet;
 use training::evaluate::{EvalOptions, predict_with_masks};
 
 #[derive(clap::Args)]
@@ -106,25 +110,8 @@ pub fn run(args: ConvertArgs) -> anyhow::Result<()> {
             out_weights.display()
         );
         let Some(set) = &set else { continue };
-        let (_, other) = weights::from_bytes(&converted, &device)?;
-        let mut change = Change::default();
-        let options = EvalOptions { batch_size: 8, ..EvalOptions::default() };
-        for i in 0..set.len() {
-            let scene = config.prepare(&set.get(i)?);
-            let mut masks = vec![TaskMask::motion_prediction(&scene)];
-            if let Some(av) = scene.av {
-                masks.push(TaskMask::conditional(&scene, &[av]));
-                masks.push(TaskMask::goal_conditioned(&scene, &[av]));
-            }
-            let scenes = vec![scene.clone(); masks.len()];
-            let scored = vec![scene.to_predict.clone(); masks.len()];
-            let a = predict_with_masks(&model, &config, &scenes, &masks, &scored, &options, &device)?;
-            let b = predict_with_masks(&other, &config, &scenes, &masks, &scored, &options, &device)?;
-            for (p, q) in a.iter().zip(&b) {
-                change.add(&p.joint, &q.joint)?;
-                change.add(&p.marginal, &q.marginal)?;
-            }
-        }
+        let (other_config, other) = weights::from_bytes(&converted, &device)?;
+        let change = prediction_change((&model, &config), (&other, &other_config), set, &device)?;
         println!(
             "  predictions moved on {} scenes (MP, CMP, GCP; both heads; {} future points): max {:.4} m, mean {:.5} m; largest probability change {:.5}",
             set.len(),
@@ -135,6 +122,35 @@ pub fn run(args: ConvertArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// How far model `b` moves the predictions of model `a` on every scene of `set`: under MP and,
+/// where the scene has an AV, CMP and GCP on it; both heads, every future, agent and step.
+pub fn prediction_change(
+    (a, a_config): (&SceneTransformer, &ModelConfig),
+    (b, b_config): (&SceneTransformer, &ModelConfig),
+    set: &SceneSet,
+    device: &Device,
+) -> anyhow::Result<Change> {
+    let mut change = Change::default();
+    let options = EvalOptions { batch_size: 8, ..EvalOptions::default() };
+    for i in 0..set.len() {
+        let scene = a_config.prepare(&set.get(i)?);
+        let mut masks = vec![TaskMask::motion_prediction(&scene)];
+        if let Some(av) = scene.av {
+            masks.push(TaskMask::conditional(&scene, &[av]));
+            masks.push(TaskMask::goal_conditioned(&scene, &[av]));
+        }
+        let scenes = vec![scene.clone(); masks.len()];
+        let scored = vec![scene.to_predict.clone(); masks.len()];
+        let p = predict_with_masks(a, a_config, &scenes, &masks, &scored, &options, device)?;
+        let q = predict_with_masks(b, b_config, &scenes, &masks, &scored, &options, device)?;
+        for (p, q) in p.iter().zip(&q) {
+            change.add(&p.joint, &q.joint)?;
+            change.add(&p.marginal, &q.marginal)?;
+        }
+    }
+    Ok(change)
 }
 
 #[cfg(test)]

@@ -14,6 +14,7 @@ mod render;
 mod scene_files;
 mod scene_sets;
 mod train;
+mod widen;
 
 use clap::{Parser, Subcommand};
 
@@ -42,6 +43,8 @@ enum Command {
     Render(render::RenderArgs),
     /// Store models (weights + card) at another precision (f16: half the bytes) and measure how far that moves their predictions.
     Convert(convert::ConvertArgs),
+    /// A trained model widened to twice its width D and heads, computing the same function (Net2WiderNet), to fine-tune a larger model from it.
+    Widen(widen::WidenArgs),
     /// Benchmarks (`bench model`: forward latency, FLOPs and GFLOP/s per backend).
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -57,6 +60,7 @@ fn main() -> anyhow::Result<()> {
         Command::Eval(args) => eval::run(args),
         Command::Render(args) => render::run(args),
         Command::Convert(args) => convert::run(args),
+        Command::Widen(args) => widen::run(args),
         Command::Bench(command) => bench::run(command),
     }
 }

@@ -231,6 +231,38 @@ fn eval_anchors_alone_scores_the_anchors_whatever_the_weights() {
     assert!(pooled(&joint, "minADE").iter().zip(&j).any(|(a, b)| (a - b).abs() > 1e-3), "offsets removed");
 }
 
+/// `widen` writes a model of twice the width and heads, with its card, that predicts what the
+/// trained one predicts (Net2WiderNet); a split outside [0, 1] is refused by name.
+#[test]
+fn widen_doubles_the_width_and_keeps_the_predictions() {
+    let dir = temp_dir("widen");
+    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("../static/models");
+    let out = dir.join("wide.stw");
+    let (ok, stdout, err) = run(bin()
+        .arg("widen")
+        .arg(models.join("joint.stw"))
+        .arg("--out")
+        .arg(&out)
+        .arg("--scenes")
+        .arg(static_scenes()));
+    assert!(ok, "{err}");
+    assert!(stdout.contains("D = 32, 4 heads") && stdout.contains("D = 64, 8 heads"), "{stdout}");
+    let moved: f64 = stdout
+        .split("max ")
+        .nth(1)
+        .and_then(|s| s.split(' ').next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("no change measured: {stdout}"));
+    assert!(moved < 1e-3, "the widened model moved the predictions {moved} m: {stdout}");
+    let card: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("wide.card.json")).expect("card beside")).expect("JSON");
+    assert_eq!((card["id"].as_str(), card["config"]["d_model"].as_u64()), (Some("wide"), Some(64)), "{card}");
+    assert_eq!(card["config"]["num_heads"].as_u64(), Some(8), "{card}");
+    let (ok, _, err) =
+        run(bin().arg("widen").arg(models.join("joint.stw")).arg("--out").arg(&out).args(["--split", "2"]));
+    assert!(!ok && err.contains("--split"), "{err}");
+}
+
 #[test]
 fn generate_without_output_or_stats_says_so() {
     let (ok, _, err) = run(bin().args(["generate", "--count", "1"]));

@@ -19,3 +19,4 @@ pub mod loss;
 pub mod pointnet;
 pub mod scene_transformer;
 pub mod transformer_layer;
+pub mod widen;

@@ -370,7 +370,7 @@ fn print_goal_path(name: &str, r: &GoalPathReport) {
 
 fn print_counterfactual(name: &str, m: &CounterfactualMetrics) {
     println!(
-        "  {:<16} {:>5} {:>8}  {:>7}  {:>7}  {:>8}  {:>11}  {:>9}  {:>6} ({})",
+        "  {:<16} {:>5} {:>8}  {:>7}  {:>7}  {:>8}  {:>11}  {:>9}  {:>6} ({})  {:>6} ({})",
         name,
         m.pairs,
         m.reacting_agents,
@@ -380,7 +380,9 @@ fn print_counterfactual(name: &str, m: &CounterfactualMetrics) {
         fmt(m.no_reaction_error_m),
         fmt(m.predicted_change_m),
         fmt(m.order_accuracy),
-        m.order_pairs
+        m.order_pairs,
+        fmt(m.order_flip_accuracy),
+        m.order_flip_pairs
     );
 }
 
@@ -448,8 +450,17 @@ fn run_counterfactuals(
         "  (reacting agents: their true future moves > 2 m; reaction error: predicted change of the most likely future against the true change; predicted: the predicted change's mean length)"
     );
     println!(
-        "  {:<16} {:>5} {:>8}  {:>7}  {:>7}  {:>8}  {:>11}  {:>9}  {:>6}",
-        "", "pairs", "reacting", "minADE", "minFDE", "reaction", "no reaction", "predicted", "order (pairs)"
+        "  {:<16} {:>5} {:>8}  {:>7}  {:>7}  {:>8}  {:>11}  {:>9}  {:>6}  {:>6}",
+        "",
+        "pairs",
+        "reacting",
+        "minADE",
+        "minFDE",
+        "reaction",
+        "no reaction",
+        "predicted",
+        "order (pairs)",
+        "order flipped (pairs)"
     );
     print_counterfactual("model", &report.model);
     print_counterfactual("constant velocity", &report.constant_velocity);

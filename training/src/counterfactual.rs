@@ -19,7 +19,11 @@
 //!   order at the conflict is decided after the current step, the share where the predicted
 //!   order matches the re-run's — the conflict point is the re-run's
 //!   ([`stats::pair_outcome`]), the intervened agent reaches it along its imposed future, the
-//!   partner along its most likely predicted future (never reaching it: it comes second).
+//!   partner along its most likely predicted future (never reaching it: it comes second);
+//!   `order_flip_accuracy`: the same on the pairs whose intervention changed who goes first (the
+//!   factual scene's order at its own conflict is the other one), where predicting the factual
+//!   order is wrong — on all pairs a model that does not react scores about as well as one that
+//!   does, since most interventions leave the order as it was.
 //!
 //! The most likely future is the model's own view: the joint argmax for a joint model, each
 //! agent's argmax for a marginal one. The constant-velocity baseline is scored the same way (it
@@ -144,6 +148,10 @@ pub struct CounterfactualMetrics {
     pub order_accuracy: Option<f64>,
     /// Pairs whose order at the conflict was scored.
     pub order_pairs: usize,
+    /// `order_accuracy` on the scored pairs whose intervention changed the order.
+    pub order_flip_accuracy: Option<f64>,
+    /// Scored pairs whose intervention changed the order.
+    pub order_flip_pairs: usize,
 }
 
 #[derive(Debug, Clone, Default)]
@@ -156,6 +164,8 @@ struct Sums {
     /// Sums of the reaction error, the true change and the predicted change; steps counted.
     reaction: (f64, f64, f64, usize),
     order: (usize, usize),
+    /// Correct and scored orders on the pairs whose intervention changed the order.
+    flipped: (usize, usize),
 }
 
 impl Sums {
@@ -172,6 +182,8 @@ impl Sums {
             predicted_change_m: mean((self.reaction.2, self.reaction.3)),
             order_accuracy: (self.order.1 > 0).then(|| self.order.0 as f64 / self.order.1 as f64),
             order_pairs: self.order.1,
+            order_flip_accuracy: (self.flipped.1 > 0).then(|| self.flipped.0 as f64 / self.flipped.1 as f64),
+            order_flip_pairs: self.flipped.1,
         }
     }
 }
@@ -307,9 +319,19 @@ fn add_pair(
     }
     // Never meeting the intervened agent: the partner did not reach the conflict first.
     let me_first = stats::pair_outcome(&predicted, me, partner).is_none_or(|o| o.first == me);
+    let correct = me_first == (outcome.first == me);
     sums.order.1 += 1;
-    if me_first == (outcome.first == me) {
-        sums.order.0 += 1;
+    sums.order.0 += usize::from(correct);
+    // Did the intervention change the order? The factual scene's own outcome, its agents
+    // matched by id.
+    let f_partner = factual.agents.iter().position(|x| x.id == cf.agents[partner].id);
+    let flipped = f_partner
+        .and_then(|fp| stats::pair_outcome(factual, pair.factual_agent, fp))
+        .filter(|o| o.second_step > c)
+        .is_some_and(|o| (o.first == pair.factual_agent) != (outcome.first == me));
+    if flipped {
+        sums.flipped.1 += 1;
+        sums.flipped.0 += usize::from(correct);
     }
 }
 

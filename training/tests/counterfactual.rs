@@ -99,6 +99,8 @@ fn a_model_that_predicts_the_rerun_scores_perfectly() {
     assert!((r.model.predicted_change_m.unwrap() - r.model.no_reaction_error_m.unwrap()).abs() < 1e-5);
     assert!(r.model.order_pairs >= 3, "{:?}", r.model);
     assert_eq!(r.model.order_accuracy, Some(1.0));
+    assert!(r.model.order_flip_pairs >= 1 && r.model.order_flip_pairs < r.model.order_pairs, "{:?}", r.model);
+    assert_eq!(r.model.order_flip_accuracy, Some(1.0));
     assert_eq!(r.model.horizon_s, 8.0);
     // Constant velocity cannot react: its reaction error is the no-reaction error.
     let cv = &r.constant_velocity;
@@ -120,6 +122,10 @@ fn a_model_that_ignores_the_intervention_scores_like_no_reaction() {
     // Whoever went first in the factual future is predicted to go first again: wrong where the
     // intervention changed the order.
     assert!(r.model.order_accuracy.unwrap() < 1.0, "{:?}", r.model);
+    // … and it is wrong on the pairs whose order the intervention changed, far more often than on
+    // all pairs.
+    let flips = r.model.order_flip_accuracy.unwrap();
+    assert!(flips < 0.5 && flips < r.model.order_accuracy.unwrap(), "{:?}", r.model);
 }
 
 #[test]

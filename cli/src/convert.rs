@@ -51,6 +51,18 @@ pub struct Change {
 }
 
 impl Change {
+    /// One line: the scenes, the points compared, the largest and mean move, the largest
+    /// probability change.
+    pub fn describe(&self, scenes: usize) -> String {
+        format!(
+            "  predictions moved on {scenes} scenes (MP, CMP, GCP; both heads; {} future points): max {:.5} m, mean {:.6} m; largest probability change {:.6}",
+            self.points,
+            self.max_m,
+            self.mean_m(),
+            self.max_probability
+        )
+    }
+
     pub fn mean_m(&self) -> f64 {
         if self.points == 0 { 0.0 } else { self.sum_m / self.points as f64 }
     }
@@ -112,14 +124,7 @@ pub fn run(args: ConvertArgs) -> anyhow::Result<()> {
         let Some(set) = &set else { continue };
         let (other_config, other) = weights::from_bytes(&converted, &device)?;
         let change = prediction_change((&model, &config), (&other, &other_config), set, &device)?;
-        println!(
-            "  predictions moved on {} scenes (MP, CMP, GCP; both heads; {} future points): max {:.4} m, mean {:.5} m; largest probability change {:.5}",
-            set.len(),
-            change.points,
-            change.max_m,
-            change.mean_m(),
-            change.max_probability
-        );
+        println!("{}", change.describe(set.len()));
     }
     Ok(())
 }

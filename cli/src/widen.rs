@@ -86,13 +86,6 @@ pub fn run(args: WidenArgs) -> anyhow::Result<()> {
     }
     let set = scene_set(&args.scene_dirs, None, Split::Test, 0)?;
     let change = prediction_change((&model, &config), (&wide, &wide_config), &set, &device)?;
-    println!(
-        "  predictions moved on {} scenes (MP, CMP, GCP; both heads; {} future points): max {:.5} m, mean {:.6} m; largest probability change {:.6}",
-        set.len(),
-        change.points,
-        change.max_m,
-        change.mean_m(),
-        change.max_probability
-    );
+    println!("{}", change.describe(set.len()));
     Ok(())
 }

@@ -6,7 +6,8 @@
 //! analytic forward FLOPs ([`flops`]). Everything takes `[batch, agents, time, d]` tensors.
 //!
 //! Ours, not the paper's: the decoder's anchored outputs ([`decoder::Decoder::anchor_trajectories`],
-//! `ModelConfig::anchored_outputs`).
+//! `ModelConfig::anchored_outputs`) and the widening of a trained model to twice its width with
+//! the same function ([`widen`], Net2WiderNet).
 
 pub mod batch_norm;
 pub mod cross_attention;

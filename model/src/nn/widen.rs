@@ -190,7 +190,10 @@ pub fn widened_config(config: &ModelConfig) -> ModelConfig {
 impl SceneTransformer {
     /// This model (of `config`) widened to [`widened_config`]: the same function exactly (up to
     /// float rounding), with the copies of every unit read by weights split at random by up to
-    /// `±split` (see the module documentation). `split` must lie in `[0, 1]`.
+    /// `±split` (see the module documentation).
+    ///
+    /// # Panics
+    /// If `split` is not in `[0, 1]` (a weight read with `1 − r < 0` would flip its sign).
     pub fn widened<R: Rng>(
         &self,
         config: &ModelConfig,
@@ -198,9 +201,10 @@ impl SceneTransformer {
         rng: &mut R,
         device: &Device,
     ) -> (ModelConfig, SceneTransformer) {
+        assert!((0.0..=1.0).contains(&split), "the split must lie in [0, 1], got {split}");
         let wide_config = widened_config(config);
         let template = wide_config.init(device);
-        let mut widener = Widener { rng, split: split.clamp(0.0, 1.0), device: device.clone() };
+        let mut widener = Widener { rng, split, device: device.clone() };
         let encoder = widener.encoder(&self.encoder, &template.encoder);
         let decoder = widener.decoder(&self.decoder, &template.decoder, config.d_model);
         (wide_config, SceneTransformer { encoder, decoder })

@@ -12,6 +12,7 @@ use model::artifact::model_card::{CARD_FILE_SUFFIX, ModelCard};
 use model::artifact::weights;
 use model::output::metrics::{MetricsReport, MissCriterion, POOLED, TYPE_MEAN};
 use std::path::{Path, PathBuf};
+use training::av_dependence::{DependenceReport, DependenceScorer, Dependences};
 use training::counterfactual::{Conditioning, CounterfactualMetrics, evaluate_counterfactuals, pair_up};
 use training::evaluate::{EvalOptions, EvalReport, EvalTask, ScoredView, evaluate_views_into};
 use training::goal_path::{GoalPathReport, goal_path_report};
@@ -272,7 +273,20 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         .as_ref()
         .map(|dir| ReportWriter::create(dir, &model_id, options.task, formulation, &config, &options))
         .transpose()?;
+    // With motion prediction, the scenes are read once here: for the goal paths, and to re-run
+    // the synthetic ones under the AV's interventions (which others depend on the AV: CMP
+    // against MP on both groups apart, `training::av_dependence`).
+    let scenes = if options.task == EvalTask::Mp {
+        (0..set.len()).map(|i| set.get(i)).collect::<Result<Vec<_>, _>>()?
+    } else {
+        Vec::new()
+    };
+    let mut dependence = (options.task == EvalTask::Mp)
+        .then(|| DependenceScorer::new(Dependences::measure(&scenes), formulation, config.num_futures, &options));
     let mut sink = |view: ScoredView<'_>| {
+        if let Some(d) = dependence.as_mut() {
+            d.add(&view);
+        }
         if let Some(w) = writer.as_mut() {
             w.add(view)
         }
@@ -286,9 +300,9 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             let h = r.model.marginal.iter().map(|row| row.horizon.clone()).next_back().unwrap_or_default();
             r.model.marginal_row(&h, POOLED).and_then(|row| row.min_ade)
         };
-        let scenes = (0..set.len()).map(|i| set.get(i)).collect::<Result<Vec<_>, _>>()?;
         let goal_path = goal_path_report(&model, &config, &scenes, &device)?;
-        let findings = (others(&cmp), others(&mp_others), goal_path);
+        let by_dependence = dependence.take().expect("made for motion prediction").finish();
+        let findings = (others(&cmp), others(&mp_others), goal_path, by_dependence);
         (mp, Some(findings))
     } else {
         let tasks = [options.task];
@@ -309,10 +323,11 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     }
     if args.json {
         let mut value = tagged(serde_json::to_value(&report)?, &args);
-        if let Some((cmp, mp, goal_path)) = findings {
+        if let Some((cmp, mp, goal_path, by_dependence)) = findings {
             value["findings"] = serde_json::json!({
                 "cmp_others_min_ade": cmp,
                 "mp_others_min_ade": mp,
+                "cmp_by_av_dependence": by_dependence,
                 "gcp_av_path_m": goal_path,
             });
         }
@@ -340,12 +355,13 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             o.scenes_with_lanes,
             o.scenes_without_map
         );
-        if let Some((cmp, mp, goal_path)) = findings {
+        if let Some((cmp, mp, goal_path, by_dependence)) = findings {
             println!(
                 "  the other agents' minADE with the AV's future shown (CMP) {} against {} without (MP)",
                 fmt(cmp),
                 fmt(mp)
             );
+            print_dependence(&by_dependence);
             print_goal_path("true goals", &goal_path);
         }
     }
@@ -355,6 +371,26 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+fn print_dependence(r: &DependenceReport) {
+    let pct = |c: Option<f64>| c.map_or_else(|| "-".to_string(), |c| format!("{:+.1} %", 100.0 * c));
+    if r.scenes > 0 {
+        println!("  split by what the simulator's re-runs of the AV move (> 2 m), {} synthetic scenes:", r.scenes);
+        for (name, g) in [("depend on the AV", &r.dependent), ("do not", &r.independent)] {
+            println!(
+                "    {name:<17} {:>5} agents: CMP {} against MP {} ({}), constant velocity {}",
+                g.agents,
+                fmt(g.cmp_min_ade),
+                fmt(g.mp_min_ade),
+                pct(g.cmp_change),
+                fmt(g.cv_min_ade)
+            );
+        }
+    }
+    if let Some((scene, why)) = &r.first_left_out {
+        println!("  {} scenes not split by dependence on the AV (first: {scene}, {why})", r.scenes_left_out);
+    }
 }
 
 fn print_goal_path(name: &str, r: &GoalPathReport) {

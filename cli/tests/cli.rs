@@ -181,6 +181,16 @@ fn eval_scores_counterfactuals_and_finding_5() {
     let v: serde_json::Value = serde_json::from_str(&out).expect("JSON");
     assert!(v["findings"]["cmp_others_min_ade"].as_f64().is_some(), "{v}");
     assert!(v["findings"]["mp_others_min_ade"].as_f64().is_some(), "{v}");
+    // … split by which others the simulator's re-runs of the AV move: the two groups are all the
+    // others, their agent-weighted MP minADE the whole one's.
+    let split = &v["findings"]["cmp_by_av_dependence"];
+    assert_eq!(split["scenes"], 2, "{v}");
+    let others = v["findings"]["mp_others_min_ade"].as_f64().unwrap();
+    let (d, i) = (&split["dependent"], &split["independent"]);
+    let (nd, ni) = (d["agents"].as_f64().unwrap(), i["agents"].as_f64().unwrap());
+    let group = |g: &serde_json::Value| g["mp_min_ade"].as_f64().unwrap_or(0.0);
+    let weighted = (nd * group(d) + ni * group(i)) / (nd + ni);
+    assert!((weighted - others).abs() < 1e-6, "{weighted} against {others}: {v}");
     // The AV's path to its goal: the most likely future's, the anchors', and the best future's,
     // never farther than the most likely one (it is one of the futures).
     let path = &v["findings"]["gcp_av_path_m"];

@@ -290,7 +290,7 @@ pub struct AgentCountRow {
     pub cv_min_ade: Option<f64>,
 }
 
-fn horizons_for(options: &EvalOptions, scene: &Scene) -> Vec<Horizon> {
+pub(crate) fn horizons_for(options: &EvalOptions, scene: &Scene) -> Vec<Horizon> {
     let dt = scene.timing.dt;
     let future = scene.timing.num_steps - scene.timing.current_step - 1;
     match &options.horizons {

@@ -5,6 +5,7 @@
 //! loss ([`reaction_loss`]); the browsable evaluation report of `eval --report` ([`report`]). The `scene-transformer` CLI only parses flags, picks the device and shows
 //! progress.
 
+pub mod av_dependence;
 pub mod checkpoint;
 pub mod config;
 pub mod counterfactual;

@@ -35,6 +35,7 @@ use super::simulate::{self, SimConfig};
 use super::{GENERATOR_VERSION, GeneratorConfig, Layout, Split, stats};
 use scene::Scene;
 use serde::Serialize;
+use std::collections::BTreeSet;
 use std::fmt;
 use std::str::FromStr;
 
@@ -422,6 +423,43 @@ pub fn select(factual: &Scene, k: usize) -> Result<Selection, CounterfactualErro
     Ok(out)
 }
 
+/// Which agents' futures depend on one agent's behaviour in the simulator ([`dependence`]).
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Dependence {
+    /// Ids of the agents (never the intervened one) that at least one re-run moved by more than
+    /// [`REACTION_THRESHOLD_M`] at some future step.
+    pub dependent: BTreeSet<String>,
+    /// The behavioural interventions that applied, in [`Intervention::BEHAVIOURS`] order: the
+    /// re-runs `dependent` was measured on.
+    pub interventions: Vec<&'static str>,
+}
+
+/// Re-runs `factual` once per behavioural intervention on `agent` ([`Intervention::BEHAVIOURS`]:
+/// go first, yield, stop, brake hard, another route, faster, slower; those that do not apply
+/// are left out) and returns the agents some re-run moves by more than [`REACTION_THRESHOLD_M`]:
+/// the agents whose future the simulator makes depend on `agent`'s. Every applied re-run
+/// counts, a collision or not: it is the simulator's answer either way. Only these agents can
+/// gain from conditioning on `agent`'s future through its effect on them; the others' futures
+/// are the same whatever it does.
+pub fn dependence(factual: &Scene, agent: usize) -> Result<Dependence, CounterfactualError> {
+    let mut out = Dependence::default();
+    for intervention in Intervention::BEHAVIOURS {
+        let cf = match counterfactual(factual, agent, &intervention) {
+            Ok(cf) => cf,
+            Err(CounterfactualError::NotApplicable { .. }) => continue,
+            Err(e) => return Err(e),
+        };
+        out.interventions.push(intervention.name());
+        out.dependent.extend(
+            reactions(factual, &cf.scene, agent)
+                .into_iter()
+                .filter(|r| r.max_shift_m > REACTION_THRESHOLD_M)
+                .map(|r| r.agent),
+        );
+    }
+    Ok(out)
+}
+
 /// Per intervention, over a set of scenes: how often it applied and made another agent react.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct InterventionStats {
@@ -535,6 +573,41 @@ mod tests {
 
     fn scene(index: u64) -> Scene {
         generate(&GeneratorConfig::default(), 3, Split::Test, index)
+    }
+
+    #[test]
+    fn dependence_is_every_agent_a_re_run_moves_more_than_the_threshold() {
+        let mut some_dependent = false;
+        let mut some_independent = false;
+        for index in 0..6 {
+            let s = scene(index);
+            let av = s.av.unwrap();
+            let d = dependence(&s, av).unwrap();
+            let selection = select(&s, Intervention::BEHAVIOURS.len()).unwrap();
+            let applied: Vec<&str> = selection.applied_shifts.iter().map(|(name, ..)| *name).collect();
+            assert_eq!(d.interventions, applied, "{}", s.id);
+            assert!(!d.dependent.contains(&s.agents[av].id), "the intervened agent is not its own reaction");
+            // Every agent seen at the current step is dependent exactly when one applied re-run
+            // moves it more than the threshold.
+            let c = s.timing.current_step;
+            for (i, a) in s.agents.iter().enumerate().filter(|(i, a)| *i != av && a.track.valid[c]) {
+                let moved = Intervention::BEHAVIOURS.iter().filter_map(|x| counterfactual(&s, av, x).ok()).any(|cf| {
+                    let b = cf.scene.agents.iter().find(|b| b.id == a.id).unwrap();
+                    (c + 1..s.timing.num_steps).any(|t| {
+                        a.track.valid[t]
+                            && b.track.valid[t]
+                            && (a.track.x[t] - b.track.x[t]).hypot(a.track.y[t] - b.track.y[t]) > REACTION_THRESHOLD_M
+                    })
+                });
+                assert_eq!(d.dependent.contains(&a.id), moved, "{} agent {i} ({})", s.id, a.id);
+                some_dependent |= moved;
+                some_independent |= !moved;
+            }
+        }
+        assert!(some_dependent && some_independent, "the scenes have both kinds of agents");
+        let mut real = scene(0);
+        real.metadata.extra.remove("generator");
+        assert!(matches!(dependence(&real, 0), Err(CounterfactualError::NotSynthetic(_))));
     }
 
     #[test]

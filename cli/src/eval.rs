@@ -377,15 +377,22 @@ fn print_dependence(r: &DependenceReport) {
     let pct = |c: Option<f64>| c.map_or_else(|| "-".to_string(), |c| format!("{:+.1} %", 100.0 * c));
     if r.scenes > 0 {
         println!("  split by what the simulator's re-runs of the AV move (> 2 m), {} synthetic scenes:", r.scenes);
-        for (name, g) in [("depend on the AV", &r.dependent), ("do not", &r.independent)] {
-            println!(
-                "    {name:<17} {:>5} agents: CMP {} against MP {} ({}), constant velocity {}",
-                g.agents,
-                fmt(g.cmp_min_ade),
-                fmt(g.mp_min_ade),
-                pct(g.cmp_change),
-                fmt(g.cv_min_ade)
-            );
+        let groups = [
+            ("depend on the AV", &r.dependent, &r.dependent_by_kind),
+            ("do not", &r.independent, &r.independent_by_kind),
+        ];
+        for (name, all, kinds) in groups {
+            for (label, g) in std::iter::once((name, all)).chain(kinds.iter().map(|k| ("", k))) {
+                let label = if label.is_empty() { format!("  {}", g.kind) } else { label.to_string() };
+                println!(
+                    "    {label:<17} {:>5} agents: CMP {} against MP {} ({}), constant velocity {}",
+                    g.agents,
+                    fmt(g.cmp_min_ade),
+                    fmt(g.mp_min_ade),
+                    pct(g.cmp_change),
+                    fmt(g.cv_min_ade)
+                );
+            }
         }
     }
     if let Some((scene, why)) = &r.first_left_out {

@@ -12,11 +12,11 @@
 //! Real scenes (no simulator to re-run) and synthetic scenes that cannot be re-run (another
 //! generator version) are left out of the split and counted with the reason.
 
-use crate::evaluate::{EvalOptions, EvalTask, ScoredView, Scorer, horizons_for};
+use crate::evaluate::{EvalOptions, EvalReport, EvalTask, ScoredView, Scorer, horizons_for};
 use data::synthetic::counterfactual::{CounterfactualError, dependence};
 use model::nn::loss::LossFormulation;
 use model::output::metrics::POOLED;
-use scene::Scene;
+use scene::{AgentKind, Scene};
 use serde::Serialize;
 use std::collections::{BTreeSet, HashMap};
 
@@ -63,16 +63,48 @@ impl Dependences {
     }
 }
 
-/// One group of agents: how many, and their minADE at the longest horizon under CMP, under MP
-/// and for constant velocity (the same under both: it never reads the AV's future).
+/// One group of agents (all of them, or one kind): how many, and their minADE at the longest
+/// horizon under CMP, under MP and for constant velocity (the same under both: it never reads
+/// the AV's future).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct GroupRow {
+    /// `all`, or the agent kind.
+    pub kind: String,
     pub agents: usize,
     pub cmp_min_ade: Option<f64>,
     pub mp_min_ade: Option<f64>,
     /// `cmp / mp − 1`: negative when showing the AV's future helps.
     pub cmp_change: Option<f64>,
     pub cv_min_ade: Option<f64>,
+}
+
+impl GroupRow {
+    /// The `kind` rows of a group's CMP and MP reports at their longest horizon; `None` when
+    /// the group has no such agents.
+    fn of(cmp: &EvalReport, mp: &EvalReport, kind: &str) -> Option<GroupRow> {
+        let h = mp.model.marginal.iter().map(|row| row.horizon.clone()).next_back()?;
+        let m = mp.model.marginal_row(&h, kind)?;
+        let cmp_min_ade = cmp.model.marginal_row(&h, kind).and_then(|row| row.min_ade);
+        Some(GroupRow {
+            kind: kind.to_string(),
+            agents: m.agents,
+            cmp_min_ade,
+            mp_min_ade: m.min_ade,
+            cmp_change: cmp_min_ade.zip(m.min_ade).map(|(c, m)| c / m - 1.0),
+            cv_min_ade: mp.constant_velocity.marginal_row(&h, kind).and_then(|row| row.min_ade),
+        })
+    }
+
+    fn empty(kind: &str) -> GroupRow {
+        GroupRow {
+            kind: kind.into(),
+            agents: 0,
+            cmp_min_ade: None,
+            mp_min_ade: None,
+            cmp_change: None,
+            cv_min_ade: None,
+        }
+    }
 }
 
 /// CMP against MP on the AV-dependent and on the other agents.
@@ -82,6 +114,9 @@ pub struct DependenceReport {
     pub scenes: usize,
     pub dependent: GroupRow,
     pub independent: GroupRow,
+    /// The same by agent kind (kinds with agents in the group).
+    pub dependent_by_kind: Vec<GroupRow>,
+    pub independent_by_kind: Vec<GroupRow>,
     /// Scenes not split (real, or not re-runnable), with the first reason.
     pub scenes_left_out: usize,
     pub first_left_out: Option<(String, String)>,
@@ -146,37 +181,25 @@ impl DependenceScorer {
 
     /// The report: each group's CMP and MP minADE at the longest horizon.
     pub fn finish(self) -> DependenceReport {
-        let rows = self.scorers.map(|s| s.map(Scorer::finish));
-        let group = |cmp: Option<&crate::evaluate::EvalReport>, mp: Option<&crate::evaluate::EvalReport>| {
-            let last = |r: Option<&crate::evaluate::EvalReport>| {
-                r.and_then(|r| {
-                    let h = r.model.marginal.iter().map(|row| row.horizon.clone()).next_back()?;
-                    Some((
-                        r.model.marginal_row(&h, POOLED).map(|row| (row.agents, row.min_ade)),
-                        r.constant_velocity.marginal_row(&h, POOLED).and_then(|row| row.min_ade),
-                    ))
-                })
-            };
-            let (c, m) = (last(cmp), last(mp));
-            let agents = m.and_then(|(row, _)| row.map(|(n, _)| n)).unwrap_or(0);
-            let cmp_min_ade = c.and_then(|(row, _)| row.and_then(|(_, v)| v));
-            let mp_min_ade = m.and_then(|(row, _)| row.and_then(|(_, v)| v));
-            GroupRow {
-                agents,
-                cmp_min_ade,
-                mp_min_ade,
-                cmp_change: cmp_min_ade.zip(mp_min_ade).map(|(c, m)| c / m - 1.0),
-                cv_min_ade: m.and_then(|(_, cv)| cv),
-            }
+        let reports = self.scorers.map(|s| s.map(Scorer::finish));
+        let group = |k: usize| match &reports {
+            Some(r) => (
+                GroupRow::of(&r[k], &r[k + 1], POOLED).unwrap_or_else(|| GroupRow::empty(POOLED)),
+                AgentKind::ALL
+                    .iter()
+                    .filter_map(|kind| GroupRow::of(&r[k], &r[k + 1], kind.as_str()))
+                    .filter(|row| row.agents > 0)
+                    .collect(),
+            ),
+            None => (GroupRow::empty(POOLED), Vec::new()),
         };
-        let (dependent, independent) = match &rows {
-            Some([cd, md, ci, mi]) => (group(Some(cd), Some(md)), group(Some(ci), Some(mi))),
-            None => (group(None, None), group(None, None)),
-        };
+        let ((dependent, dependent_by_kind), (independent, independent_by_kind)) = (group(0), group(2));
         DependenceReport {
             scenes: self.scenes.len(),
             dependent,
             independent,
+            dependent_by_kind,
+            independent_by_kind,
             scenes_left_out: self.dependences.left_out.len(),
             first_left_out: self.dependences.left_out.first().cloned(),
         }
@@ -264,5 +287,16 @@ mod tests {
         close(report.independent.cmp_min_ade, 3.0);
         close(report.independent.mp_min_ade, 1.0);
         assert_eq!(report.scenes_left_out, 1);
+        for (all, kinds) in
+            [(&report.dependent, &report.dependent_by_kind), (&report.independent, &report.independent_by_kind)]
+        {
+            assert_eq!(kinds.iter().map(|k| k.agents).sum::<usize>(), all.agents, "{kinds:?}");
+            assert!(
+                kinds
+                    .iter()
+                    .all(|k| k.kind != POOLED && (k.cmp_change.unwrap() - all.cmp_change.unwrap()).abs() < 1e-5),
+                "{kinds:?}"
+            );
+        }
     }
 }

@@ -5,9 +5,10 @@
 //! intervention on the AV ([`data::synthetic::counterfactual::dependence`]); an agent some re-run
 //! moves by more than 2 m *depends on the AV*, every other agent's future is the same whatever
 //! the AV does. [`DependenceScorer`] scores the CMP and MP views of the other agents on the two
-//! groups apart (`eval` prints it beside CMP against MP on everyone): a gain on the independent
-//! agents is noise or a shortcut, and the whole gain CMP can give is bounded by the dependent
-//! agents' share of the error.
+//! groups apart (`eval` prints it beside CMP against MP on everyone). On the dependent agents
+//! CMP can gain through the AV's effect on them (a follower braking behind it); on the others
+//! only through what the AV's future reveals about them (the AV slowing behind a leader says the
+//! leader slowed), never through an effect.
 //!
 //! Real scenes (no simulator to re-run) and synthetic scenes that cannot be re-run (another
 //! generator version) are left out of the split and counted with the reason.

@@ -145,6 +145,13 @@ pub struct CounterfactualMetrics {
     pub no_reaction_error_m: Option<f64>,
     /// The mean length of the predicted change (0 for a predictor that does not react).
     pub predicted_change_m: Option<f64>,
+    /// `reaction_error_m` with the change read from one future index in both predictions, the
+    /// factual prediction's most likely (the same mode, shifted or not): what is left when
+    /// the most likely future does not switch between modes.
+    pub reaction_error_same_future_m: Option<f64>,
+    /// The same with the best future index per agent (the one whose change is closest to the
+    /// true change over the agent's steps): does any mode move the right way?
+    pub reaction_error_best_future_m: Option<f64>,
     pub order_accuracy: Option<f64>,
     /// Pairs whose order at the conflict was scored.
     pub order_pairs: usize,
@@ -163,6 +170,8 @@ struct Sums {
     fde: (f64, usize),
     /// Sums of the reaction error, the true change and the predicted change; steps counted.
     reaction: (f64, f64, f64, usize),
+    /// Sums of the reaction error of the same future index and of the best one (same steps).
+    reaction_index: (f64, f64),
     order: (usize, usize),
     /// Correct and scored orders on the pairs whose intervention changed the order.
     flipped: (usize, usize),
@@ -180,6 +189,8 @@ impl Sums {
             reaction_error_m: mean((self.reaction.0, self.reaction.3)),
             no_reaction_error_m: mean((self.reaction.1, self.reaction.3)),
             predicted_change_m: mean((self.reaction.2, self.reaction.3)),
+            reaction_error_same_future_m: mean((self.reaction_index.0, self.reaction.3)),
+            reaction_error_best_future_m: mean((self.reaction_index.1, self.reaction.3)),
             order_accuracy: (self.order.1 > 0).then(|| self.order.0 as f64 / self.order.1 as f64),
             order_pairs: self.order.1,
             order_flip_accuracy: (self.flipped.1 > 0).then(|| self.flipped.0 as f64 / self.flipped.1 as f64),
@@ -279,19 +290,30 @@ fn add_pair(
             sums.fde.0 += fde;
             sums.fde.1 += 1;
         }
-        // The predicted change of the most likely future against the true change.
-        let (p_cf, p_f) = (&a_cf.positions[cf_best[i_cf]], &a_f.positions[f_best[i_f]]);
-        for &k in &both {
+        // The predicted change of the most likely future against the true change; the same
+        // with one future index in both (the factual's most likely, then the best).
+        let change_error = |p_cf: &[[f32; 3]], p_f: &[[f32; 3]], k: usize| {
             let predicted = [p_cf[k][0] as f64 - p_f[k][0] as f64, p_cf[k][1] as f64 - p_f[k][1] as f64];
             let truth = [
                 t_cf.positions[k][0] as f64 - t_f.positions[k][0] as f64,
                 t_cf.positions[k][1] as f64 - t_f.positions[k][1] as f64,
             ];
-            sums.reaction.0 += dist(predicted, truth);
-            sums.reaction.1 += dist([0.0, 0.0], truth);
-            sums.reaction.2 += dist([0.0, 0.0], predicted);
+            (dist(predicted, truth), dist([0.0, 0.0], truth), dist([0.0, 0.0], predicted))
+        };
+        let (p_cf, p_f) = (&a_cf.positions[cf_best[i_cf]], &a_f.positions[f_best[i_f]]);
+        for &k in &both {
+            let (error, truth, predicted) = change_error(p_cf, p_f, k);
+            sums.reaction.0 += error;
+            sums.reaction.1 += truth;
+            sums.reaction.2 += predicted;
             sums.reaction.3 += 1;
         }
+        let index_error = |j: usize| {
+            let (p_cf, p_f) = (a_cf.positions.get(j), a_f.positions.get(j));
+            p_cf.zip(p_f).map_or(f64::INFINITY, |(p_cf, p_f)| both.iter().map(|&k| change_error(p_cf, p_f, k).0).sum())
+        };
+        sums.reaction_index.0 += index_error(f_best[i_f]);
+        sums.reaction_index.1 += (0..a_f.positions.len()).map(index_error).fold(f64::INFINITY, f64::min);
     }
     // Who passes the conflict first.
     let Some([a, b]) = cf.interacting_pair else { return };

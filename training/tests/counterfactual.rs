@@ -111,6 +111,51 @@ fn a_model_that_predicts_the_rerun_scores_perfectly() {
     assert!(stops.pairs >= 5 && stops.reacting_agents >= 1, "{stops:?}");
 }
 
+/// `a`'s and `b`'s single futures as two futures of one prediction, with joint probabilities
+/// `joint` (each agent's marginal probabilities the same).
+fn two_futures(a: Prediction, b: Prediction, joint: [f32; 2]) -> Prediction {
+    let merge = |x: &Forecast, y: &Forecast, with_joint: bool| Forecast {
+        agents: x
+            .agents
+            .iter()
+            .zip(&y.agents)
+            .map(|(x, y)| AgentForecast {
+                agent: x.agent,
+                positions: vec![x.positions[0].clone(), y.positions[0].clone()],
+                headings: vec![x.headings[0].clone(), y.headings[0].clone()],
+                scales: vec![x.scales[0].clone(), y.scales[0].clone()],
+                probabilities: joint.to_vec(),
+            })
+            .collect(),
+        joint: with_joint.then(|| joint.to_vec()),
+    };
+    Prediction { joint: merge(&a.joint, &b.joint, true), marginal: merge(&a.marginal, &b.marginal, false), ..a }
+}
+
+#[test]
+fn the_change_is_read_from_the_most_likely_future_the_same_future_and_the_best_one() {
+    // The factual prediction: the factual truth twice, the first most likely. The counterfactual
+    // one: the factual truth, then the re-run, the re-run most likely. Its most likely future
+    // switches to the re-run (exact change); future 0 in both does not move (no reaction); the
+    // best index is 1 (exact).
+    let pairs = pair_up(&scenes()).unwrap();
+    let mut scorer = CounterfactualScorer::new(LossFormulation::Joint, Conditioning::Future);
+    for p in &pairs {
+        let (f, cf) = (&p.factual, &p.counterfactual);
+        let stays = predict_as(f, p.factual_agent, &|a| truth(f, a));
+        let factual = two_futures(stays.clone(), stays, [0.6, 0.4]);
+        let stays = predict_as(cf, p.counterfactual_agent, &|a| truth(f, same(cf, f, a)));
+        let reacts = predict_as(cf, p.counterfactual_agent, &|a| truth(cf, a));
+        scorer.add(p, &factual, &two_futures(stays, reacts, [0.4, 0.6]));
+    }
+    let m = scorer.finish().model;
+    let none = m.no_reaction_error_m.unwrap();
+    assert!(none > 1.0, "{m:?}");
+    assert!(m.reaction_error_m.unwrap() < 1e-5, "{m:?}");
+    assert!((m.reaction_error_same_future_m.unwrap() - none).abs() < 1e-5, "{m:?}");
+    assert!(m.reaction_error_best_future_m.unwrap() < 1e-5, "{m:?}");
+}
+
 #[test]
 fn a_model_that_ignores_the_intervention_scores_like_no_reaction() {
     let pairs = pair_up(&scenes()).unwrap();

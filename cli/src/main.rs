@@ -1,5 +1,6 @@
 //! `scene-transformer`: the native command line of the project.
 
+mod allocator;
 mod backend;
 mod bench;
 mod convert;
@@ -51,6 +52,7 @@ enum Command {
 }
 
 fn main() -> anyhow::Result<()> {
+    allocator::keep_freed_memory();
     match Cli::parse().command {
         Command::Generate(args) => generate::run(args),
         Command::Inspect(args) => inspect::run(args),

@@ -214,7 +214,7 @@ mod tests {
     use data::synthetic::{GeneratorConfig, Split, generate};
     use model::input::features::{FeatureConfig, scene_features};
     use model::input::masks::TaskMask;
-    use model::output::forecast::{AgentForecast, AgentTruth, Forecast};
+    use model::output::forecast::{AgentForecast, AgentTruth};
 
     /// One future per other agent to predict: its truth, moved by `offset(agent)` metres along x
     /// at every step (its ADE is that offset).
@@ -229,22 +229,11 @@ mod tests {
             .iter()
             .map(|t| {
                 let d = offset(t.agent);
-                AgentForecast {
-                    agent: t.agent,
-                    positions: vec![t.positions.iter().map(|p| [p[0] + d, p[1], p[2]]).collect()],
-                    headings: vec![t.headings.clone()],
-                    scales: vec![vec![[1.0, 1.0]; t.positions.len()]],
-                    probabilities: vec![1.0],
-                }
+                let moved = t.positions.iter().map(|p| [p[0] + d, p[1], p[2]]).collect();
+                AgentForecast::certain(t.agent, moved, t.headings.clone())
             })
             .collect();
-        Prediction {
-            scene_id: scene.id.clone(),
-            joint: Forecast { agents: agents.clone(), joint: Some(vec![1.0]) },
-            marginal: Forecast { agents, joint: None },
-            features,
-            truths,
-        }
+        Prediction::certain(scene.id.clone(), features, agents, truths)
     }
 
     #[test]

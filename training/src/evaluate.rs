@@ -17,7 +17,7 @@ use model::input::features::SceneFeatures;
 use model::input::masks::TaskMask;
 use model::nn::loss::LossFormulation;
 use model::output::baseline::constant_velocity;
-use model::output::forecast::{AGGREGATION_RADIUS, AgentTruth, Forecast};
+use model::output::forecast::{AGGREGATION_RADIUS, AgentForecast, AgentTruth, Forecast};
 use model::output::metrics::{Horizon, MetricsAccumulator, MetricsReport, MissCriterion, POOLED, pair_forecast};
 use model::output::offroad::{Definition, DrivableArea, OffroadCount};
 use model::predict::PredictError;
@@ -125,6 +125,19 @@ pub struct Prediction {
 }
 
 impl Prediction {
+    /// A deterministic prediction: one certain future per agent ([`Forecast::certain`]), the
+    /// same in both views.
+    pub fn certain(
+        scene_id: String,
+        features: SceneFeatures,
+        agents: Vec<AgentForecast>,
+        truths: Vec<AgentTruth>,
+    ) -> Prediction {
+        let joint = Forecast::certain(agents);
+        let marginal = Forecast { agents: joint.agents.clone(), joint: None };
+        Prediction { scene_id, features, joint, marginal, truths }
+    }
+
     /// The same prediction scored on the agents `keep` accepts only (the futures and scores of
     /// the others are left out; joint scores are the scene's, unchanged).
     pub fn restricted(&self, keep: impl Fn(usize) -> bool) -> Prediction {

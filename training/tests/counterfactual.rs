@@ -39,23 +39,10 @@ fn predict_as(scene: &Scene, agent: usize, truth_of: &dyn Fn(usize) -> AgentTrut
         .iter()
         .map(|&a| {
             let t = truth_of(a);
-            let steps = t.positions.len();
-            AgentForecast {
-                agent: a,
-                positions: vec![t.positions.clone()],
-                headings: vec![t.headings.clone()],
-                scales: vec![vec![[1.0, 1.0]; steps]],
-                probabilities: vec![1.0],
-            }
+            AgentForecast::certain(a, t.positions, t.headings)
         })
         .collect();
-    Prediction {
-        scene_id: scene.id.clone(),
-        joint: Forecast { agents: agents.clone(), joint: Some(vec![1.0]) },
-        marginal: Forecast { agents, joint: None },
-        features,
-        truths,
-    }
+    Prediction::certain(scene.id.clone(), features, agents, truths)
 }
 
 fn truth(scene: &Scene, a: usize) -> AgentTruth {

@@ -32,14 +32,8 @@ pub fn constant_velocity(scene: &Scene, frame: &SceneFrame, agents: &[usize]) ->
                     [p[0] + v[0] * elapsed, p[1] + v[1] * elapsed, p[2]]
                 })
                 .collect();
-            AgentForecast {
-                agent: a,
-                positions: vec![positions],
-                headings: vec![vec![h; horizon]],
-                scales: vec![vec![[1.0, 1.0]; horizon]],
-                probabilities: vec![1.0],
-            }
+            AgentForecast::certain(a, positions, vec![h; horizon])
         })
         .collect();
-    Forecast { agents, joint: Some(vec![1.0]) }
+    Forecast::certain(agents)
 }

@@ -31,6 +31,21 @@ pub struct AgentForecast {
     pub probabilities: Vec<f32>,
 }
 
+impl AgentForecast {
+    /// One future, certain (probability 1, unit scales): a deterministic predictor's (constant
+    /// velocity, a hand-made prediction in a test).
+    pub fn certain(agent: usize, positions: Vec<[f32; 3]>, headings: Vec<f32>) -> AgentForecast {
+        let steps = positions.len();
+        AgentForecast {
+            agent,
+            positions: vec![positions],
+            headings: vec![headings],
+            scales: vec![vec![[1.0, 1.0]; steps]],
+            probabilities: vec![1.0],
+        }
+    }
+}
+
 /// The futures of the evaluated agents of one scene.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Forecast {
@@ -153,6 +168,12 @@ impl Forecast {
             })
             .collect();
         Forecast { agents, joint: joint.then_some(joint_probabilities) }
+    }
+
+    /// One certain future per agent ([`AgentForecast::certain`]), as one joint future of
+    /// probability 1.
+    pub fn certain(agents: Vec<AgentForecast>) -> Forecast {
+        Forecast { agents, joint: Some(vec![1.0]) }
     }
 
     /// Number of futures `F`.

@@ -12,7 +12,7 @@ use model::artifact::model_card::{CARD_FILE_SUFFIX, ModelCard};
 use model::artifact::weights;
 use model::output::metrics::{MetricsReport, MissCriterion, POOLED, TYPE_MEAN};
 use std::path::{Path, PathBuf};
-use training::av_dependence::{DependenceReport, DependenceScorer, Dependences};
+use training::av_dependence::{DependenceReport, DependenceScorer, Dependences, GroupRow};
 use training::counterfactual::{Conditioning, CounterfactualMetrics, evaluate_counterfactuals, pair_up};
 use training::evaluate::{EvalOptions, EvalReport, EvalTask, ScoredView, evaluate_views_into};
 use training::goal_path::{GoalPathReport, goal_path_report};
@@ -381,18 +381,19 @@ fn print_dependence(r: &DependenceReport) {
             ("depend on the AV", &r.dependent, &r.dependent_by_kind),
             ("do not", &r.independent, &r.independent_by_kind),
         ];
+        let line = |label: &str, g: &GroupRow| {
+            println!(
+                "    {label:<17} {:>5} agents: CMP {} against MP {} ({}), constant velocity {}",
+                g.agents,
+                fmt(g.cmp_min_ade),
+                fmt(g.mp_min_ade),
+                pct(g.cmp_change),
+                fmt(g.cv_min_ade)
+            )
+        };
         for (name, all, kinds) in groups {
-            for (label, g) in std::iter::once((name, all)).chain(kinds.iter().map(|k| ("", k))) {
-                let label = if label.is_empty() { format!("  {}", g.kind) } else { label.to_string() };
-                println!(
-                    "    {label:<17} {:>5} agents: CMP {} against MP {} ({}), constant velocity {}",
-                    g.agents,
-                    fmt(g.cmp_min_ade),
-                    fmt(g.mp_min_ade),
-                    pct(g.cmp_change),
-                    fmt(g.cv_min_ade)
-                );
-            }
+            line(name, all);
+            kinds.iter().for_each(|k| line(&format!("  {}", k.kind), k));
         }
     }
     if let Some((scene, why)) = &r.first_left_out {

@@ -133,7 +133,8 @@ pub struct DependenceScorer {
     /// `[cmp dependent, mp dependent, cmp independent, mp independent]`, made at the first view
     /// (the horizons are the first prepared scene's).
     scorers: Option<[Scorer; 4]>,
-    scenes: BTreeSet<String>,
+    /// Scenes split (counted on their MP view: one a scene).
+    scenes: usize,
 }
 
 impl DependenceScorer {
@@ -143,14 +144,7 @@ impl DependenceScorer {
         num_futures: usize,
         options: &EvalOptions,
     ) -> Self {
-        DependenceScorer {
-            dependences,
-            formulation,
-            num_futures,
-            options: options.clone(),
-            scorers: None,
-            scenes: BTreeSet::new(),
-        }
+        DependenceScorer { dependences, formulation, num_futures, options: options.clone(), scorers: None, scenes: 0 }
     }
 
     /// Adds one scored view; views of other tasks and scenes without a dependence are skipped.
@@ -161,7 +155,9 @@ impl DependenceScorer {
             _ => return,
         };
         let Some(dependent) = self.dependences.of(&view.original.id) else { return };
-        self.scenes.insert(view.original.id.clone());
+        if view.task == EvalTask::MpOthers {
+            self.scenes += 1;
+        }
         let scorers = self.scorers.get_or_insert_with(|| {
             let horizons = horizons_for(&self.options, view.prepared);
             std::array::from_fn(|k| {
@@ -196,7 +192,7 @@ impl DependenceScorer {
         };
         let ((dependent, dependent_by_kind), (independent, independent_by_kind)) = (group(0), group(2));
         DependenceReport {
-            scenes: self.scenes.len(),
+            scenes: self.scenes,
             dependent,
             independent,
             dependent_by_kind,

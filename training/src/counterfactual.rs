@@ -308,10 +308,8 @@ fn add_pair(
             sums.reaction.2 += predicted;
             sums.reaction.3 += 1;
         }
-        let index_error = |j: usize| {
-            let (p_cf, p_f) = (a_cf.positions.get(j), a_f.positions.get(j));
-            p_cf.zip(p_f).map_or(f64::INFINITY, |(p_cf, p_f)| both.iter().map(|&k| change_error(p_cf, p_f, k).0).sum())
-        };
+        let index_error =
+            |j: usize| both.iter().map(|&k| change_error(&a_cf.positions[j], &a_f.positions[j], k).0).sum::<f64>();
         sums.reaction_index.0 += index_error(f_best[i_f]);
         sums.reaction_index.1 += (0..a_f.positions.len()).map(index_error).fold(f64::INFINITY, f64::min);
     }

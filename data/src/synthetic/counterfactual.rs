@@ -590,8 +590,10 @@ mod tests {
             // Every agent seen at the current step is dependent exactly when one applied re-run
             // moves it more than the threshold.
             let c = s.timing.current_step;
+            let reruns: Vec<Counterfactual> =
+                Intervention::BEHAVIOURS.iter().filter_map(|x| counterfactual(&s, av, x).ok()).collect();
             for (i, a) in s.agents.iter().enumerate().filter(|(i, a)| *i != av && a.track.valid[c]) {
-                let moved = Intervention::BEHAVIOURS.iter().filter_map(|x| counterfactual(&s, av, x).ok()).any(|cf| {
+                let moved = reruns.iter().any(|cf| {
                     let b = cf.scene.agents.iter().find(|b| b.id == a.id).unwrap();
                     (c + 1..s.timing.num_steps).any(|t| {
                         a.track.valid[t]

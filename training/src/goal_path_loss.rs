@@ -6,7 +6,7 @@
 //! the app draws and `goal_path` scores) may carry another path. This term supervises it in
 //! **every** future: for every predicted agent with a hidden step before a visible one (a goal
 //! after its hidden path; under MP and CMP no agent has one), the regression loss of the paper
-//! ([`model::nn::loss::step_loss`]: Laplace NLL of position in the true box's frame, Huber on
+//! ([`model::nn::loss::step_loss`]: the Laplace loss of position in the true box's frame, Huber on
 //! heading) at each hidden step with ground truth, averaged over the futures,
 //!
 //! `Σ_{agents, steps} (1/F) Σ_k step_loss_k`.
@@ -39,7 +39,9 @@ fn conditioned_rows(features: &SceneFeatures) -> Vec<(usize, Vec<f32>)> {
 /// The goal path loss of a batch, summed over its samples (the caller averages over the batch's
 /// scenes like the other terms), with the number of agent-steps it counted; 0 when no sample
 /// conditions an agent on a goal. Only the conditioned agents' rows are scored (a gather of at
-/// most one agent per sample in training), not the whole batch.
+/// most one agent per sample in training), not the whole batch. Each step is scored by the
+/// paper's loss with the Laplace target scale `target_scale` (`model::nn::loss::step_loss`; the
+/// run's own, so that the term and the likelihood agree on the scales).
 ///
 /// # Shapes
 /// - `trajectories`: `[batch, futures, agents, time, 7]`, in the batch order of `features`
@@ -53,6 +55,7 @@ pub fn goal_path_loss(
     trajectories: &Tensor<5>,
     ground_truth: &Tensor<4>,
     features: &[SceneFeatures],
+    target_scale: f64,
     device: &Device,
 ) -> (Tensor<1>, usize) {
     let [b, f, a, t, _] = trajectories.dims();
@@ -76,7 +79,7 @@ pub fn goal_path_loss(
         trajectories.clone().swap_dims(1, 2).reshape([b * a, f, t, 7]).select(0, rows.clone()).reshape([n, f, 1, t, 7]);
     let truth = ground_truth.clone().reshape([b * a, t, 4]).select(0, rows).reshape([n, 1, t, 4]);
     let weight = Tensor::<4>::from_data(TensorData::new(weight, [n, 1, 1, t]), device);
-    let loss = step_loss(picked, truth).mul(weight).sum().div_scalar(f as f64);
+    let loss = step_loss(picked, truth, target_scale).mul(weight).sum().div_scalar(f as f64);
     (loss, counted)
 }
 
@@ -154,7 +157,7 @@ mod tests {
             });
             Tensor::<5>::from_data(TensorData::new(values, [1, futures, a, t, 7]), &device)
         };
-        let value = |traj: Tensor<5>| goal_path_loss(&traj, &truth, std::slice::from_ref(&f), &device);
+        let value = |traj: Tensor<5>| goal_path_loss(&traj, &truth, std::slice::from_ref(&f), 0.0, &device);
         let (one, counted) = value(exact(1, 0.0));
         let (two, _) = value(exact(2, 0.0));
         let (one, two) = (one.into_scalar::<f32>(), two.into_scalar::<f32>());
@@ -202,7 +205,7 @@ mod tests {
             let traj = Tensor::<5>::from_data(TensorData::new(traj, [b, f, a, t, 7]), &device);
             let truth = Tensor::<4>::from_data(TensorData::new(truth, [b, a, t, 4]), &device);
             let owned: Vec<SceneFeatures> = samples.iter().map(|&s| s.clone()).collect();
-            let (loss, counted) = goal_path_loss(&traj, &truth, &owned, &device);
+            let (loss, counted) = goal_path_loss(&traj, &truth, &owned, 0.0, &device);
             (loss.into_scalar::<f32>(), counted)
         };
         let (alone, counted) = value(&[&gcp], &[0.5]);

@@ -213,6 +213,9 @@ pub fn train(
     let ad = device.clone().autodiff();
     ad.seed(config.seed);
     let mut model = config.model.init(&ad);
+    if config.position_init_scale > 0.0 {
+        model = model.with_position_outputs_drawn(config.position_init_scale, &ad);
+    }
     if let Some(path) = &config.init_weights {
         let path = PathBuf::from(path);
         let bytes = std::fs::read(&path).map_err(io(&path))?;
@@ -233,7 +236,8 @@ pub fn train(
     let loss_config = StepLoss {
         loss: LossConfig::new(config.loss)
             .with_classification_weight(config.classification_weight)
-            .with_label_smoothing(config.label_smoothing),
+            .with_label_smoothing(config.label_smoothing)
+            .with_laplace_target_scale(config.laplace_target_scale),
         reaction_weight: config.reaction_weight,
         pair_minimum: config.pair_minimum,
         road_weight: config.road_weight,

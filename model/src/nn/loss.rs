@@ -7,6 +7,17 @@
 //!
 //! Z2's scale outputs are raw: the Laplace scale is `softplus(raw) + MIN_SCALE`.
 //!
+//! The position term is the paper's `LaplaceKL` (Meyer & Thakurdesai, 2020; "Laplace Target
+//! Scale 1.0" in the hyperparameter table): the KL divergence from a Laplace of the target scale
+//! `t` centred on the ground truth to the predicted Laplace of scale `b`, per axis,
+//! `ln(b / t) + |e| / b + (t / b)·exp(−|e| / t) − 1` for an error `e`. Its gradient in `e` is
+//! `sign(e)·(1 − exp(−|e| / t)) / b`, smooth at 0 and never above `1 / b`, and its best scale is
+//! `|e| + t·exp(−|e| / t)`, never below about `0.7·t`. With [`LossConfig::laplace_target_scale`]
+//! 0 it is the negative log-likelihood of the ground truth itself, `|e| / b + ln(2b)` (this
+//! project's loss before 2026-12-21), whose scale collapses to `MIN_SCALE` wherever the error is
+//! about 0 — every visible step, and the height of a flat scene — so that a few centimetres of
+//! error there weigh `1 / MIN_SCALE` = 100 per metre.
+//!
 //! Ours, not the paper's: [`LossConfig::forward_paired`] takes the joint minimum over a
 //! counterfactual pair's two samples together — one future index for the scene and its re-run,
 //! the best for their summed loss — so a future can only fit both when it reads the intervened
@@ -43,6 +54,10 @@ pub struct LossConfig {
     /// Label smoothing `ε` of the classification target.
     #[config(default = 0.0)]
     pub label_smoothing: f64,
+    /// The target scale `t` of the position term's `LaplaceKL` (metres; the paper's 1.0), or 0
+    /// for the negative log-likelihood of the ground truth (see the module documentation).
+    #[config(default = 1.0)]
+    pub laplace_target_scale: f64,
 }
 
 /// The loss terms; each is a one-element tensor, averaged over the scenes of the batch.
@@ -62,13 +77,15 @@ pub fn wrap_angle<const D: usize>(x: Tensor<D>) -> Tensor<D> {
     x.clone().sub(x.add_scalar(PI).div_scalar(TAU).floor().mul_scalar(TAU))
 }
 
-/// Per-(future, agent, step) regression loss.
+/// Per-(future, agent, step) regression loss: the position term with the Laplace target scale
+/// `target_scale` (0: the negative log-likelihood; see the module documentation) and the
+/// heading's Huber loss.
 ///
 /// # Shapes
 /// - `trajectories`: `[batch, futures, agents, time, 7]`
 /// - `ground_truth`: `[batch, agents, time, 4]`
 /// - output: `[batch, futures, agents, time]`
-pub fn step_loss(trajectories: Tensor<5>, ground_truth: Tensor<4>) -> Tensor<4> {
+pub fn step_loss(trajectories: Tensor<5>, ground_truth: Tensor<4>, target_scale: f64) -> Tensor<4> {
     let [b, f, a, t, _] = trajectories.dims();
     let part = |k: usize| trajectories.clone().slice([0..b, 0..f, 0..a, 0..t, k..k + 1]).reshape([b, f, a, t]);
     let truth = |k: usize| ground_truth.clone().slice([0..b, 0..a, 0..t, k..k + 1]).reshape([b, 1, a, t]);
@@ -81,7 +98,14 @@ pub fn step_loss(trajectories: Tensor<5>, ground_truth: Tensor<4>) -> Tensor<4> 
     let dz = part(2).sub(truth(2));
     let laplace = |error: Tensor<4>, raw: Tensor<4>| {
         let scale = softplus(raw, 1.0).add_scalar(MIN_SCALE);
-        error.abs().div(scale.clone()).add(scale.mul_scalar(2.0).log())
+        let error = error.abs();
+        if target_scale > 0.0 {
+            let t = target_scale;
+            let overlap = error.clone().div_scalar(-t).exp().mul_scalar(t).div(scale.clone());
+            scale.clone().div_scalar(t).log().add(error.div(scale)).add(overlap).sub_scalar(1.0)
+        } else {
+            error.div(scale.clone()).add(scale.mul_scalar(2.0).log())
+        }
     };
     let position = laplace(longitudinal, part(3)).add(laplace(lateral, part(4))).add(laplace(dz, part(5)));
     let error = wrap_angle(part(6).sub(truth(3))).abs();
@@ -138,7 +162,7 @@ impl LossConfig {
             None => batch.predicted.clone(),
         };
         let weight = batch.ground_truth_valid.clone().mul(predicted.clone().reshape([b, a, 1])).reshape([b, 1, a, t]);
-        let per_agent = step_loss(output.trajectories.clone(), batch.ground_truth.clone())
+        let per_agent = step_loss(output.trajectories.clone(), batch.ground_truth.clone(), self.laplace_target_scale)
             .mul(weight)
             .sum_dim(3)
             .reshape([b, f, a]);
@@ -200,17 +224,45 @@ mod tests {
     }
 
     #[test]
-    fn perfect_prediction_costs_only_the_scale_term() {
+    fn perfect_prediction_costs_only_the_scale_term_of_the_likelihood() {
         let d = Device::flex();
         // One future, one agent, one step at (3, 4, 0) heading 1 rad; prediction exact with a
         // huge raw scale parameter r: loss = 3·ln(2·(softplus(r) + MIN_SCALE)).
         let r = 0.0f32;
         let traj = Tensor::<5>::from_data(TensorData::new(vec![3.0f32, 4.0, 0.0, r, r, r, 1.0], [1, 1, 1, 1, 7]), &d);
         let gt = Tensor::<4>::from_data(TensorData::new(vec![3.0f32, 4.0, 0.0, 1.0], [1, 1, 1, 4]), &d);
-        let loss = step_loss(traj, gt).into_scalar::<f32>();
+        let loss = step_loss(traj, gt, 0.0).into_scalar::<f32>();
         let scale = (2.0f64.ln() + MIN_SCALE) as f32;
         let expected = 3.0 * (2.0 * scale).ln();
         assert!((loss - expected).abs() < 1e-4, "{loss} vs {expected}");
+    }
+
+    /// The paper's `LaplaceKL` per axis against its closed form, 0 for an exact prediction at the
+    /// target scale, and quadratic in a small error where the likelihood is linear in it.
+    #[test]
+    fn the_laplace_kl_is_its_closed_form_and_smooth_at_zero_error() {
+        let d = Device::flex();
+        // Raw scale parameter of a Laplace scale b: softplus(raw) + MIN_SCALE = b.
+        let raw = |b: f64| ((b - MIN_SCALE).exp() - 1.0).ln() as f32;
+        // An x error only (heading 0: longitudinal), y and z exact at scale 1 = the target scale.
+        let loss = |e: f32, b: f64, t: f64| {
+            let traj = vec![e, 0.0, 0.0, raw(b), raw(1.0), raw(1.0), 0.0];
+            let traj = Tensor::<5>::from_data(TensorData::new(traj, [1, 1, 1, 1, 7]), &d);
+            step_loss(traj, Tensor::zeros([1, 1, 1, 4], &d), t).into_scalar::<f32>() as f64
+        };
+        assert!(loss(0.0, 1.0, 1.0).abs() < 1e-5, "exact at the target scale: {}", loss(0.0, 1.0, 1.0));
+        let (e, b) = (2.0f64, 1.5f64);
+        let closed = (b / 1.0).ln() + e / b + (1.0 / b) * (-e).exp() - 1.0;
+        assert!((loss(e as f32, b, 1.0) - closed).abs() < 1e-4, "{} vs {closed}", loss(e as f32, b, 1.0));
+        // Near zero error the KL grows with the square of the error, the likelihood in proportion.
+        let rise = |e: f32, t: f64| loss(e, 1.0, t) - loss(0.0, 1.0, t);
+        let kl_ratio = rise(0.02, 1.0) / rise(0.01, 1.0);
+        let nll_ratio = rise(0.02, 0.0) / rise(0.01, 0.0);
+        assert!((kl_ratio - 4.0).abs() < 0.1, "KL quadratic near 0: {kl_ratio}");
+        assert!((nll_ratio - 2.0).abs() < 0.01, "likelihood linear: {nll_ratio}");
+        // Its best scale for an exact prediction is the target's, not the smallest one.
+        assert!(loss(0.0, 1.0, 1.0) < loss(0.0, 0.5, 1.0) && loss(0.0, 1.0, 1.0) < loss(0.0, 2.0, 1.0));
+        assert!(loss(0.0, 0.05, 0.0) < loss(0.0, 1.0, 0.0), "the likelihood's scale collapses");
     }
 
     #[test]
@@ -228,8 +280,8 @@ mod tests {
                 &d,
             )
         };
-        let wide_lateral = step_loss(pred(-3.0, 3.0), gt.clone()).into_scalar::<f32>();
-        let wide_longitudinal = step_loss(pred(3.0, -3.0), gt).into_scalar::<f32>();
+        let wide_lateral = step_loss(pred(-3.0, 3.0), gt.clone(), 1.0).into_scalar::<f32>();
+        let wide_longitudinal = step_loss(pred(3.0, -3.0), gt, 1.0).into_scalar::<f32>();
         assert!(wide_lateral < wide_longitudinal, "{wide_lateral} vs {wide_longitudinal}");
     }
 }
@@ -245,8 +297,15 @@ mod formulation_tests {
         step_loss(
             Tensor::from_data(TensorData::new(vec![0.0f32; 7], [1, 1, 1, 1, 7]), device),
             Tensor::zeros([1, 1, 1, 4], device),
+            0.0,
         )
         .into_scalar::<f32>()
+    }
+
+    /// The loss with the negative log-likelihood (target scale 0), whose figures these tests
+    /// write out; the formulations take their minima over any step loss alike.
+    fn nll(formulation: LossFormulation) -> LossConfig {
+        LossConfig::new(formulation).with_laplace_target_scale(0.0)
     }
 
     /// Two futures, two predicted agents, one step at the origin: future 0 is exact for agent 0
@@ -282,8 +341,8 @@ mod formulation_tests {
         let d = Device::flex();
         let (output, batch) = case(&d);
         let exact = exact_step_loss(&d);
-        let marginal = LossConfig::new(LossFormulation::Marginal).forward(&output, &batch);
-        let joint = LossConfig::new(LossFormulation::Joint).forward(&output, &batch);
+        let marginal = nll(LossFormulation::Marginal).forward(&output, &batch);
+        let joint = nll(LossFormulation::Joint).forward(&output, &batch);
         let marginal_reg = marginal.regression.into_scalar::<f32>();
         let joint_reg = joint.regression.into_scalar::<f32>();
         assert!((marginal_reg - 2.0 * exact).abs() < 1e-4, "{marginal_reg} vs {}", 2.0 * exact);
@@ -294,7 +353,7 @@ mod formulation_tests {
         // Non-predicted agents do not count.
         let mut only_first = batch.clone();
         only_first.predicted = Tensor::from_data(TensorData::new(vec![1.0f32, 0.0], [1, 2]), &d);
-        let joint = LossConfig::new(LossFormulation::Joint).forward(&output, &only_first);
+        let joint = nll(LossFormulation::Joint).forward(&output, &only_first);
         assert!((joint.regression.into_scalar::<f32>() - exact).abs() < 1e-4);
     }
 
@@ -307,7 +366,7 @@ mod formulation_tests {
         let exact = exact_step_loss(&d);
         let off = 10.0 / (std::f32::consts::LN_2 + MIN_SCALE as f32);
         let heavy_first = || Some(Tensor::<2>::from_data(TensorData::new(vec![3.0f32, 1.0], [1, 2]), &d));
-        let joint = LossConfig::new(LossFormulation::Joint);
+        let joint = nll(LossFormulation::Joint);
         let weighted = joint.forward_paired(&output, &batch, None, heavy_first());
         let regression = weighted.regression.into_scalar::<f32>();
         assert!((regression - (4.0 * exact + off)).abs() < 1e-3, "{regression} vs {}", 4.0 * exact + off);
@@ -329,7 +388,7 @@ mod formulation_tests {
         let plain = joint.forward(&output, &batch).regression.into_scalar::<f32>();
         let ones = joint.forward_paired(&output, &batch, None, unit).regression.into_scalar::<f32>();
         assert!((plain - ones).abs() < 1e-6, "unit weights are the paper's loss: {plain} vs {ones}");
-        let marginal = LossConfig::new(LossFormulation::Marginal).forward_paired(&output, &batch, None, heavy_first());
+        let marginal = nll(LossFormulation::Marginal).forward_paired(&output, &batch, None, heavy_first());
         let regression = marginal.regression.into_scalar::<f32>();
         assert!((regression - 4.0 * exact).abs() < 1e-4, "{regression} vs {}", 4.0 * exact);
     }
@@ -358,7 +417,7 @@ mod formulation_tests {
             predicted: Tensor::ones([2, 1], &d),
             hidden: Tensor::zeros([2, 1, 1], &d),
         };
-        let loss = LossConfig::new(LossFormulation::Joint);
+        let loss = nll(LossFormulation::Joint);
         let alone = loss.forward_paired(&output, &batch, Some(&[0, 1]), None).regression.into_scalar::<f32>();
         let plain = loss.forward(&output, &batch).regression.into_scalar::<f32>();
         assert!((alone - plain).abs() < 1e-5, "partners of themselves are the plain loss");

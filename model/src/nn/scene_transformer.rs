@@ -5,7 +5,7 @@ use crate::nn::decoder::{Decoder, DecoderOutput};
 use crate::nn::encoder::{Encoder, EncoderInput};
 use crate::nn::factorized_attention::FactorizedAttention;
 use burn::module::Module;
-use burn::tensor::Tensor;
+use burn::tensor::{Device, Tensor};
 use burn::tensor::activation::softmax;
 
 /// The model input: the encoder's input tensors.
@@ -88,6 +88,13 @@ impl SceneTransformer {
     /// "anchors alone" every learned figure is reported against. Unanchored, its positions are 0.
     pub fn anchors_alone(&self) -> SceneTransformer {
         SceneTransformer { encoder: self.encoder.clone(), decoder: self.decoder.without_position_outputs() }
+    }
+
+    /// The same model with the position outputs of Z2 drawn afresh and scaled by `scale`
+    /// ([`Decoder::with_position_outputs_drawn`]): a fresh anchored model's futures then start
+    /// apart from their anchors and from one another.
+    pub fn with_position_outputs_drawn(&self, scale: f64, device: &Device) -> SceneTransformer {
+        SceneTransformer { encoder: self.encoder.clone(), decoder: self.decoder.with_position_outputs_drawn(scale, device) }
     }
 
     /// Parameter count of every layer, named as the paper's table names it, in table order

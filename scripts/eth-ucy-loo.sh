@@ -21,7 +21,9 @@ for s in "${SCENES[@]}"; do
     find "$OUT/scenes" -name "$s-$split-*.scene" -exec ln -sf "$PWD/{}" "$OUT/$s/$split/" \;
   done
   mkdir -p "$OUT/$s/val100"
-  ls "$OUT/$s/val" | awk 'NR%5==1' | head -100 | while read -r f; do ln -sf "$(readlink -f "$OUT/$s/val/$f")" "$OUT/$s/val100/$f"; done
+  # (awk stops at 100 itself: `head` closing the pipe early kills `awk` with SIGPIPE, which
+  # pipefail turns into the script's silent exit.)
+  ls "$OUT/$s/val" | awk 'NR%5==1 && n<100 {print; n++}' | while read -r f; do ln -sf "$(readlink -f "$OUT/$s/val/$f")" "$OUT/$s/val100/$f"; done
   start=$(date +%s)
   $B train --preset small --time-stride 1 --futures 20 --loss marginal --tasks mp \
     --train "$OUT/$s/train" --val "$OUT/$s/val100" --steps "$STEPS" --batch-size 8 --lr 1e-3 \

@@ -128,6 +128,11 @@ pub struct TrainArgs {
     /// the negative log-likelihood of the ground truth that runs before 2026-12-21 used.
     #[arg(long, default_value_t = 1.0, value_name = "M")]
     laplace_target_scale: f64,
+    /// Start every Laplace scale output at zero (0.70 m) before the first step: for --init
+    /// weights trained with the likelihood (--laplace-target-scale 0), whose scales sit at 1 cm
+    /// where the error was about 0.
+    #[arg(long)]
+    reset_scale_outputs: bool,
     /// A counterfactual pair's two samples take one best future together (the least summed
     /// loss), so that a future fits both only by reading the shown future. Joint loss; needs
     /// --counterfactual-pairs.
@@ -282,6 +287,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .with_init_weights(args.init.as_ref().map(|p| p.display().to_string()))
         .with_position_init_scale(args.position_init_scale)
         .with_laplace_target_scale(args.laplace_target_scale)
+        .with_reset_scale_outputs(args.reset_scale_outputs)
         .with_classification_weight(args.classification_weight)
         .with_seed(args.seed)
         .with_validate_every(args.validate_every)

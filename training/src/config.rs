@@ -243,6 +243,14 @@ pub struct TrainingConfig {
     /// (a `training.json` without the field reads as 0). Default: 1 (the paper).
     #[config(default = 1.0)]
     pub laplace_target_scale: f64,
+    /// Z2's scale outputs start at zero (every Laplace scale 0.70 m) before the first step
+    /// ([`model::SceneTransformer::with_scale_outputs_reset`]): for [`Self::init_weights`]
+    /// trained with the likelihood, whose scales sit at the 1 cm floor wherever the error was
+    /// about 0 (visible steps, a flat scene's height), where the KL of target scale 1 costs about
+    /// 94 per axis and step and would spend the first thousands of steps' clipped gradient on the scales
+    /// alone. Default: false.
+    #[config(default = false)]
+    pub reset_scale_outputs: bool,
 }
 
 impl TrainingConfig {
@@ -271,6 +279,7 @@ impl TrainingConfig {
         given.entry("position_init_scale").or_insert(defaults.position_init_scale.into());
         // Written before the field existed: trained with the likelihood, not today's default.
         given.entry("laplace_target_scale").or_insert(0.0.into());
+        given.entry("reset_scale_outputs").or_insert(defaults.reset_scale_outputs.into());
     }
 
     /// Warm-up steps for a training set of `train_scenes` scenes: 0.1 epoch by default, at least 1.

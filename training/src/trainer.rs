@@ -222,6 +222,9 @@ pub fn train(
         model = model::artifact::weights::load(&bytes, &config.model, &ad)
             .map_err(|e| TrainError::InitWeights { path: path.clone(), reason: e.to_string() })?;
     }
+    if config.reset_scale_outputs {
+        model = model.with_scale_outputs_reset();
+    }
     let mut optim = AdamConfig::new().with_beta_1(config.beta_1).with_beta_2(config.beta_2).init();
     let (mut start, mut elapsed_before) = (0usize, 0.0f64);
     if resume && let Some(ckpt) = checkpoint::load_latest(run, &config.model, &ad)? {

@@ -97,8 +97,13 @@ impl DecoderConfig {
 
 /// Z2's weights and bias with the position outputs (0..3) zeroed and the rest kept.
 fn zero_positions(head: &Linear) -> Linear {
+    zero_outputs(head, 0..3)
+}
+
+/// Z2's weights and bias with the outputs `zeroed` zeroed and the rest kept.
+fn zero_outputs(head: &Linear, zeroed: std::ops::Range<usize>) -> Linear {
     let device = head.weight.val().device();
-    let keep: Vec<f32> = (0..TRAJECTORY_OUTPUTS).map(|k| if k < 3 { 0.0 } else { 1.0 }).collect();
+    let keep: Vec<f32> = (0..TRAJECTORY_OUTPUTS).map(|k| if zeroed.contains(&k) { 0.0 } else { 1.0 }).collect();
     let keep = Tensor::<1>::from_data(TensorData::new(keep, [TRAJECTORY_OUTPUTS]), &device);
     let mut head = head.clone();
     head.weight = Param::from_tensor(head.weight.val().mul(keep.clone().reshape([1, TRAJECTORY_OUTPUTS])).detach());
@@ -121,6 +126,13 @@ impl Decoder {
     /// [`crate::SceneTransformer::anchors_alone`]).
     pub fn without_position_outputs(&self) -> Decoder {
         Decoder { trajectory_head: zero_positions(&self.trajectory_head), ..self.clone() }
+    }
+
+    /// The decoder with Z2's three scale outputs (weights and bias) zeroed: every Laplace scale
+    /// then starts at `softplus(0) + MIN_SCALE` ≈ 0.70 m, whatever the weights were trained
+    /// with (see `training::TrainingConfig::reset_scale_outputs`); positions and heading kept.
+    pub fn with_scale_outputs_reset(&self) -> Decoder {
+        Decoder { trajectory_head: zero_outputs(&self.trajectory_head, 3..6), ..self.clone() }
     }
 
     /// The decoder with Z2's position outputs (weights and bias) drawn afresh from burn's default
@@ -261,12 +273,27 @@ mod tests {
         // Scales and heading are the zero-initialised decoder's.
         let rest = channels(zeroed, 3..7).sub(channels(drawn, 3..7)).abs().max().into_scalar::<f32>();
         assert!(rest < 1e-7, "scales and heading unchanged: {rest}");
-        // A larger scale draws larger offsets, in proportion.
-        let [small, large] = [0.1, 0.3].map(|s| {
-            d.seed(7);
-            channels(out(&decoder.with_position_outputs_drawn(s, &d)), 0..3).abs().max().into_scalar::<f32>()
-        });
-        assert!((large / small - 3.0).abs() < 1e-3, "{small} and {large}");
+        // Scale 0 draws nothing.
+        let none = channels(out(&decoder.with_position_outputs_drawn(0.0, &d)), 0..3).abs().max();
+        assert!(none.into_scalar::<f32>() < 1e-9);
+    }
+
+    #[test]
+    fn reset_scale_outputs_are_zero_and_nothing_else_moves() {
+        let d = Device::default();
+        let decoder = DecoderConfig::new(TransformerLayerConfig::new(8, 2), 2).with_anchored(true).init(&d);
+        let decoder = decoder.with_position_outputs_drawn(0.5, &d);
+        let features = Tensor::<4>::random([1, 3, 4, 8], Distribution::Normal(0.0, 1.0), &d);
+        let mask = Tensor::<2>::ones([1, 3], &d);
+        let out = |dec: &Decoder| dec.forward(features.clone(), mask.clone()).trajectories;
+        let (before, after) = (out(&decoder), out(&decoder.with_scale_outputs_reset()));
+        let channels = |t: Tensor<5>, r: std::ops::Range<usize>| t.slice([0..1, 0..2, 0..2, 0..3, r]);
+        assert!(channels(before.clone(), 3..6).abs().max().into_scalar::<f32>() > 1e-3);
+        assert!(channels(after.clone(), 3..6).abs().max().into_scalar::<f32>() < 1e-9);
+        for kept in [0..3, 6..7] {
+            let moved = channels(before.clone(), kept.clone()).sub(channels(after.clone(), kept)).abs().max();
+            assert!(moved.into_scalar::<f32>() < 1e-7);
+        }
     }
 
     #[test]

@@ -90,6 +90,11 @@ impl SceneTransformer {
         SceneTransformer { encoder: self.encoder.clone(), decoder: self.decoder.without_position_outputs() }
     }
 
+    /// The same model with the scale outputs of Z2 zeroed ([`Decoder::with_scale_outputs_reset`]).
+    pub fn with_scale_outputs_reset(&self) -> SceneTransformer {
+        SceneTransformer { encoder: self.encoder.clone(), decoder: self.decoder.with_scale_outputs_reset() }
+    }
+
     /// The same model with the position outputs of Z2 drawn afresh and scaled by `scale`
     /// ([`Decoder::with_position_outputs_drawn`]): a fresh anchored model's futures then start
     /// apart from their anchors and from one another.

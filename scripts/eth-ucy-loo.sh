@@ -4,7 +4,8 @@
 # other scenes' train/ (validating on 100 of val/) and evaluates best-of-20 ADE/FDE at 4.8 s on
 # the held-out test/, beside the anchors alone and scored jointly too. Usage:
 # scripts/eth-ucy-loo.sh [STEPS] [SCENE...] (default 250 steps, all five scenes); writes
-# runs/eth-ucy/. Skips with a message without ../shared/data.
+# runs/eth-ucy/. Skips with a message without ../shared/data. Each batch is split into SHARDS
+# data-parallel shards, one per core (default 2; SHARDS=1 for one whole-batch step).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DATA=../shared/data/eth_ucy
@@ -27,7 +28,8 @@ for s in "${SCENES[@]}"; do
   start=$(date +%s)
   $B train --preset small --time-stride 1 --futures 20 --loss marginal --tasks mp \
     --train "$OUT/$s/train" --val "$OUT/$s/val100" --steps "$STEPS" --batch-size 8 --lr 1e-3 \
-    --validate-every "$STEPS" --checkpoint-every 100 --run "$OUT/$s/run" --export "$OUT/$s" --id "$s" > "$OUT/$s/train.log" 2>&1
+    --validate-every "$STEPS" --checkpoint-every 100 --run "$OUT/$s/run" --export "$OUT/$s" --id "$s" \
+    --shards "${SHARDS:-2}" > "$OUT/$s/train.log" 2>&1
   echo "$s: trained in $(( $(date +%s) - start )) s"
   # Best-of-20 per pedestrian (the published protocol) and scored jointly, one future index for
   # every pedestrian of a window (the joint view's minSADE / minSFDE): a minimum over futures

@@ -1,5 +1,6 @@
 //! Property 5: a tiny model (D = 32, 4 heads, k = 2, F = 3) overfits a batch of 4 scenes. The
-//! Laplace NLL can be negative (its `ln 2b` term), so a ratio of losses is meaningless; the test
+//! loss has a floor that is not 0 (the LaplaceKL's heading and classification terms; the
+//! likelihood of target scale 0 goes negative), so a ratio of losses is meaningless; the test
 //! asks the position error of the best joint future (minADE over the predicted agents' valid
 //! steps, the quantity the regression loss trains) to fall at least 10× and the loss to fall. The
 //! optimiser is a plain Adam written here (burn's optimisers are not a dependency of the model);

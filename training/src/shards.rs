@@ -127,7 +127,8 @@ fn one_shard(
     }
     let mut goal_path = 0.0;
     if loss.goal_path_weight > 0.0 {
-        let (term, _) = goal_path_loss(&output.trajectories, &batch.ground_truth, features, loss.loss.laplace_target_scale, device);
+        let (term, _) =
+            goal_path_loss(&output.trajectories, &batch.ground_truth, features, loss.loss.laplace_target_scale, device);
         let term = term.div_scalar(features.len() as f64);
         goal_path = scalar(&term);
         total = total.add(term.mul_scalar(loss.goal_path_weight));

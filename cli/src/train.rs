@@ -119,11 +119,6 @@ pub struct TrainArgs {
     /// (0: none).
     #[arg(long, default_value_t = 0.0, value_name = "W")]
     goal_path_weight: f64,
-    /// Draw a fresh anchored model's position outputs from the default initialisation scaled by
-    /// S instead of starting them at zero, so that an agent's futures start apart and not all on
-    /// anchors that differ only in speed (0: zero; not with --init).
-    #[arg(long, default_value_t = 0.0, value_name = "S")]
-    position_init_scale: f64,
     /// The target scale of the position loss's LaplaceKL in metres (the paper's 1.0), or 0 for
     /// the negative log-likelihood of the ground truth that runs before 2026-12-21 used.
     #[arg(long, default_value_t = 1.0, value_name = "M")]
@@ -285,7 +280,6 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .with_pair_goal_share(args.pair_goal_share)
         .with_reaction_of_intervened(args.reaction_of_intervened)
         .with_init_weights(args.init.as_ref().map(|p| p.display().to_string()))
-        .with_position_init_scale(args.position_init_scale)
         .with_laplace_target_scale(args.laplace_target_scale)
         .with_reset_scale_outputs(args.reset_scale_outputs)
         .with_classification_weight(args.classification_weight)

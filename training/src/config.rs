@@ -228,15 +228,6 @@ pub struct TrainingConfig {
     /// checkpoint. Default: none.
     #[config(default = "None")]
     pub init_weights: Option<String>,
-    /// A fresh anchored model's position outputs are drawn from the default initialisation
-    /// scaled by this ([`model::SceneTransformer::with_position_outputs_drawn`]) instead of
-    /// starting at zero (ours). At zero every future of an agent starts on its anchor, and where
-    /// the anchors differ only in speed (pedestrians, cyclists, vehicles off a lane) the
-    /// winner-takes-all loss has nothing to spread the futures sideways with: each one learns
-    /// the mean turn of the scenes its speed wins, about none. Only for a fresh model (not with
-    /// [`Self::init_weights`]). Default: 0 (zero positions).
-    #[config(default = 0.0)]
-    pub position_init_scale: f64,
     /// The target scale of the position term's `LaplaceKL`, metres
     /// ([`model::nn::loss::LossConfig::laplace_target_scale`]): the paper's 1.0, or 0 for the
     /// negative log-likelihood of the ground truth that every run before 2026-12-21 trained with
@@ -247,8 +238,7 @@ pub struct TrainingConfig {
     /// ([`model::SceneTransformer::with_scale_outputs_reset`]): for [`Self::init_weights`]
     /// trained with the likelihood, whose scales sit at the 1 cm floor wherever the error was
     /// about 0 (visible steps, a flat scene's height), where the KL of target scale 1 costs about
-    /// 94 per axis and step and would spend the first thousands of steps' clipped gradient on the scales
-    /// alone. Default: false.
+    /// 94 per axis and step (`ln 0.01 + 100 − 1`). Default: false.
     #[config(default = false)]
     pub reset_scale_outputs: bool,
 }
@@ -276,7 +266,6 @@ impl TrainingConfig {
         given.entry("pair_goal_share").or_insert(defaults.pair_goal_share.into());
         given.entry("reaction_of_intervened").or_insert(defaults.reaction_of_intervened.into());
         given.entry("init_weights").or_insert(serde_json::Value::Null);
-        given.entry("position_init_scale").or_insert(defaults.position_init_scale.into());
         // Written before the field existed: trained with the likelihood, not today's default.
         given.entry("laplace_target_scale").or_insert(0.0.into());
         given.entry("reset_scale_outputs").or_insert(defaults.reset_scale_outputs.into());
@@ -347,16 +336,8 @@ impl TrainingConfig {
         if !(self.goal_path_weight >= 0.0 && self.goal_path_weight.is_finite()) {
             return Err(format!("goal path weight {} is not a non-negative number", self.goal_path_weight));
         }
-        if !(self.position_init_scale >= 0.0 && self.position_init_scale.is_finite()) {
-            return Err(format!("position init scale {} is not a non-negative number", self.position_init_scale));
-        }
         if !(self.laplace_target_scale >= 0.0 && self.laplace_target_scale.is_finite()) {
             return Err(format!("Laplace target scale {} is not a non-negative number", self.laplace_target_scale));
-        }
-        if self.position_init_scale > 0.0 && self.init_weights.is_some() {
-            return Err("a position init scale draws a fresh model's position outputs; weights given with --init \
-                        already have theirs"
-                .into());
         }
         if self.reaction_weight > 0.0 && self.counterfactual_pairs == 0 {
             return Err("a reaction weight needs counterfactual pairs (--counterfactual-pairs P)".into());
@@ -488,12 +469,6 @@ mod tests {
         let refused = c.clone().with_goal_path_weight(-0.5).check().unwrap_err();
         assert!(refused.contains("goal path weight -0.5 is not a non-negative number"), "{refused}");
         assert!(c.clone().with_goal_path_weight(2.0).check().is_ok());
-        let refused = c.clone().with_position_init_scale(f64::NAN).check().unwrap_err();
-        assert!(refused.contains("position init scale NaN"), "{refused}");
-        let refused =
-            c.clone().with_position_init_scale(0.1).with_init_weights(Some("joint.stw".into())).check().unwrap_err();
-        assert!(refused.contains("--init"), "{refused}");
-        assert!(c.clone().with_position_init_scale(0.1).check().is_ok());
         let refused = c.clone().with_laplace_target_scale(-1.0).check().unwrap_err();
         assert!(refused.contains("Laplace target scale -1"), "{refused}");
         assert!(c.clone().with_laplace_target_scale(0.0).check().is_ok());

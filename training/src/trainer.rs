@@ -213,9 +213,6 @@ pub fn train(
     let ad = device.clone().autodiff();
     ad.seed(config.seed);
     let mut model = config.model.init(&ad);
-    if config.position_init_scale > 0.0 {
-        model = model.with_position_outputs_drawn(config.position_init_scale, &ad);
-    }
     if let Some(path) = &config.init_weights {
         let path = PathBuf::from(path);
         let bytes = std::fs::read(&path).map_err(io(&path))?;

@@ -135,27 +135,6 @@ impl Decoder {
         Decoder { trajectory_head: zero_outputs(&self.trajectory_head, 3..6), ..self.clone() }
     }
 
-    /// The decoder with Z2's position outputs (weights and bias) drawn afresh from burn's default
-    /// initialisation of a linear layer and multiplied by `scale`; every other output kept. An
-    /// anchored decoder starts them at zero, so that all `F` futures of an agent whose anchors
-    /// differ only in speed start on one line and the winner-takes-all loss can only spread
-    /// them along it; drawn, each future starts with its own offset (see
-    /// `training::TrainingConfig::position_init_scale`).
-    pub fn with_position_outputs_drawn(&self, scale: f64, device: &Device) -> Decoder {
-        let drawn = LinearConfig::new(self.trajectory_head.weight.val().dims()[0], TRAJECTORY_OUTPUTS).init(device);
-        let positions: Vec<f32> = (0..TRAJECTORY_OUTPUTS).map(|k| if k < 3 { scale as f32 } else { 0.0 }).collect();
-        let positions = Tensor::<1>::from_data(TensorData::new(positions, [TRAJECTORY_OUTPUTS]), device);
-        let kept = zero_positions(&self.trajectory_head);
-        let mut head = kept.clone();
-        let weight = drawn.weight.val().mul(positions.clone().reshape([1, TRAJECTORY_OUTPUTS]));
-        head.weight = Param::from_tensor(kept.weight.val().add(weight).detach());
-        head.bias = match (kept.bias, drawn.bias) {
-            (Some(k), Some(d)) => Some(Param::from_tensor(k.val().add(d.val().mul(positions)).detach())),
-            (k, _) => k,
-        };
-        Decoder { trajectory_head: head, ..self.clone() }
-    }
-
     /// An anchored decoder's trajectories: Z2's position outputs read as longitudinal, lateral
     /// and vertical offsets in the frame of future `k`'s anchor heading and scaled by the gap
     /// (seconds to the agent's nearest visible step: a visible step's output is its input, a
@@ -254,35 +233,10 @@ mod tests {
     }
 
     #[test]
-    fn drawn_position_outputs_differ_per_future_and_leave_the_other_outputs_as_they_were() {
-        let d = Device::default();
-        let decoder = DecoderConfig::new(TransformerLayerConfig::new(8, 2), 3).with_anchored(true).init(&d);
-        let features = Tensor::<4>::random([1, 3, 4, 8], Distribution::Normal(0.0, 1.0), &d);
-        let mask = Tensor::<2>::ones([1, 3], &d);
-        let out = |dec: &Decoder| dec.forward(features.clone(), mask.clone()).trajectories;
-        let channels = |t: Tensor<5>, r: std::ops::Range<usize>| t.slice([0..1, 0..3, 0..2, 0..3, r]);
-        let (zeroed, drawn) = (out(&decoder), out(&decoder.with_position_outputs_drawn(0.1, &d)));
-        // Zero-initialised, every future's position outputs are 0; drawn, they are not, and the
-        // futures differ from one another.
-        assert!(channels(zeroed.clone(), 0..3).abs().max().into_scalar::<f32>() < 1e-9);
-        let positions = channels(drawn.clone(), 0..3);
-        assert!(positions.clone().abs().max().into_scalar::<f32>() > 1e-3);
-        let first = positions.clone().slice([0..1, 0..1, 0..2, 0..3, 0..3]);
-        let spread = positions.sub(first).abs().max().into_scalar::<f32>();
-        assert!(spread > 1e-3, "the futures start apart: {spread}");
-        // Scales and heading are the zero-initialised decoder's.
-        let rest = channels(zeroed, 3..7).sub(channels(drawn, 3..7)).abs().max().into_scalar::<f32>();
-        assert!(rest < 1e-7, "scales and heading unchanged: {rest}");
-        // Scale 0 draws nothing.
-        let none = channels(out(&decoder.with_position_outputs_drawn(0.0, &d)), 0..3).abs().max();
-        assert!(none.into_scalar::<f32>() < 1e-9);
-    }
-
-    #[test]
     fn reset_scale_outputs_are_zero_and_nothing_else_moves() {
         let d = Device::default();
-        let decoder = DecoderConfig::new(TransformerLayerConfig::new(8, 2), 2).with_anchored(true).init(&d);
-        let decoder = decoder.with_position_outputs_drawn(0.5, &d);
+        // Unanchored: every output Glorot-initialised, so that kept positions are not trivially 0.
+        let decoder = DecoderConfig::new(TransformerLayerConfig::new(8, 2), 2).init(&d);
         let features = Tensor::<4>::random([1, 3, 4, 8], Distribution::Normal(0.0, 1.0), &d);
         let mask = Tensor::<2>::ones([1, 3], &d);
         let out = |dec: &Decoder| dec.forward(features.clone(), mask.clone()).trajectories;

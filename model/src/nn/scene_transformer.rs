@@ -5,8 +5,8 @@ use crate::nn::decoder::{Decoder, DecoderOutput};
 use crate::nn::encoder::{Encoder, EncoderInput};
 use crate::nn::factorized_attention::FactorizedAttention;
 use burn::module::Module;
+use burn::tensor::Tensor;
 use burn::tensor::activation::softmax;
-use burn::tensor::{Device, Tensor};
 
 /// The model input: the encoder's input tensors.
 pub type SceneTransformerInput = EncoderInput;
@@ -93,16 +93,6 @@ impl SceneTransformer {
     /// The same model with the scale outputs of Z2 zeroed ([`Decoder::with_scale_outputs_reset`]).
     pub fn with_scale_outputs_reset(&self) -> SceneTransformer {
         SceneTransformer { encoder: self.encoder.clone(), decoder: self.decoder.with_scale_outputs_reset() }
-    }
-
-    /// The same model with the position outputs of Z2 drawn afresh and scaled by `scale`
-    /// ([`Decoder::with_position_outputs_drawn`]): a fresh anchored model's futures then start
-    /// apart from their anchors and from one another.
-    pub fn with_position_outputs_drawn(&self, scale: f64, device: &Device) -> SceneTransformer {
-        SceneTransformer {
-            encoder: self.encoder.clone(),
-            decoder: self.decoder.with_position_outputs_drawn(scale, device),
-        }
     }
 
     /// Parameter count of every layer, named as the paper's table names it, in table order

@@ -11,6 +11,7 @@ mod import;
 mod info;
 mod inspect;
 mod plot;
+mod reaction_floor;
 mod render;
 mod scene_files;
 mod scene_sets;
@@ -46,6 +47,8 @@ enum Command {
     Convert(convert::ConvertArgs),
     /// A trained model widened to twice its width D and heads, computing the same function (Net2WiderNet), to fine-tune a larger model from it.
     Widen(widen::WidenArgs),
+    /// How much of the others' reaction to an intervention the drivers' hidden parameters leave open: the floor of `eval --counterfactuals`'s reaction error.
+    ReactionFloor(reaction_floor::ReactionFloorArgs),
     /// Benchmarks (`bench model`: forward latency, FLOPs and GFLOP/s per backend).
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -63,6 +66,7 @@ fn main() -> anyhow::Result<()> {
         Command::Render(args) => render::run(args),
         Command::Convert(args) => convert::run(args),
         Command::Widen(args) => widen::run(args),
+        Command::ReactionFloor(args) => reaction_floor::run(args),
         Command::Bench(command) => bench::run(command),
     }
 }

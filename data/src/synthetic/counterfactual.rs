@@ -30,7 +30,7 @@
 use super::assemble::{self, SceneInfo};
 use super::layout::LayoutMap;
 use super::rng::SceneRng;
-use super::simulate::intervene::{Outcome, Override};
+use super::simulate::intervene::{DriverDraw, Outcome, Override};
 use super::simulate::{self, SimConfig};
 use super::{GENERATOR_VERSION, GeneratorConfig, Layout, Split, stats};
 use scene::Scene;
@@ -201,6 +201,29 @@ pub fn counterfactual(
     agent: usize,
     intervention: &Intervention,
 ) -> Result<Counterfactual, CounterfactualError> {
+    rerun(factual, agent, intervention, None)
+}
+
+/// [`counterfactual`] with every agent other than `agent` given new hidden parameters at the
+/// current step, drawn from its kind's prior (draw number `draw`; the same draw gives the same
+/// drivers in every re-run of the scene): the same past, other drivers behind it. With
+/// `Intervention::Path` of an agent's recorded future, the re-runs of two draws show how much
+/// of the others' future the past leaves open. The scene's id ends in `-draw-{draw}`.
+pub fn counterfactual_other_drivers(
+    factual: &Scene,
+    agent: usize,
+    intervention: &Intervention,
+    draw: u32,
+) -> Result<Counterfactual, CounterfactualError> {
+    rerun(factual, agent, intervention, Some(draw))
+}
+
+fn rerun(
+    factual: &Scene,
+    agent: usize,
+    intervention: &Intervention,
+    draw: Option<u32>,
+) -> Result<Counterfactual, CounterfactualError> {
     let id = || factual.id.clone();
     if meta(factual, "generator").ok() != Some("scene-transformer-synthetic") {
         return Err(CounterfactualError::NotSynthetic(id()));
@@ -251,6 +274,7 @@ pub fn counterfactual(
         partner_uid: partner.and_then(|p| uid(factual, p)),
         step: current,
         action: intervention.clone(),
+        drivers: draw.map(|draw| DriverDraw { seed, split_code: split.code(), index, draw }),
     };
 
     let defaults = GeneratorConfig::default();
@@ -282,7 +306,10 @@ pub fn counterfactual(
         }
     };
     let info = SceneInfo {
-        id: format!("{}-cf-{}", factual.id, intervention.name()),
+        id: match draw {
+            None => format!("{}-cf-{}", factual.id, intervention.name()),
+            Some(k) => format!("{}-cf-{}-draw-{k}", factual.id, intervention.name()),
+        },
         seed,
         split: split.as_str(),
         index,

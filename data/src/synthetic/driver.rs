@@ -53,6 +53,16 @@ impl DriverParams {
         }
     }
 
+    /// The parameters of an agent of `kind` drawn from that kind's prior (a pedestrian's for any
+    /// kind that is neither a vehicle nor a cyclist).
+    pub fn of_kind(kind: AgentKind, rng: &mut SceneRng, speed_limit: f64) -> Self {
+        match kind {
+            AgentKind::Vehicle => DriverParams::vehicle(rng, speed_limit),
+            AgentKind::Cyclist => DriverParams::cyclist(rng),
+            _ => DriverParams::pedestrian(rng),
+        }
+    }
+
     /// A driver of a car, van or truck on a road with the given speed limit.
     pub fn vehicle(rng: &mut SceneRng, speed_limit: f64) -> Self {
         let aggr = rng.unit();

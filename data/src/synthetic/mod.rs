@@ -57,6 +57,7 @@ mod lane_change;
 mod layout;
 mod network;
 mod pedestrians;
+pub mod reaction_floor;
 mod right_of_way;
 mod rng;
 mod signals;

@@ -20,12 +20,18 @@
 //!   moved there kinematically. Other agents perceive it as any other: its position and speed,
 //!   the zones it will reach within the claim horizon (claimed) and, if the path ends at rest,
 //!   its stop.
+//!
+//! An intervention may also draw every other agent's hidden parameters at its step
+//! ([`Override::drivers`]): the same past, other drivers behind it — what the reaction floor of
+//! [`crate::synthetic::reaction_floor`] is measured with.
 
 use super::{SIM_DT, World};
 use crate::synthetic::counterfactual::Intervention;
+use crate::synthetic::driver::DriverParams;
 use crate::synthetic::geometry::V2;
 use crate::synthetic::idm::braking_distance;
 use crate::synthetic::network::ZoneKind;
+use crate::synthetic::rng::SceneRng;
 
 /// Deceleration of `BrakeHard`, m/s².
 pub(crate) const HARD_BRAKE: f64 = 6.0;
@@ -47,6 +53,27 @@ pub(crate) struct Override {
     /// Recorded step whose decision is the first one changed.
     pub step: usize,
     pub action: Intervention,
+    /// At the intervention's step, before it begins: every other agent's hidden parameters
+    /// drawn anew from its kind's prior, from this stream (the scene's own stream is not
+    /// touched, so arrivals after the step stay those of the recording). `None` keeps them.
+    pub drivers: Option<DriverDraw>,
+}
+
+/// The stream a re-run's new drivers are drawn from: the scene's key with the draw's number in
+/// place of the generation attempt (counted down from `u32::MAX`, far from any attempt a
+/// generator makes), so that two re-runs with the same draw get the same drivers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct DriverDraw {
+    pub seed: u64,
+    pub split_code: u32,
+    pub index: u64,
+    pub draw: u32,
+}
+
+impl DriverDraw {
+    fn rng(&self) -> SceneRng {
+        SceneRng::new(self.seed, self.split_code, self.index, u32::MAX - self.draw)
+    }
 }
 
 /// Where the imposed path of `Path` lies: a route and a route coordinate per recorded step after
@@ -96,6 +123,13 @@ impl World<'_> {
         let find = |uid: u32| self.agents.iter().position(|a| a.uid == uid && a.alive);
         let agent = find(ov.uid).ok_or(Outcome::AgentMissing)?;
         let partner = ov.partner_uid.and_then(find);
+        if let Some(drivers) = &ov.drivers {
+            let mut rng = drivers.rng();
+            let speed_limit = self.map.speed_limit;
+            for a in self.agents.iter_mut().filter(|a| a.alive && a.uid != ov.uid) {
+                a.p = DriverParams::of_kind(a.kind, &mut rng, speed_limit);
+            }
+        }
         self.begin_on(ov, agent, partner).map_err(Outcome::NotApplicable)
     }
 

@@ -13,11 +13,7 @@ const CYCLIST_OFFSET: f64 = -0.9;
 impl World<'_> {
     fn new_agent(&mut self, kind: AgentKind, route: usize, s: f64, v: f64) -> usize {
         let body = Body::random(self.rng, kind);
-        let p = match kind {
-            AgentKind::Vehicle => DriverParams::vehicle(self.rng, self.map.speed_limit),
-            AgentKind::Cyclist => DriverParams::cyclist(self.rng),
-            _ => DriverParams::pedestrian(self.rng),
-        };
+        let p = DriverParams::of_kind(kind, self.rng, self.map.speed_limit);
         if kind == AgentKind::Cyclist {
             self.cyclists += 1;
         }

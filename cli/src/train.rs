@@ -54,6 +54,11 @@ pub struct TrainArgs {
     /// Flat attention over agents × time instead of factorized pairs (the ablation).
     #[arg(long)]
     flat: bool,
+    /// The decoder's layer T also reads every future's anchor at every step (ours, not the
+    /// paper's: `model::ModelConfig::anchor_inputs`). With --init weights that lack them they
+    /// are added at zero, so the run starts from the same predictions.
+    #[arg(long)]
+    anchor_inputs: bool,
     /// Override the preset's anchors: `lanes` (vehicles on a lane follow the lane graph's
     /// routes) or `straight` (constant velocity at spread speed factors).
     #[arg(long, value_enum)]
@@ -252,6 +257,9 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         model.num_futures = f;
     }
     model.flat_attention = args.flat;
+    if args.anchor_inputs {
+        model.anchor_inputs = true;
+    }
     if let Some(anchors) = args.anchors {
         model.input.lane_anchors = anchors == Anchors::Lanes;
     }

@@ -69,6 +69,15 @@ pub struct ModelConfig {
     /// the no-leakage property are unchanged: the anchors read visible inputs only.
     #[config(default = false)]
     pub anchored_outputs: bool,
+    /// Layer T of the decoder also reads every future's anchor at every step — its position,
+    /// heading and gap, and so at a conditioned agent's shown steps the shown positions (ours,
+    /// not the paper's: [`crate::nn::decoder::DecoderConfig::anchor_inputs`]). The paper's decoder
+    /// sees only the encoding and the future id; an agent that must react to another's shown
+    /// future then has to work out where its own future would take it before it can see the
+    /// conflict, where with its anchors in T the agent attention of U–X compares the two
+    /// directly. Default: false.
+    #[config(default = false)]
+    pub anchor_inputs: bool,
     /// How scenes become this model's input ([`InputConfig`]: time stride, agent cap, anchors).
     #[config(default = "InputConfig::new()")]
     pub input: InputConfig,
@@ -181,6 +190,7 @@ impl ModelConfig {
         DecoderConfig::new(self.layer(), self.num_futures)
             .with_flat_attention(self.flat_attention)
             .with_anchored(self.anchored_outputs)
+            .with_anchor_inputs(self.anchor_inputs)
     }
 
     /// Builds the model.

@@ -216,8 +216,16 @@ pub fn train(
     if let Some(path) = &config.init_weights {
         let path = PathBuf::from(path);
         let bytes = std::fs::read(&path).map_err(io(&path))?;
-        model = model::artifact::weights::load(&bytes, &config.model, &ad)
+        // Weights without the anchor inputs this run's model has get them, at zero: the run
+        // starts from the same predictions (`model::ModelConfig::anchor_inputs`).
+        let adds_anchor_inputs = config.model.anchor_inputs
+            && model::artifact::weights::read_header(&bytes).is_ok_and(|h| !h.config.anchor_inputs);
+        let expected = config.model.clone().with_anchor_inputs(config.model.anchor_inputs && !adds_anchor_inputs);
+        model = model::artifact::weights::load(&bytes, &expected, &ad)
             .map_err(|e| TrainError::InitWeights { path: path.clone(), reason: e.to_string() })?;
+        if adds_anchor_inputs {
+            model = model.with_anchor_inputs();
+        }
     }
     if config.reset_scale_outputs {
         model = model.with_scale_outputs_reset();

@@ -339,7 +339,7 @@ mod tests {
         let bytes = to_bytes(&config.init(&device), &config, Precision::F32).expect("save");
         let header_len = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize;
         let mut header: serde_json::Value = serde_json::from_slice(&bytes[12..12 + header_len]).expect("json");
-        for newer in ["anchored_outputs", "input"] {
+        for newer in ["anchored_outputs", "anchor_inputs", "input"] {
             header["config"].as_object_mut().expect("object").remove(newer);
         }
         let header = serde_json::to_vec(&header).expect("json");

@@ -28,7 +28,21 @@ pub struct DecoderConfig {
     /// Add each agent's anchor to its predicted positions. Default: false (the paper).
     #[config(default = false)]
     pub anchored: bool,
+    /// Layer T also reads every future's anchor at every step ([`ANCHOR_INPUT_FEATURES`] values:
+    /// position, heading, gap), through [`Decoder::anchor_input`]. Default: false (the paper's T
+    /// reads the encoding and the future id only).
+    #[config(default = false)]
+    pub anchor_inputs: bool,
 }
+
+/// Values per agent-step that [`Decoder::anchor_input`] reads of future `k`'s anchor: `x/S`,
+/// `y/S`, `(x² + y²)/S²` (`S` = [`ANCHOR_INPUT_SCALE_M`]; the square lets an attention product
+/// of two agents' rows hold minus their squared distance), `cos`, `sin` of its heading and the
+/// gap in units of 8 s.
+pub const ANCHOR_INPUT_FEATURES: usize = 6;
+
+/// The length scale of the anchor inputs, metres.
+pub const ANCHOR_INPUT_SCALE_M: f64 = 50.0;
 
 /// What the decoder produces.
 #[derive(Debug, Clone)]
@@ -66,10 +80,42 @@ pub struct Decoder {
     pub score_head: ScoreHead,
     /// Z2.
     pub trajectory_head: Linear,
+    /// T's weights for the anchor inputs ([`DecoderConfig::anchor_inputs`]):
+    /// `Linear(ANCHOR_INPUT_FEATURES → D)` without bias, added before T's ReLU; zero at
+    /// initialisation, so a decoder with it computes what the decoder without it does until
+    /// training moves it ([`Decoder::with_anchor_inputs`] adds it to a trained decoder).
+    pub anchor_input: Option<Linear>,
     /// `F`.
     pub num_futures: usize,
     /// See [`DecoderConfig::anchored`].
     pub anchored: bool,
+}
+
+/// A zero `Linear(ANCHOR_INPUT_FEATURES → d)` without bias.
+fn zero_anchor_input(d: usize, device: &Device) -> Linear {
+    let mut linear = LinearConfig::new(ANCHOR_INPUT_FEATURES, d).with_bias(false).init(device);
+    linear.weight = Param::from_tensor(linear.weight.val().zeros_like());
+    linear
+}
+
+/// The anchor inputs of T: `[batch, futures, agents + 1, time + 1, ANCHOR_INPUT_FEATURES]`, zero
+/// for the artificial agent and step (module docs of [`ANCHOR_INPUT_FEATURES`]).
+///
+/// # Shapes
+/// - `anchors`: `[batch, futures or 1, agents, time, 5]` (position, heading, gap)
+fn anchor_features(anchors: Tensor<5>, futures: usize, agents_1: usize, time_1: usize) -> Tensor<5> {
+    let [b, _, a, t, c] = anchors.dims();
+    let anchors = anchors.expand([b, futures, a, t, c]);
+    let channel = |k: usize| anchors.clone().slice([0..b, 0..futures, 0..a, 0..t, k..k + 1]);
+    let (x, y) = (channel(0).div_scalar(ANCHOR_INPUT_SCALE_M), channel(1).div_scalar(ANCHOR_INPUT_SCALE_M));
+    let r2 = x.clone().powi_scalar(2).add(y.clone().powi_scalar(2));
+    let heading = channel(3);
+    let gap = channel(4).div_scalar(8.0);
+    let values = Tensor::cat(vec![x, y, r2, heading.clone().cos(), heading.sin(), gap], 4);
+    let device = values.device();
+    let zeros = |shape: [usize; 5]| Tensor::<5>::zeros(shape, &device);
+    let padded = Tensor::cat(vec![values, zeros([b, futures, a, time_1 - t, ANCHOR_INPUT_FEATURES])], 3);
+    Tensor::cat(vec![padded, zeros([b, futures, agents_1 - a, time_1, ANCHOR_INPUT_FEATURES])], 2)
 }
 
 impl DecoderConfig {
@@ -89,6 +135,7 @@ impl DecoderConfig {
                 output: LinearConfig::new(d, 1).init(device),
             },
             trajectory_head: self.trajectory_head(device),
+            anchor_input: self.anchor_inputs.then(|| zero_anchor_input(d, device)),
             num_futures: f,
             anchored: self.anchored,
         }
@@ -135,6 +182,18 @@ impl Decoder {
         Decoder { trajectory_head: zero_outputs(&self.trajectory_head, 3..6), ..self.clone() }
     }
 
+    /// The decoder with T reading the anchors too ([`DecoderConfig::anchor_inputs`]), their
+    /// weights zero: the same predictions until training moves them. A decoder that has them
+    /// keeps its own.
+    pub fn with_anchor_inputs(&self) -> Decoder {
+        let d = self.future_mlp.weight.val().dims()[1];
+        let device = self.future_mlp.weight.val().device();
+        Decoder {
+            anchor_input: Some(self.anchor_input.clone().unwrap_or_else(|| zero_anchor_input(d, &device))),
+            ..self.clone()
+        }
+    }
+
     /// An anchored decoder's trajectories: Z2's position outputs read as longitudinal, lateral
     /// and vertical offsets in the frame of future `k`'s anchor heading and scaled by the gap
     /// (seconds to the agent's nearest visible step: a visible step's output is its input, a
@@ -163,13 +222,15 @@ impl Decoder {
         Tensor::cat(vec![offsets.add(anchor), scales, yaw], 4)
     }
 
-    /// Decodes `F` futures.
+    /// Decodes `F` futures; `anchors` are read by T when the decoder has
+    /// [`Decoder::anchor_input`] (and ignored otherwise).
     ///
     /// # Shapes
     /// - `features`: `[batch, agents + 1, time + 1, d_model]` (artificial agent and step last)
     /// - `agent_mask`: `[batch, agents + 1]`
+    /// - `anchors`: `[batch, futures or 1, agents, time, 5]`
     /// - output: see [`DecoderOutput`]
-    pub fn forward(&self, features: Tensor<4>, agent_mask: Tensor<2>) -> DecoderOutput {
+    pub fn forward(&self, features: Tensor<4>, agent_mask: Tensor<2>, anchors: Tensor<5>) -> DecoderOutput {
         let [b, a1, t1, d] = features.dims();
         let f = self.num_futures;
         // T on [features, one-hot future k] is W_x·features + (row k of W_e + bias): the product
@@ -180,7 +241,11 @@ impl Decoder {
         if let Some(bias) = &self.future_mlp.bias {
             per_future = per_future.add(bias.val().reshape([1, d]));
         }
-        let x = shared.reshape([b, 1, a1, t1, d]).add(per_future.reshape([1, f, 1, 1, d]));
+        let mut x = shared.reshape([b, 1, a1, t1, d]).add(per_future.reshape([1, f, 1, 1, d]));
+        if let Some(anchor_input) = &self.anchor_input {
+            let values = anchor_features(anchors, f, a1, t1).reshape([b * f * a1 * t1, ANCHOR_INPUT_FEATURES]);
+            x = x.add(values.matmul(anchor_input.weight.val()).reshape([b, f, a1, t1, d]));
+        }
         let x = relu(x).reshape([b * f, a1, t1, d]);
         let mask = agent_mask.reshape([b, 1, a1]).expand([b, f, a1]).reshape([b * f, a1]);
         let x = self.pair_uv.forward(x, mask.clone());
@@ -203,6 +268,45 @@ impl Decoder {
 mod tests {
     use super::*;
     use burn::tensor::Distribution;
+
+    /// Zero anchors for `agents` agents and `steps` steps (one for every future).
+    fn no_anchors(batch: usize, agents: usize, steps: usize, d: &Device) -> Tensor<5> {
+        Tensor::zeros([batch, 1, agents, steps, 5], d)
+    }
+
+    #[test]
+    fn anchor_inputs_start_at_zero_and_then_let_an_agent_read_the_others_anchors() {
+        let d = Device::flex();
+        let config = DecoderConfig::new(TransformerLayerConfig::new(8, 2), 2).with_anchored(true);
+        let plain = config.init(&d);
+        let x = Tensor::<4>::random([1, 4, 5, 8], Distribution::Normal(0.0, 1.0), &d);
+        let mask = Tensor::<2>::ones([1, 4], &d);
+        let anchors = Tensor::<5>::random([1, 2, 3, 4, 5], Distribution::Normal(0.0, 20.0), &d);
+        let raw = |dec: &Decoder, anchors: &Tensor<5>| dec.forward(x.clone(), mask.clone(), anchors.clone());
+        // Added to a trained decoder, or built fresh, they change nothing until trained.
+        let added = plain.with_anchor_inputs();
+        assert_eq!(added.anchor_input.as_ref().map(|l| l.weight.val().dims()), Some([ANCHOR_INPUT_FEATURES, 8]));
+        let gap = |a: DecoderOutput, b: DecoderOutput| {
+            let t = a.trajectories.sub(b.trajectories).abs().max().into_scalar::<f32>();
+            t.max(a.score_logits.sub(b.score_logits).abs().max().into_scalar::<f32>())
+        };
+        assert!(gap(raw(&plain, &anchors), raw(&added, &anchors)) < 1e-6);
+        // Trained (weights not zero): moving agent 2's anchor changes agent 0's outputs —
+        // through the agent attention of U–X, what the inputs are for.
+        let mut trained = added.clone();
+        let w = trained.anchor_input.as_ref().unwrap().weight.val();
+        trained.anchor_input.as_mut().unwrap().weight =
+            Param::from_tensor(Tensor::random(w.dims(), Distribution::Normal(0.0, 1.0), &d));
+        let moved = anchors.clone().slice_assign(
+            [0..1, 0..2, 2..3, 0..4, 0..2],
+            Tensor::random([1, 2, 1, 4, 2], Distribution::Normal(0.0, 20.0), &d),
+        );
+        let agent0 = |o: DecoderOutput| o.trajectories.slice([0..1, 0..2, 0..1, 0..4, 0..7]);
+        let change = agent0(raw(&trained, &anchors)).sub(agent0(raw(&trained, &moved))).abs().max();
+        assert!(change.into_scalar::<f32>() > 1e-4, "agent 0 does not see agent 2's anchor");
+        // Without them, the anchors are not read at all.
+        assert!(gap(raw(&plain, &anchors), raw(&plain, &moved)) < 1e-7);
+    }
 
     #[test]
     fn offsets_turn_with_each_futures_anchor_heading_and_scale_with_the_gap() {
@@ -239,7 +343,7 @@ mod tests {
         let decoder = DecoderConfig::new(TransformerLayerConfig::new(8, 2), 2).init(&d);
         let features = Tensor::<4>::random([1, 3, 4, 8], Distribution::Normal(0.0, 1.0), &d);
         let mask = Tensor::<2>::ones([1, 3], &d);
-        let out = |dec: &Decoder| dec.forward(features.clone(), mask.clone()).trajectories;
+        let out = |dec: &Decoder| dec.forward(features.clone(), mask.clone(), no_anchors(1, 2, 3, &d)).trajectories;
         let (before, after) = (out(&decoder), out(&decoder.with_scale_outputs_reset()));
         let channels = |t: Tensor<5>, r: std::ops::Range<usize>| t.slice([0..1, 0..2, 0..2, 0..3, r]);
         assert!(channels(before.clone(), 3..6).abs().max().into_scalar::<f32>() > 1e-3);
@@ -262,7 +366,7 @@ mod tests {
         let x = Tensor::<4>::random([1, 3, 4, 8], Distribution::Normal(0.0, 1.0), &d);
         let anchors = Tensor::<5>::random([1, 2, 2, 3, 5], Distribution::Normal(0.0, 3.0), &d).abs();
         let positions = |decoder: &Decoder| {
-            let out = decoder.forward(x.clone(), Tensor::ones([1, 3], &d));
+            let out = decoder.forward(x.clone(), Tensor::ones([1, 3], &d), anchors.clone());
             decoder.anchor_trajectories(out.trajectories, anchors.clone()).slice([0..1, 0..2, 0..2, 0..3, 0..3])
         };
         let on_anchors = |t: Tensor<5>| t.sub(anchors.clone().slice([0..1, 0..2, 0..2, 0..3, 0..3])).abs().max();
@@ -270,7 +374,8 @@ mod tests {
         let alone = trained.without_position_outputs();
         assert!(on_anchors(positions(&alone)).into_scalar::<f32>() < 1e-6);
         // Scores and the other outputs stay as trained.
-        let scores = |decoder: &Decoder| decoder.forward(x.clone(), Tensor::ones([1, 3], &d)).score_logits;
+        let scores =
+            |decoder: &Decoder| decoder.forward(x.clone(), Tensor::ones([1, 3], &d), anchors.clone()).score_logits;
         assert!(scores(&trained).sub(scores(&alone)).abs().max().into_scalar::<f32>() < 1e-6);
     }
 
@@ -279,7 +384,7 @@ mod tests {
         let d = Device::flex();
         let decoder = DecoderConfig::new(TransformerLayerConfig::new(8, 2), 3).init(&d);
         let x = Tensor::<4>::random([2, 4, 5, 8], Distribution::Normal(0.0, 1.0), &d);
-        let out = decoder.forward(x, Tensor::ones([2, 4], &d));
+        let out = decoder.forward(x, Tensor::ones([2, 4], &d), no_anchors(2, 3, 4, &d));
         assert_eq!(out.trajectories.dims(), [2, 3, 3, 4, TRAJECTORY_OUTPUTS]);
         assert_eq!(out.score_logits.dims(), [2, 3, 4]);
     }
@@ -291,7 +396,7 @@ mod tests {
         let x = Tensor::<4>::random([1, 3, 4, 8], Distribution::Normal(0.0, 1.0), &d);
         let mask = Tensor::ones([1, 3], &d);
         let differs = |decoder: &Decoder| {
-            let t = decoder.forward(x.clone(), mask.clone()).trajectories;
+            let t = decoder.forward(x.clone(), mask.clone(), no_anchors(1, 2, 3, &d)).trajectories;
             let first = t.clone().slice([0..1, 0..1, 0..2, 0..3, 0..7]);
             t.slice([0..1, 1..2, 0..2, 0..3, 0..7]).sub(first).abs().max().into_scalar::<f32>()
         };

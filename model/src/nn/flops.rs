@@ -60,7 +60,10 @@ impl ModelConfig {
             + linear(gs * MAX_POLYLINE_POINTS, d, d);
         let self_attention = pair(self, a, t) + 4.0 * pair(self, a1, t1);
         let cross = 2.0 * layer(self, a1 * t1, gs, gs) + 2.0 * layer(self, a1 * t1, gd, gd * t1);
+        let anchor_inputs =
+            if self.anchor_inputs { linear(f * a1 * t1, crate::nn::decoder::ANCHOR_INPUT_FEATURES, d) } else { 0.0 };
         let decoder = linear(a1 * t1, d, d)
+            + anchor_inputs
             + 2.0 * f as f64 * pair(self, a1, t1)
             + linear(f * a * t, d, crate::nn::decoder::TRAJECTORY_OUTPUTS)
             + linear(f * a1, d, d)

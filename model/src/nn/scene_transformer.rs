@@ -74,7 +74,8 @@ impl SceneTransformer {
     pub fn forward(&self, input: SceneTransformerInput) -> SceneTransformerOutput {
         let anchors = input.anchors.clone();
         let encoded = self.encoder.forward(input);
-        let DecoderOutput { trajectories, score_logits } = self.decoder.forward(encoded.features, encoded.agent_mask);
+        let DecoderOutput { trajectories, score_logits } =
+            self.decoder.forward(encoded.features, encoded.agent_mask, anchors.clone());
         let trajectories =
             if self.decoder.anchored { self.decoder.anchor_trajectories(trajectories, anchors) } else { trajectories };
         let [b, f, a1] = score_logits.dims();
@@ -88,6 +89,13 @@ impl SceneTransformer {
     /// "anchors alone" every learned figure is reported against. Unanchored, its positions are 0.
     pub fn anchors_alone(&self) -> SceneTransformer {
         SceneTransformer { encoder: self.encoder.clone(), decoder: self.decoder.without_position_outputs() }
+    }
+
+    /// The same model with layer T reading every future's anchor too, its new weights zero: the
+    /// same predictions until training moves them ([`Decoder::with_anchor_inputs`],
+    /// [`crate::ModelConfig::anchor_inputs`]).
+    pub fn with_anchor_inputs(&self) -> SceneTransformer {
+        SceneTransformer { encoder: self.encoder.clone(), decoder: self.decoder.with_anchor_inputs() }
     }
 
     /// The same model with the scale outputs of Z2 zeroed ([`Decoder::with_scale_outputs_reset`]).
@@ -128,7 +136,7 @@ impl SceneTransformer {
             ("Q", q),
             ("R", 0),
             ("S", 0),
-            ("T", dec.future_mlp.num_params()),
+            ("T", dec.future_mlp.num_params() + dec.anchor_input.as_ref().map_or(0, |l| l.num_params())),
             ("U", u),
             ("V", v),
             ("W", w),

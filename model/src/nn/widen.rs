@@ -175,6 +175,7 @@ impl<R: Rng> Widener<'_, R> {
             norm: self.layer_norm(&n.norm, &w.norm),
             score_head,
             trajectory_head: self.linear(&n.trajectory_head, Rows::Doubled, false),
+            anchor_input: n.anchor_input.as_ref().map(|l| self.linear(l, Rows::Kept, true)),
             num_futures: n.num_futures,
             anchored: n.anchored,
         }

@@ -59,6 +59,10 @@ pub struct TrainArgs {
     /// are added at zero, so the run starts from the same predictions.
     #[arg(long)]
     anchor_inputs: bool,
+    /// New anchor inputs (a fresh model, or --init weights without them) start drawn from burn's
+    /// default initialisation scaled by S instead of at zero.
+    #[arg(long, value_name = "S", default_value_t = 0.0, requires = "anchor_inputs")]
+    anchor_input_init_scale: f64,
     /// Override the preset's anchors: `lanes` (vehicles on a lane follow the lane graph's
     /// routes) or `straight` (constant velocity at spread speed factors).
     #[arg(long, value_enum)]
@@ -290,6 +294,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .with_init_weights(args.init.as_ref().map(|p| p.display().to_string()))
         .with_laplace_target_scale(args.laplace_target_scale)
         .with_reset_scale_outputs(args.reset_scale_outputs)
+        .with_anchor_input_init_scale(args.anchor_input_init_scale)
         .with_classification_weight(args.classification_weight)
         .with_seed(args.seed)
         .with_validate_every(args.validate_every)

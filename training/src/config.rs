@@ -241,6 +241,12 @@ pub struct TrainingConfig {
     /// 94 per axis and step (`ln 0.01 + 100 − 1`). Default: false.
     #[config(default = false)]
     pub reset_scale_outputs: bool,
+    /// Where the model's anchor inputs ([`model::ModelConfig::anchor_inputs`]) are new — a fresh
+    /// model, or [`Self::init_weights`] without them — their weights start drawn from burn's
+    /// default initialisation scaled by this factor instead of at zero (0: zero, the trained
+    /// model's predictions kept exactly). Default: 0.
+    #[config(default = 0.0)]
+    pub anchor_input_init_scale: f64,
 }
 
 impl TrainingConfig {
@@ -269,6 +275,7 @@ impl TrainingConfig {
         // Written before the field existed: trained with the likelihood, not today's default.
         given.entry("laplace_target_scale").or_insert(0.0.into());
         given.entry("reset_scale_outputs").or_insert(defaults.reset_scale_outputs.into());
+        given.entry("anchor_input_init_scale").or_insert(defaults.anchor_input_init_scale.into());
     }
 
     /// Warm-up steps for a training set of `train_scenes` scenes: 0.1 epoch by default, at least 1.
@@ -335,6 +342,9 @@ impl TrainingConfig {
         }
         if !(self.goal_path_weight >= 0.0 && self.goal_path_weight.is_finite()) {
             return Err(format!("goal path weight {} is not a non-negative number", self.goal_path_weight));
+        }
+        if !self.anchor_input_init_scale.is_finite() {
+            return Err(format!("anchor input init scale {} is not a number", self.anchor_input_init_scale));
         }
         if !(self.laplace_target_scale >= 0.0 && self.laplace_target_scale.is_finite()) {
             return Err(format!("Laplace target scale {} is not a non-negative number", self.laplace_target_scale));

@@ -222,6 +222,16 @@ impl Decoder {
         Tensor::cat(vec![offsets.add(anchor), scales, yaw], 4)
     }
 
+    /// The decoder with anchor inputs whose weights are burn's default initialisation of
+    /// `Linear(ANCHOR_INPUT_FEATURES → D)` scaled by `scale` (a trained decoder's predictions then
+    /// move, by about `scale` of a fresh layer's effect).
+    pub fn with_anchor_inputs_drawn(&self, scale: f64, device: &Device) -> Decoder {
+        let d = self.future_mlp.weight.val().dims()[1];
+        let mut linear = LinearConfig::new(ANCHOR_INPUT_FEATURES, d).with_bias(false).init(device);
+        linear.weight = Param::from_tensor(linear.weight.val().mul_scalar(scale));
+        Decoder { anchor_input: Some(linear), ..self.clone() }
+    }
+
     /// Decodes `F` futures; `anchors` are read by T when the decoder has
     /// [`Decoder::anchor_input`] (and ignored otherwise).
     ///

@@ -5,8 +5,8 @@ use crate::nn::decoder::{Decoder, DecoderOutput};
 use crate::nn::encoder::{Encoder, EncoderInput};
 use crate::nn::factorized_attention::FactorizedAttention;
 use burn::module::Module;
-use burn::tensor::Tensor;
 use burn::tensor::activation::softmax;
+use burn::tensor::{Device, Tensor};
 
 /// The model input: the encoder's input tensors.
 pub type SceneTransformerInput = EncoderInput;
@@ -96,6 +96,16 @@ impl SceneTransformer {
     /// [`crate::ModelConfig::anchor_inputs`]).
     pub fn with_anchor_inputs(&self) -> SceneTransformer {
         SceneTransformer { encoder: self.encoder.clone(), decoder: self.decoder.with_anchor_inputs() }
+    }
+
+    /// The same model with its anchor inputs' weights drawn anew: burn's default
+    /// initialisation of `Linear(ANCHOR_INPUT_FEATURES → D)` scaled by `scale`
+    /// ([`Decoder::with_anchor_inputs_drawn`]).
+    pub fn with_anchor_inputs_drawn(&self, scale: f64, device: &Device) -> SceneTransformer {
+        SceneTransformer {
+            encoder: self.encoder.clone(),
+            decoder: self.decoder.with_anchor_inputs_drawn(scale, device),
+        }
     }
 
     /// The same model with the scale outputs of Z2 zeroed ([`Decoder::with_scale_outputs_reset`]).

@@ -94,7 +94,7 @@ pub struct Decoder {
 /// A zero `Linear(ANCHOR_INPUT_FEATURES → d)` without bias.
 fn zero_anchor_input(d: usize, device: &Device) -> Linear {
     let mut linear = LinearConfig::new(ANCHOR_INPUT_FEATURES, d).with_bias(false).init(device);
-    linear.weight = Param::from_tensor(linear.weight.val().zeros_like());
+    linear.weight = Param::from_tensor(linear.weight.val().zeros_like().detach());
     linear
 }
 
@@ -228,7 +228,7 @@ impl Decoder {
     pub fn with_anchor_inputs_drawn(&self, scale: f64, device: &Device) -> Decoder {
         let d = self.future_mlp.weight.val().dims()[1];
         let mut linear = LinearConfig::new(ANCHOR_INPUT_FEATURES, d).with_bias(false).init(device);
-        linear.weight = Param::from_tensor(linear.weight.val().mul_scalar(scale));
+        linear.weight = Param::from_tensor(linear.weight.val().mul_scalar(scale).detach());
         Decoder { anchor_input: Some(linear), ..self.clone() }
     }
 
@@ -282,6 +282,25 @@ mod tests {
     /// Zero anchors for `agents` agents and `steps` steps (one for every future).
     fn no_anchors(batch: usize, agents: usize, steps: usize, d: &Device) -> Tensor<5> {
         Tensor::zeros([batch, 1, agents, steps, 5], d)
+    }
+
+    #[test]
+    fn drawn_anchor_inputs_are_trainable_parameters() {
+        // On an autodiff device, as `train --anchor-input-init-scale` draws them.
+        let d = Device::flex().autodiff();
+        let decoder = DecoderConfig::new(TransformerLayerConfig::new(8, 2), 2)
+            .with_anchored(true)
+            .init(&d)
+            .with_anchor_inputs_drawn(0.3, &d);
+        let w = decoder.anchor_input.as_ref().expect("anchor inputs").weight.val();
+        let largest = w.clone().abs().max().into_scalar::<f32>();
+        assert!(largest > 0.0 && largest < 0.3, "drawn × 0.3: {largest}");
+        let x = Tensor::<4>::random([1, 4, 5, 8], Distribution::Normal(0.0, 1.0), &d);
+        let anchors = Tensor::<5>::random([1, 2, 3, 4, 5], Distribution::Normal(0.0, 20.0), &d);
+        let out = decoder.forward(x, Tensor::ones([1, 4], &d), anchors);
+        let grads = out.trajectories.sum().backward();
+        let g = w.grad(&grads).expect("a gradient for the anchor inputs");
+        assert!(g.abs().max().into_scalar::<f32>() > 0.0);
     }
 
     #[test]

@@ -59,6 +59,10 @@ pub struct TrainArgs {
     /// are added at zero, so the run starts from the same predictions.
     #[arg(long)]
     anchor_inputs: bool,
+    /// The reaction loss asks only the factual sample's best future to move by the true change
+    /// (a mode of an agent does not move by the same metres as another; default: every future).
+    #[arg(long, requires = "reaction_weight")]
+    reaction_best_future: bool,
     /// New anchor inputs (a fresh model, or --init weights without them) start drawn from burn's
     /// default initialisation scaled by S instead of at zero.
     #[arg(long, value_name = "S", default_value_t = 0.0, requires = "anchor_inputs")]
@@ -295,6 +299,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .with_laplace_target_scale(args.laplace_target_scale)
         .with_reset_scale_outputs(args.reset_scale_outputs)
         .with_anchor_input_init_scale(args.anchor_input_init_scale)
+        .with_reaction_best_future(args.reaction_best_future)
         .with_classification_weight(args.classification_weight)
         .with_seed(args.seed)
         .with_validate_every(args.validate_every)

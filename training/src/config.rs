@@ -247,6 +247,11 @@ pub struct TrainingConfig {
     /// model's predictions kept exactly). Default: 0.
     #[config(default = 0.0)]
     pub anchor_input_init_scale: f64,
+    /// The reaction loss counts only the factual sample's best future, not every future
+    /// ([`crate::reaction_loss::ReactionFutures::Best`]). Needs [`Self::reaction_weight`].
+    /// Default: false (every future).
+    #[config(default = false)]
+    pub reaction_best_future: bool,
 }
 
 impl TrainingConfig {
@@ -276,6 +281,7 @@ impl TrainingConfig {
         given.entry("laplace_target_scale").or_insert(0.0.into());
         given.entry("reset_scale_outputs").or_insert(defaults.reset_scale_outputs.into());
         given.entry("anchor_input_init_scale").or_insert(defaults.anchor_input_init_scale.into());
+        given.entry("reaction_best_future").or_insert(defaults.reaction_best_future.into());
     }
 
     /// Warm-up steps for a training set of `train_scenes` scenes: 0.1 epoch by default, at least 1.
@@ -348,6 +354,9 @@ impl TrainingConfig {
         }
         if !(self.laplace_target_scale >= 0.0 && self.laplace_target_scale.is_finite()) {
             return Err(format!("Laplace target scale {} is not a non-negative number", self.laplace_target_scale));
+        }
+        if self.reaction_best_future && self.reaction_weight <= 0.0 {
+            return Err("the reaction loss's best future (reaction_best_future) needs a reaction weight".into());
         }
         if self.reaction_weight > 0.0 && self.counterfactual_pairs == 0 {
             return Err("a reaction weight needs counterfactual pairs (--counterfactual-pairs P)".into());

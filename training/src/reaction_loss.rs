@@ -51,6 +51,8 @@ struct PairTarget {
     counterfactual_slots: Vec<i64>,
     /// `[n, T, 2]`: the ground truth's change, counterfactual minus factual.
     change: Vec<f32>,
+    /// `[n, T, 2]`: the factual sample's ground truth (zero where the weight is).
+    factual_truth: Vec<f32>,
     /// `[n, T]`: 1 where both samples hide the step, both have its ground truth and both predict
     /// the agent.
     weight: Vec<f32>,
@@ -68,6 +70,7 @@ fn target(features: &[SceneFeatures], pair: &PairSlots) -> Option<PairTarget> {
         factual_slots: Vec::new(),
         counterfactual_slots: Vec::new(),
         change: Vec::new(),
+        factual_truth: Vec::new(),
         weight: Vec::new(),
     };
     for &(sf, sc) in &pair.slots {
@@ -83,6 +86,7 @@ fn target(features: &[SceneFeatures], pair: &PairSlots) -> Option<PairTarget> {
             for k in 0..2 {
                 let change = c.ground_truth[j * 4 + k] - f.ground_truth[i * 4 + k];
                 target.change.push(if counts { change } else { 0.0 });
+                target.factual_truth.push(if counts { f.ground_truth[i * 4 + k] } else { 0.0 });
             }
         }
         if any {
@@ -91,6 +95,7 @@ fn target(features: &[SceneFeatures], pair: &PairSlots) -> Option<PairTarget> {
         } else {
             target.weight.truncate(target.weight.len() - t);
             target.change.truncate(target.change.len() - 2 * t);
+            target.factual_truth.truncate(target.factual_truth.len() - 2 * t);
         }
     }
     (!target.factual_slots.is_empty()).then_some(target)
@@ -109,6 +114,32 @@ pub fn reaction_loss(
     pairs: &[PairSlots],
     device: &Device,
 ) -> Tensor<1> {
+    reaction_loss_of(trajectories, features, pairs, ReactionFutures::Every, device)
+}
+
+/// Which futures the reaction loss asks to move by the true change.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ReactionFutures {
+    /// Every future, averaged (the module docs' loss).
+    #[default]
+    Every,
+    /// Only the factual sample's best future: the one whose positions of the pair's agents are
+    /// nearest the factual ground truth (summed distance over the counted steps, as the joint
+    /// loss picks a scene's best future), not divided by `F`. A future is a mode — fast, slow,
+    /// another route — and an intervention does not move every mode by the same metres (a
+    /// follower of an AV that stops ends behind it whatever its speed was), so only the mode the
+    /// factual truth took has the true change for its target (`train --reaction-best-future`).
+    Best,
+}
+
+/// [`reaction_loss`] with the choice of futures.
+pub fn reaction_loss_of(
+    trajectories: &Tensor<5>,
+    features: &[SceneFeatures],
+    pairs: &[PairSlots],
+    futures: ReactionFutures,
+    device: &Device,
+) -> Tensor<1> {
     let [_, f, a, t, _] = trajectories.dims();
     let mut total = Tensor::<1>::zeros([1], device);
     for pair in pairs.iter().filter_map(|p| target(features, p)) {
@@ -117,10 +148,20 @@ pub fn reaction_loss(
             let slots = Tensor::<1, Int>::from_data(TensorData::new(slots, [n]), device);
             trajectories.clone().slice([index..index + 1, 0..f, 0..a, 0..t, 0..2]).select(2, slots)
         };
-        let predicted =
-            positions(pair.counterfactual, pair.counterfactual_slots).sub(positions(pair.factual, pair.factual_slots));
+        let factual = positions(pair.factual, pair.factual_slots);
+        let mut predicted = positions(pair.counterfactual, pair.counterfactual_slots).sub(factual.clone());
         let change = Tensor::<5>::from_data(TensorData::new(pair.change, [1, 1, n, t, 2]), device);
         let weight = Tensor::<5>::from_data(TensorData::new(pair.weight, [1, 1, n, t, 1]), device);
+        let mut futures_counted = f;
+        if futures == ReactionFutures::Best {
+            let truth = Tensor::<5>::from_data(TensorData::new(pair.factual_truth, [1, 1, n, t, 2]), device);
+            let distance = factual.sub(truth).powi_scalar(2).sum_dim(4).add_scalar(1e-9).sqrt().mul(weight.clone());
+            let per_future = distance.detach().sum_dim(4).sum_dim(3).sum_dim(2).reshape([f]);
+            let per_future = per_future.into_data().convert::<f32>().try_to_vec::<f32>().unwrap_or_default();
+            let best = per_future.iter().enumerate().min_by(|x, y| x.1.total_cmp(y.1)).map_or(0, |(k, _)| k);
+            predicted = predicted.slice([0..1, best..best + 1, 0..n, 0..t, 0..2]);
+            futures_counted = 1;
+        }
         let error = predicted.sub(change).abs();
         let clipped = error.clone().clamp_max(REACTION_HUBER_DELTA);
         let huber = clipped
@@ -128,7 +169,7 @@ pub fn reaction_loss(
             .mul(clipped.clone())
             .mul_scalar(0.5)
             .add(error.sub(clipped).mul_scalar(REACTION_HUBER_DELTA));
-        total = total.add(huber.mul(weight).sum().div_scalar(f as f64));
+        total = total.add(huber.mul(weight).sum().div_scalar(futures_counted as f64));
     }
     total
 }

@@ -415,6 +415,48 @@ mod tests {
         check_reaction_loss(1.0);
     }
 
+    #[test]
+    fn the_best_future_reaction_counts_only_the_mode_the_truth_took() {
+        use crate::reaction_loss::{ReactionFutures, reaction_loss_of};
+        use burn::tensor::{Device, Tensor, TensorData};
+        let set = with_counterfactuals();
+        let config = TrainingConfig::new(ModelConfig::new(16, 2, 8), LossFormulation::Joint, Tasks::Multitask, 10)
+            .with_batch_size(4)
+            .with_counterfactual_pairs(2);
+        let sampler = Sampler::new(&config, &set).expect("sampler");
+        let step = sampler.step_features(0).expect("features");
+        let device = Device::flex();
+        let batch = model::input::batch::batch(&step.features, config.model.embedding_dim, &device).expect("batch");
+        let [b, a, t, _] = batch.ground_truth.dims();
+        let f = step.features[0].num_futures;
+        let truth: Vec<f32> = batch.ground_truth.clone().into_data().iter::<f32>().collect();
+        let is_counterfactual = |j: usize| step.pairs.iter().any(|p| p.counterfactual == j);
+        // Future 0 is every sample's truth; future k > 0 is off it by 3k m in a factual sample
+        // and by 5k m in a re-run: only future 0 moves by the true change.
+        let mut out = vec![0.0f32; b * f * a * t * 7];
+        for j in 0..b {
+            let per_k = if is_counterfactual(j) { 5.0 } else { 3.0 };
+            for r in 0..a {
+                for k in 0..f {
+                    for s in 0..t {
+                        let o = (((j * f + k) * a + r) * t + s) * 7;
+                        let g = ((j * a + r) * t + s) * 4;
+                        out[o] = truth[g] + per_k * k as f32;
+                        out[o + 1] = truth[g + 1];
+                    }
+                }
+            }
+        }
+        let out = Tensor::<5>::from_data(TensorData::new(out, [b, f, a, t, 7]), &device);
+        let loss = |which| reaction_loss_of(&out, &step.features, &step.pairs, which, &device).into_scalar::<f32>();
+        assert!(
+            loss(ReactionFutures::Best) < 1e-3,
+            "the best future moves by the true change: {}",
+            loss(ReactionFutures::Best)
+        );
+        assert!(loss(ReactionFutures::Every) > 0.5, "the other futures do not: {}", loss(ReactionFutures::Every));
+    }
+
     fn check_reaction_loss(goal_share: f64) {
         use crate::reaction_loss::{REACTION_HUBER_DELTA, reaction_loss};
         use burn::tensor::{Device, Tensor, TensorData};

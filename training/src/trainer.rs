@@ -7,6 +7,7 @@ use crate::config::TrainingConfig;
 use crate::dataset::SceneSet;
 use crate::evaluate::{EvalOptions, EvalReport, evaluate};
 use crate::optimizer::clip_global_norm;
+use crate::reaction_loss::ReactionFutures;
 use crate::sampler::{SampleError, Sampler};
 use crate::shards::{StepGradients, StepLoss, step_gradients};
 use burn::module::Module;
@@ -253,6 +254,7 @@ pub fn train(
             .with_label_smoothing(config.label_smoothing)
             .with_laplace_target_scale(config.laplace_target_scale),
         reaction_weight: config.reaction_weight,
+        reaction_futures: if config.reaction_best_future { ReactionFutures::Best } else { ReactionFutures::Every },
         pair_minimum: config.pair_minimum,
         road_weight: config.road_weight,
         goal_path_weight: config.goal_path_weight,

@@ -415,21 +415,37 @@ mod tests {
         check_reaction_loss(1.0);
     }
 
-    #[test]
-    fn the_best_future_reaction_counts_only_the_mode_the_truth_took() {
-        use crate::reaction_loss::{ReactionFutures, reaction_loss_of};
-        use burn::tensor::{Device, Tensor, TensorData};
+    /// The first step of a batch of 4 with 2 pairs (`goal_share` of them goal-conditioned), its
+    /// ground truth (`[b, a, t, 4]`, flat) and sizes.
+    struct PairedStep {
+        step: StepBatch,
+        truth: Vec<f32>,
+        dims: [usize; 3],
+        futures: usize,
+        device: burn::tensor::Device,
+    }
+
+    fn first_paired_step(goal_share: f64) -> PairedStep {
         let set = with_counterfactuals();
         let config = TrainingConfig::new(ModelConfig::new(16, 2, 8), LossFormulation::Joint, Tasks::Multitask, 10)
             .with_batch_size(4)
-            .with_counterfactual_pairs(2);
+            .with_counterfactual_pairs(2)
+            .with_pair_goal_share(goal_share);
         let sampler = Sampler::new(&config, &set).expect("sampler");
         let step = sampler.step_features(0).expect("features");
-        let device = Device::flex();
+        let device = burn::tensor::Device::flex();
         let batch = model::input::batch::batch(&step.features, config.model.embedding_dim, &device).expect("batch");
         let [b, a, t, _] = batch.ground_truth.dims();
-        let f = step.features[0].num_futures;
+        let futures = step.features[0].num_futures;
         let truth: Vec<f32> = batch.ground_truth.clone().into_data().iter::<f32>().collect();
+        PairedStep { step, truth, dims: [b, a, t], futures, device }
+    }
+
+    #[test]
+    fn the_best_future_reaction_counts_only_the_mode_the_truth_took() {
+        use crate::reaction_loss::{ReactionFutures, reaction_loss_of};
+        use burn::tensor::{Tensor, TensorData};
+        let PairedStep { step, truth, dims: [b, a, t], futures: f, device } = first_paired_step(0.0);
         let is_counterfactual = |j: usize| step.pairs.iter().any(|p| p.counterfactual == j);
         // Future 0 is every sample's truth; future k > 0 is off it by 3k m in a factual sample
         // and by 5k m in a re-run: only future 0 moves by the true change.
@@ -459,19 +475,8 @@ mod tests {
 
     fn check_reaction_loss(goal_share: f64) {
         use crate::reaction_loss::{REACTION_HUBER_DELTA, reaction_loss};
-        use burn::tensor::{Device, Tensor, TensorData};
-        let set = with_counterfactuals();
-        let config = TrainingConfig::new(ModelConfig::new(16, 2, 8), LossFormulation::Joint, Tasks::Multitask, 10)
-            .with_batch_size(4)
-            .with_counterfactual_pairs(2)
-            .with_pair_goal_share(goal_share);
-        let sampler = Sampler::new(&config, &set).expect("sampler");
-        let step = sampler.step_features(0).expect("features");
-        let device = Device::flex();
-        let batch = model::input::batch::batch(&step.features, config.model.embedding_dim, &device).expect("batch");
-        let [b, a, t, _] = batch.ground_truth.dims();
-        let f = step.features[0].num_futures;
-        let truth: Vec<f32> = batch.ground_truth.clone().into_data().iter::<f32>().collect();
+        use burn::tensor::{Tensor, TensorData};
+        let PairedStep { step, truth, dims: [b, a, t], futures: f, device } = first_paired_step(goal_share);
         // xy of sample `i`, agent slot `s`, step `k` into every future of `out`'s sample `j`, slot
         // `r`, each future shifted by its own offset (the same in both samples of a pair).
         let build = |take: &dyn Fn(usize, usize) -> (usize, usize)| {

@@ -155,8 +155,8 @@ pub fn reaction_loss_of(
         let mut futures_counted = f;
         if futures == ReactionFutures::Best {
             let truth = Tensor::<5>::from_data(TensorData::new(pair.factual_truth, [1, 1, n, t, 2]), device);
-            let distance = factual.sub(truth).powi_scalar(2).sum_dim(4).add_scalar(1e-9).sqrt().mul(weight.clone());
-            let per_future = distance.detach().sum_dim(4).sum_dim(3).sum_dim(2).reshape([f]);
+            let distance = factual.detach().sub(truth).powi_scalar(2).sum_dim(4).sqrt().mul(weight.clone());
+            let per_future = distance.sum_dim(3).sum_dim(2).reshape([f]);
             let per_future = per_future.into_data().convert::<f32>().try_to_vec::<f32>().unwrap_or_default();
             let best = per_future.iter().enumerate().min_by(|x, y| x.1.total_cmp(y.1)).map_or(0, |(k, _)| k);
             predicted = predicted.slice([0..1, best..best + 1, 0..n, 0..t, 0..2]);

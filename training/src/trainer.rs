@@ -214,25 +214,21 @@ pub fn train(
     let ad = device.clone().autodiff();
     ad.seed(config.seed);
     let mut model = config.model.init(&ad);
-    // Anchor inputs are new to a fresh model and to init weights without them.
-    let mut new_anchor_inputs = config.model.anchor_inputs;
     if let Some(path) = &config.init_weights {
         let path = PathBuf::from(path);
         let bytes = std::fs::read(&path).map_err(io(&path))?;
-        // Weights without the anchor inputs this run's model has get them, at zero: the run
-        // starts from the same predictions (`model::ModelConfig::anchor_inputs`).
+        // Weights without the anchor inputs this run's model has get new ones (at zero by
+        // default: the run starts from the same predictions; `model::ModelConfig::anchor_inputs`).
         let adds_anchor_inputs = config.model.anchor_inputs
             && model::artifact::weights::read_header(&bytes).is_ok_and(|h| !h.config.anchor_inputs);
-        new_anchor_inputs = adds_anchor_inputs;
         let expected = config.model.clone().with_anchor_inputs(config.model.anchor_inputs && !adds_anchor_inputs);
         model = model::artifact::weights::load(&bytes, &expected, &ad)
             .map_err(|e| TrainError::InitWeights { path: path.clone(), reason: e.to_string() })?;
         if adds_anchor_inputs {
-            model = model.with_anchor_inputs();
+            model = model.with_anchor_inputs(config.anchor_input_init_scale, &ad);
         }
-    }
-    if new_anchor_inputs && config.anchor_input_init_scale != 0.0 {
-        model = model.with_anchor_inputs_drawn(config.anchor_input_init_scale, &ad);
+    } else if config.model.anchor_inputs && config.anchor_input_init_scale != 0.0 {
+        model = model.with_anchor_inputs(config.anchor_input_init_scale, &ad);
     }
     if config.reset_scale_outputs {
         model = model.with_scale_outputs_reset();

@@ -216,47 +216,45 @@ pub fn pair_floor(
         Intervention::Path(future_path(factual, f_agent)?),
         Intervention::Path(future_path(counterfactual_scene, c_agent)?),
     );
+    // The reacting agents and their true change at each scored step, from the recorded pair.
+    let kept: Vec<usize> = Stride::new(stride.max(1), &factual.timing).future_steps(factual.timing.num_steps).collect();
+    let reacting: Vec<(String, Vec<(usize, [f64; 2])>)> = scored(factual, counterfactual_scene, c_agent)
+        .into_iter()
+        .filter_map(|id| {
+            let truth = change(factual, counterfactual_scene, &id);
+            let steps: Vec<(usize, [f64; 2])> = kept.iter().filter_map(|&k| truth[k].map(|t| (k, t))).collect();
+            let shift = steps.iter().map(|&(_, t)| dist(t, [0.0, 0.0])).fold(0.0, f64::max);
+            (shift > REACTION_THRESHOLD_M).then_some((id, steps))
+        })
+        .collect();
+    let mut sums = FloorSums { pairs: 1, reacting_agents: reacting.len(), ..FloorSums::default() };
+    if reacting.is_empty() {
+        return Ok(sums);
+    }
+    // Each reacting agent's change at every step in the two re-runs of one set of drivers.
     let rerun = |draw: Option<u32>| -> Result<Vec<Vec<Option<[f64; 2]>>>, FloorError> {
         let run = |shown: &Intervention| match draw {
             None => counterfactual(factual, f_agent, shown),
             Some(k) => counterfactual_other_drivers(factual, f_agent, shown, k),
         };
         let (f, c) = (run(&shown.0)?.scene, run(&shown.1)?.scene);
-        Ok(scored(factual, counterfactual_scene, c_agent).iter().map(|id| change(&f, &c, id)).collect())
+        Ok(reacting.iter().map(|(id, _)| change(&f, &c, id)).collect())
     };
-    let ids = scored(factual, counterfactual_scene, c_agent);
     let replay = rerun(None)?;
     let drawn = (0..draws).map(|k| rerun(Some(k))).collect::<Result<Vec<_>, _>>()?;
-    let kept: Vec<usize> = Stride::new(stride.max(1), &factual.timing).future_steps(factual.timing.num_steps).collect();
-    let mut sums = FloorSums { pairs: 1, ..FloorSums::default() };
-    for (a, id) in ids.iter().enumerate() {
-        let truth = change(factual, counterfactual_scene, id);
-        let steps: Vec<usize> = kept.iter().copied().filter(|&k| truth[k].is_some()).collect();
-        let shift = steps.iter().map(|&k| dist(truth[k].unwrap(), [0.0, 0.0])).fold(0.0, f64::max);
-        if shift <= REACTION_THRESHOLD_M {
-            continue;
-        }
-        sums.reacting_agents += 1;
-        for &k in &steps {
-            let t = truth[k].unwrap();
+    for (a, (_, steps)) in reacting.iter().enumerate() {
+        for &(k, t) in steps {
             // A draw in which the agent is not seen at this step in both re-runs (it left the map
             // earlier, or arrived later) says nothing here; with no draw at all, no change.
             let seen: Vec<[f64; 2]> = drawn.iter().filter_map(|d| d[a][k]).collect();
-            let mean = if seen.is_empty() {
-                [0.0, 0.0]
-            } else {
-                let n = seen.len() as f64;
-                [seen.iter().map(|p| p[0]).sum::<f64>() / n, seen.iter().map(|p| p[1]).sum::<f64>() / n]
-            };
+            let n = seen.len().max(1) as f64;
+            let mean = [seen.iter().map(|p| p[0]).sum::<f64>() / n, seen.iter().map(|p| p[1]).sum::<f64>() / n];
             sums.steps += 1;
             sums.no_reaction += dist(t, [0.0, 0.0]);
             sums.floor += dist(t, mean);
             sums.replay += dist(t, replay[a][k].unwrap_or([0.0, 0.0]));
-            sums.one_draw += if seen.is_empty() {
-                dist(t, [0.0, 0.0])
-            } else {
-                seen.iter().map(|&p| dist(t, p)).sum::<f64>() / seen.len() as f64
-            };
+            sums.one_draw +=
+                if seen.is_empty() { dist(t, [0.0, 0.0]) } else { seen.iter().map(|&p| dist(t, p)).sum::<f64>() / n };
         }
     }
     Ok(sums)

@@ -112,13 +112,15 @@ fn config_summary(c: &ModelConfig) -> String {
 /// only the heads kept, 0.72 cm with the heads and embeddings; the one shipped after it (goal-
 /// conditioned pairs) 1.24 cm with those, 1.07 cm with T and W, X too, 0.89 cm with P, Q too; the
 /// one shipped after that (kind weights) 1.63 cm with those, 0.80 cm with D, E too.
-const FULL_PRECISION_MODULES: [&str; 9] = [
+/// The anchor inputs (`anchor_input`) are part of T and stay with it.
+const FULL_PRECISION_MODULES: [&str; 10] = [
     "agent_embedding",
     "dynamic_embedding",
     "static_pointnet",
     "pair_de",
     "pair_pq",
     "future_mlp",
+    "anchor_input",
     "pair_wx",
     "trajectory_head",
     "score_head",

@@ -83,7 +83,7 @@ pub struct Decoder {
     /// T's weights for the anchor inputs ([`DecoderConfig::anchor_inputs`]):
     /// `Linear(ANCHOR_INPUT_FEATURES → D)` without bias, added before T's ReLU; zero at
     /// initialisation, so a decoder with it computes what the decoder without it does until
-    /// training moves it ([`Decoder::with_anchor_inputs`] adds it to a trained decoder).
+    /// training moves it ([`Decoder::with_anchor_inputs`] gives a trained decoder new ones).
     pub anchor_input: Option<Linear>,
     /// `F`.
     pub num_futures: usize,
@@ -91,10 +91,11 @@ pub struct Decoder {
     pub anchored: bool,
 }
 
-/// A zero `Linear(ANCHOR_INPUT_FEATURES → d)` without bias.
-fn zero_anchor_input(d: usize, device: &Device) -> Linear {
+/// `Linear(ANCHOR_INPUT_FEATURES → d)` without bias, burn's default initialisation scaled by
+/// `scale` (0: zero).
+fn anchor_input_layer(d: usize, scale: f64, device: &Device) -> Linear {
     let mut linear = LinearConfig::new(ANCHOR_INPUT_FEATURES, d).with_bias(false).init(device);
-    linear.weight = Param::from_tensor(linear.weight.val().zeros_like().detach());
+    linear.weight = Param::from_tensor(linear.weight.val().mul_scalar(scale).detach());
     linear
 }
 
@@ -135,7 +136,7 @@ impl DecoderConfig {
                 output: LinearConfig::new(d, 1).init(device),
             },
             trajectory_head: self.trajectory_head(device),
-            anchor_input: self.anchor_inputs.then(|| zero_anchor_input(d, device)),
+            anchor_input: self.anchor_inputs.then(|| anchor_input_layer(d, 0.0, device)),
             num_futures: f,
             anchored: self.anchored,
         }
@@ -182,16 +183,13 @@ impl Decoder {
         Decoder { trajectory_head: zero_outputs(&self.trajectory_head, 3..6), ..self.clone() }
     }
 
-    /// The decoder with T reading the anchors too ([`DecoderConfig::anchor_inputs`]), their
-    /// weights zero: the same predictions until training moves them. A decoder that has them
-    /// keeps its own.
-    pub fn with_anchor_inputs(&self) -> Decoder {
+    /// The decoder with T reading the anchors too ([`DecoderConfig::anchor_inputs`]), with new
+    /// weights: burn's default initialisation of `Linear(ANCHOR_INPUT_FEATURES → D)` scaled by
+    /// `scale`. At 0 they are zero and the predictions stay the same until training moves them;
+    /// otherwise a trained decoder's predictions move, by about `scale` of a fresh layer's effect.
+    pub fn with_anchor_inputs(&self, scale: f64, device: &Device) -> Decoder {
         let d = self.future_mlp.weight.val().dims()[1];
-        let device = self.future_mlp.weight.val().device();
-        Decoder {
-            anchor_input: Some(self.anchor_input.clone().unwrap_or_else(|| zero_anchor_input(d, &device))),
-            ..self.clone()
-        }
+        Decoder { anchor_input: Some(anchor_input_layer(d, scale, device)), ..self.clone() }
     }
 
     /// An anchored decoder's trajectories: Z2's position outputs read as longitudinal, lateral
@@ -220,16 +218,6 @@ impl Decoder {
         let scales = trajectories.clone().slice([0..b, 0..f, 0..a, 0..t, 3..6]);
         let yaw = trajectories.slice([0..b, 0..f, 0..a, 0..t, 6..7]).add(heading);
         Tensor::cat(vec![offsets.add(anchor), scales, yaw], 4)
-    }
-
-    /// The decoder with anchor inputs whose weights are burn's default initialisation of
-    /// `Linear(ANCHOR_INPUT_FEATURES → D)` scaled by `scale` (a trained decoder's predictions then
-    /// move, by about `scale` of a fresh layer's effect).
-    pub fn with_anchor_inputs_drawn(&self, scale: f64, device: &Device) -> Decoder {
-        let d = self.future_mlp.weight.val().dims()[1];
-        let mut linear = LinearConfig::new(ANCHOR_INPUT_FEATURES, d).with_bias(false).init(device);
-        linear.weight = Param::from_tensor(linear.weight.val().mul_scalar(scale).detach());
-        Decoder { anchor_input: Some(linear), ..self.clone() }
     }
 
     /// Decodes `F` futures; `anchors` are read by T when the decoder has
@@ -291,7 +279,7 @@ mod tests {
         let decoder = DecoderConfig::new(TransformerLayerConfig::new(8, 2), 2)
             .with_anchored(true)
             .init(&d)
-            .with_anchor_inputs_drawn(0.3, &d);
+            .with_anchor_inputs(0.3, &d);
         let w = decoder.anchor_input.as_ref().expect("anchor inputs").weight.val();
         let largest = w.clone().abs().max().into_scalar::<f32>();
         assert!(largest > 0.0 && largest < 0.3, "drawn × 0.3: {largest}");
@@ -313,7 +301,7 @@ mod tests {
         let anchors = Tensor::<5>::random([1, 2, 3, 4, 5], Distribution::Normal(0.0, 20.0), &d);
         let raw = |dec: &Decoder, anchors: &Tensor<5>| dec.forward(x.clone(), mask.clone(), anchors.clone());
         // Added to a trained decoder, or built fresh, they change nothing until trained.
-        let added = plain.with_anchor_inputs();
+        let added = plain.with_anchor_inputs(0.0, &d);
         assert_eq!(added.anchor_input.as_ref().map(|l| l.weight.val().dims()), Some([ANCHOR_INPUT_FEATURES, 8]));
         let gap = |a: DecoderOutput, b: DecoderOutput| {
             let t = a.trajectories.sub(b.trajectories).abs().max().into_scalar::<f32>();

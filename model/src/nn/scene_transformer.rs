@@ -91,21 +91,11 @@ impl SceneTransformer {
         SceneTransformer { encoder: self.encoder.clone(), decoder: self.decoder.without_position_outputs() }
     }
 
-    /// The same model with layer T reading every future's anchor too, its new weights zero: the
-    /// same predictions until training moves them ([`Decoder::with_anchor_inputs`],
-    /// [`crate::ModelConfig::anchor_inputs`]).
-    pub fn with_anchor_inputs(&self) -> SceneTransformer {
-        SceneTransformer { encoder: self.encoder.clone(), decoder: self.decoder.with_anchor_inputs() }
-    }
-
-    /// The same model with its anchor inputs' weights drawn anew: burn's default
-    /// initialisation of `Linear(ANCHOR_INPUT_FEATURES → D)` scaled by `scale`
-    /// ([`Decoder::with_anchor_inputs_drawn`]).
-    pub fn with_anchor_inputs_drawn(&self, scale: f64, device: &Device) -> SceneTransformer {
-        SceneTransformer {
-            encoder: self.encoder.clone(),
-            decoder: self.decoder.with_anchor_inputs_drawn(scale, device),
-        }
+    /// The same model with layer T reading every future's anchor too, with new weights drawn ×
+    /// `scale` (0: zero, the same predictions until training moves them;
+    /// [`Decoder::with_anchor_inputs`], [`crate::ModelConfig::anchor_inputs`]).
+    pub fn with_anchor_inputs(&self, scale: f64, device: &Device) -> SceneTransformer {
+        SceneTransformer { encoder: self.encoder.clone(), decoder: self.decoder.with_anchor_inputs(scale, device) }
     }
 
     /// The same model with the scale outputs of Z2 zeroed ([`Decoder::with_scale_outputs_reset`]).

@@ -185,6 +185,9 @@ fn change(first: &Scene, second: &Scene, id: &str) -> Vec<Option<[f64; 2]>> {
         .collect()
 }
 
+/// A scored step and the true change there.
+type ScoredStep = (usize, [f64; 2]);
+
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
     (a[0] - b[0]).hypot(a[1] - b[1])
 }
@@ -218,11 +221,11 @@ pub fn pair_floor(
     );
     // The reacting agents and their true change at each scored step, from the recorded pair.
     let kept: Vec<usize> = Stride::new(stride.max(1), &factual.timing).future_steps(factual.timing.num_steps).collect();
-    let reacting: Vec<(String, Vec<(usize, [f64; 2])>)> = scored(factual, counterfactual_scene, c_agent)
+    let reacting: Vec<(String, Vec<ScoredStep>)> = scored(factual, counterfactual_scene, c_agent)
         .into_iter()
         .filter_map(|id| {
             let truth = change(factual, counterfactual_scene, &id);
-            let steps: Vec<(usize, [f64; 2])> = kept.iter().filter_map(|&k| truth[k].map(|t| (k, t))).collect();
+            let steps: Vec<ScoredStep> = kept.iter().filter_map(|&k| truth[k].map(|t| (k, t))).collect();
             let shift = steps.iter().map(|&(_, t)| dist(t, [0.0, 0.0])).fold(0.0, f64::max);
             (shift > REACTION_THRESHOLD_M).then_some((id, steps))
         })

@@ -20,6 +20,11 @@ pub struct ReactionFloorArgs {
     /// scores (the shipped models' 5: every 0.5 s).
     #[arg(long, default_value_t = 5)]
     time_stride: usize,
+    /// Draw every other agent's route anew too, uniformly from those it can still take from
+    /// where it is (by default the agents keep their routes: where they go is then known to the
+    /// floor, which no scene shows a model).
+    #[arg(long)]
+    redraw_routes: bool,
     /// Threads the pairs are split over.
     #[arg(long, default_value_t = 2)]
     threads: usize,
@@ -47,7 +52,11 @@ pub fn run(args: ReactionFloorArgs) -> anyhow::Result<()> {
                     part.iter()
                         .map(|p| {
                             let (f, c) = (&scenes[p.factual], &scenes[p.counterfactual]);
-                            (p.intervention.clone(), c.id.clone(), pair_floor(f, c, args.draws, args.time_stride))
+                            (
+                                p.intervention.clone(),
+                                c.id.clone(),
+                                pair_floor(f, c, args.draws, args.time_stride, args.redraw_routes),
+                            )
                         })
                         .collect::<Vec<_>>()
                 })
@@ -62,7 +71,7 @@ pub fn run(args: ReactionFloorArgs) -> anyhow::Result<()> {
             Err(e) => acc.skip(format!("{id}: {e}")),
         }
     }
-    let report = acc.finish(args.draws);
+    let report = acc.finish(args.draws, args.redraw_routes);
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
@@ -89,8 +98,10 @@ pub fn run(args: ReactionFloorArgs) -> anyhow::Result<()> {
         row(name, m);
     }
     println!(
-        "{} draws of the other drivers per pair; errors in metres per agent-step, every {} steps",
-        report.draws, args.time_stride
+        "{} draws of the other drivers{} per pair; errors in metres per agent-step, every {} steps",
+        report.draws,
+        if args.redraw_routes { " and their routes" } else { "" },
+        args.time_stride
     );
     for why in &report.skipped {
         println!("skipped {why}");

@@ -215,14 +215,33 @@ pub fn counterfactual_other_drivers(
     intervention: &Intervention,
     draw: u32,
 ) -> Result<Counterfactual, CounterfactualError> {
-    rerun(factual, agent, intervention, Some(draw))
+    rerun(factual, agent, intervention, Some(Redraw { draw, routes: false }))
+}
+
+/// [`counterfactual_other_drivers`] with every other agent's route drawn anew too, uniformly from
+/// the routes it can still take from where it is (its own included): the same past, other
+/// drivers going where they may. The scene's id ends in `-draw-routes-{draw}`.
+pub fn counterfactual_other_drivers_and_routes(
+    factual: &Scene,
+    agent: usize,
+    intervention: &Intervention,
+    draw: u32,
+) -> Result<Counterfactual, CounterfactualError> {
+    rerun(factual, agent, intervention, Some(Redraw { draw, routes: true }))
+}
+
+/// What a re-run draws anew for the agents other than the intervened one.
+#[derive(Clone, Copy)]
+struct Redraw {
+    draw: u32,
+    routes: bool,
 }
 
 fn rerun(
     factual: &Scene,
     agent: usize,
     intervention: &Intervention,
-    draw: Option<u32>,
+    redraw: Option<Redraw>,
 ) -> Result<Counterfactual, CounterfactualError> {
     let id = || factual.id.clone();
     if meta(factual, "generator").ok() != Some("scene-transformer-synthetic") {
@@ -274,7 +293,7 @@ fn rerun(
         partner_uid: partner.and_then(|p| uid(factual, p)),
         step: current,
         action: intervention.clone(),
-        drivers: draw.map(|draw| DriverDraw { seed, split_code: split.code(), index, draw }),
+        drivers: redraw.map(|r| DriverDraw { seed, split_code: split.code(), index, draw: r.draw, routes: r.routes }),
     };
 
     let defaults = GeneratorConfig::default();
@@ -306,9 +325,12 @@ fn rerun(
         }
     };
     let info = SceneInfo {
-        id: match draw {
+        id: match redraw {
             None => format!("{}-cf-{}", factual.id, intervention.name()),
-            Some(k) => format!("{}-cf-{}-draw-{k}", factual.id, intervention.name()),
+            Some(Redraw { draw, routes: false }) => format!("{}-cf-{}-draw-{draw}", factual.id, intervention.name()),
+            Some(Redraw { draw, routes: true }) => {
+                format!("{}-cf-{}-draw-routes-{draw}", factual.id, intervention.name())
+            }
         },
         seed,
         split: split.as_str(),

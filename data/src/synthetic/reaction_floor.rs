@@ -20,13 +20,17 @@
 //!
 //! An estimate, not a bound. Draws from the prior ignore what the past says of a driver (a car
 //! cruising at 15 m/s does not want 9), which raises the floor; the agents keep their routes
-//! (where an agent will turn is hidden too), which lowers it; the mean is not the best point
+//! (where an agent will turn is hidden too), which lowers it — unless `routes` draws them anew too
+//! ([`counterfactual_other_drivers_and_routes`]: uniformly among the routes each can still take
+//! from where it is, which ignores what the past says of where it goes, so that floor errs the
+//! other way); the mean is not the best point
 //! under a distance (the geometric median is), which raises it a little. The replay — the same
 //! two imposed futures without new drivers — checks that imposing the futures reproduces the
 //! re-run (`replay_error_m`, about 0 when it does).
 
 use super::counterfactual::{
     CounterfactualError, Intervention, REACTION_THRESHOLD_M, counterfactual, counterfactual_other_drivers,
+    counterfactual_other_drivers_and_routes,
 };
 use scene::{Scene, Stride};
 use serde::Serialize;
@@ -111,6 +115,8 @@ pub struct FloorMetrics {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct FloorReport {
     pub draws: u32,
+    /// The other agents' routes were drawn anew too (`pair_floor`'s `routes`).
+    pub routes_redrawn: bool,
     pub all: FloorMetrics,
     pub by_intervention: BTreeMap<String, FloorMetrics>,
     /// Pairs without a floor, with the reason (an intervened agent that leaves the map before
@@ -138,9 +144,10 @@ impl FloorAccumulator {
         self.skipped.push(why);
     }
 
-    pub fn finish(self, draws: u32) -> FloorReport {
+    pub fn finish(self, draws: u32, routes_redrawn: bool) -> FloorReport {
         FloorReport {
             draws,
+            routes_redrawn,
             all: self.all.report(),
             by_intervention: self.by_intervention.iter().map(|(k, v)| (k.clone(), v.report())).collect(),
             skipped: self.skipped,
@@ -200,6 +207,7 @@ pub fn pair_floor(
     counterfactual_scene: &Scene,
     draws: u32,
     stride: usize,
+    routes: bool,
 ) -> Result<FloorSums, FloorError> {
     let extra = &counterfactual_scene.metadata.extra;
     let of = extra.get("counterfactual_of");
@@ -238,6 +246,7 @@ pub fn pair_floor(
     let rerun = |draw: Option<u32>| -> Result<Vec<Vec<Option<[f64; 2]>>>, FloorError> {
         let run = |shown: &Intervention| match draw {
             None => counterfactual(factual, f_agent, shown),
+            Some(k) if routes => counterfactual_other_drivers_and_routes(factual, f_agent, shown, k),
             Some(k) => counterfactual_other_drivers(factual, f_agent, shown, k),
         };
         let (f, c) = (run(&shown.0)?.scene, run(&shown.1)?.scene);
@@ -316,15 +325,47 @@ mod tests {
     }
 
     #[test]
+    fn new_routes_send_someone_elsewhere_with_the_same_drivers() {
+        // The same draw's parameters with and without new routes (routes are drawn after the
+        // parameters, from the same stream): where they differ, a route did it.
+        let farthest = |scene: &Scene, a: &Scene, b: &Scene| {
+            let last = scene.timing.num_steps - 1;
+            scene
+                .agents
+                .iter()
+                .filter_map(|x| {
+                    let (p, q) = (a.agents.iter().find(|y| y.id == x.id)?, b.agents.iter().find(|y| y.id == x.id)?);
+                    (p.track.valid[last] && q.track.valid[last])
+                        .then(|| (p.track.x[last] - q.track.x[last]).hypot(p.track.y[last] - q.track.y[last]))
+                })
+                .fold(0.0, f64::max)
+        };
+        let mut largest = 0.0f64;
+        for (scene, _) in (0..8).filter_map(pair) {
+            let av = scene.av.unwrap();
+            let own = Intervention::Path(future_path(&scene, av).unwrap());
+            for draw in 0..2 {
+                let drivers = counterfactual_other_drivers(&scene, av, &own, draw).unwrap().scene;
+                let routes = counterfactual_other_drivers_and_routes(&scene, av, &own, draw).unwrap().scene;
+                let again = counterfactual_other_drivers_and_routes(&scene, av, &own, draw).unwrap().scene;
+                assert_eq!(routes.agents, again.agents, "the same draw gives the same routes");
+                assert!(routes.id.ends_with(&format!("-draw-routes-{draw}")), "{}", routes.id);
+                largest = largest.max(farthest(&scene, &drivers, &routes));
+            }
+        }
+        assert!(largest > 10.0, "new routes sent nobody more than {largest:.1} m elsewhere");
+    }
+
+    #[test]
     fn the_floor_of_a_pair_is_scored_like_eval_and_the_replay_reproduces_it() {
         let (scene, cf) = (0..8)
-            .find_map(|i| pair(i).filter(|(s, c)| pair_floor(s, c, 0, 5).is_ok_and(|f| f.reacting_agents > 0)))
+            .find_map(|i| pair(i).filter(|(s, c)| pair_floor(s, c, 0, 5, false).is_ok_and(|f| f.reacting_agents > 0)))
             .expect("a pair where somebody reacts");
-        let zero = pair_floor(&scene, &cf, 0, 5).unwrap();
+        let zero = pair_floor(&scene, &cf, 0, 5, false).unwrap();
         // Without draws the prediction is no change: the floor is the no-reaction error.
         assert!((zero.floor - zero.no_reaction).abs() < 1e-9);
         assert!(zero.replay < 0.1 * zero.no_reaction, "replay {} against {}", zero.replay, zero.no_reaction);
-        let four = pair_floor(&scene, &cf, 4, 5).unwrap();
+        let four = pair_floor(&scene, &cf, 4, 5, false).unwrap();
         assert_eq!((four.reacting_agents, four.steps), (zero.reacting_agents, zero.steps));
         assert!(four.floor < four.no_reaction, "knowing the simulator predicts some of the reaction");
         // The mean is never farther than the average draw (the distance is convex).
@@ -335,8 +376,8 @@ mod tests {
     fn a_scene_that_is_not_the_rerun_of_the_other_is_refused() {
         let (scene, cf) = (0..8).find_map(pair).unwrap();
         let other = generate(&GeneratorConfig::default(), 5, Split::Test, 99);
-        let err = pair_floor(&other, &cf, 1, 5).unwrap_err().to_string();
+        let err = pair_floor(&other, &cf, 1, 5, false).unwrap_err().to_string();
         assert!(err.contains("not a counterfactual re-run of"), "{err}");
-        assert!(pair_floor(&cf, &scene, 1, 5).is_err());
+        assert!(pair_floor(&cf, &scene, 1, 5, false).is_err());
     }
 }

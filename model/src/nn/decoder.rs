@@ -28,21 +28,16 @@ pub struct DecoderConfig {
     /// Add each agent's anchor to its predicted positions. Default: false (the paper).
     #[config(default = false)]
     pub anchored: bool,
-    /// Layer T also reads every future's anchor at every step ([`ANCHOR_INPUT_FEATURES`] values:
-    /// position, heading, gap), through [`Decoder::anchor_input`]. Default: false (the paper's T
-    /// reads the encoding and the future id only).
+    /// Layer T also reads every future's anchor at every step and the others' anchors seen from
+    /// it ([`ANCHOR_INPUT_FEATURES`] values, [`crate::nn::anchor_inputs`]), through
+    /// [`Decoder::anchor_input`]. Default: false (the paper's T reads the encoding and the future
+    /// id only).
     #[config(default = false)]
     pub anchor_inputs: bool,
 }
 
-/// Values per agent-step that [`Decoder::anchor_input`] reads of future `k`'s anchor: `x/S`,
-/// `y/S`, `(x² + y²)/S²` (`S` = [`ANCHOR_INPUT_SCALE_M`]; the square lets an attention product
-/// of two agents' rows hold minus their squared distance), `cos`, `sin` of its heading and the
-/// gap in units of 8 s.
-pub const ANCHOR_INPUT_FEATURES: usize = 6;
-
-/// The length scale of the anchor inputs, metres.
-pub const ANCHOR_INPUT_SCALE_M: f64 = 50.0;
+pub use crate::nn::anchor_inputs::ANCHOR_INPUT_FEATURES;
+use crate::nn::anchor_inputs::{anchor_features, anchor_input_layer};
 
 /// What the decoder produces.
 #[derive(Debug, Clone)]
@@ -89,34 +84,6 @@ pub struct Decoder {
     pub num_futures: usize,
     /// See [`DecoderConfig::anchored`].
     pub anchored: bool,
-}
-
-/// `Linear(ANCHOR_INPUT_FEATURES → d)` without bias, burn's default initialisation scaled by
-/// `scale` (0: zero).
-fn anchor_input_layer(d: usize, scale: f64, device: &Device) -> Linear {
-    let mut linear = LinearConfig::new(ANCHOR_INPUT_FEATURES, d).with_bias(false).init(device);
-    linear.weight = Param::from_tensor(linear.weight.val().mul_scalar(scale).detach());
-    linear
-}
-
-/// The anchor inputs of T: `[batch, futures, agents + 1, time + 1, ANCHOR_INPUT_FEATURES]`, zero
-/// for the artificial agent and step (module docs of [`ANCHOR_INPUT_FEATURES`]).
-///
-/// # Shapes
-/// - `anchors`: `[batch, futures or 1, agents, time, 5]` (position, heading, gap)
-fn anchor_features(anchors: Tensor<5>, futures: usize, agents_1: usize, time_1: usize) -> Tensor<5> {
-    let [b, _, a, t, c] = anchors.dims();
-    let anchors = anchors.expand([b, futures, a, t, c]);
-    let channel = |k: usize| anchors.clone().slice([0..b, 0..futures, 0..a, 0..t, k..k + 1]);
-    let (x, y) = (channel(0).div_scalar(ANCHOR_INPUT_SCALE_M), channel(1).div_scalar(ANCHOR_INPUT_SCALE_M));
-    let r2 = x.clone().powi_scalar(2).add(y.clone().powi_scalar(2));
-    let heading = channel(3);
-    let gap = channel(4).div_scalar(8.0);
-    let values = Tensor::cat(vec![x, y, r2, heading.clone().cos(), heading.sin(), gap], 4);
-    let device = values.device();
-    let zeros = |shape: [usize; 5]| Tensor::<5>::zeros(shape, &device);
-    let padded = Tensor::cat(vec![values, zeros([b, futures, a, time_1 - t, ANCHOR_INPUT_FEATURES])], 3);
-    Tensor::cat(vec![padded, zeros([b, futures, agents_1 - a, time_1, ANCHOR_INPUT_FEATURES])], 2)
 }
 
 impl DecoderConfig {
@@ -241,7 +208,8 @@ impl Decoder {
         }
         let mut x = shared.reshape([b, 1, a1, t1, d]).add(per_future.reshape([1, f, 1, 1, d]));
         if let Some(anchor_input) = &self.anchor_input {
-            let values = anchor_features(anchors, f, a1, t1).reshape([b * f * a1 * t1, ANCHOR_INPUT_FEATURES]);
+            let values =
+                anchor_features(anchors, agent_mask.clone(), f, t1).reshape([b * f * a1 * t1, ANCHOR_INPUT_FEATURES]);
             x = x.add(values.matmul(anchor_input.weight.val()).reshape([b, f, a1, t1, d]));
         }
         let x = relu(x).reshape([b * f, a1, t1, d]);

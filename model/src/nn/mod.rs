@@ -7,8 +7,10 @@
 //!
 //! Ours, not the paper's: the decoder's anchored outputs ([`decoder::Decoder::anchor_trajectories`],
 //! `ModelConfig::anchored_outputs`) and the widening of a trained model to twice its width with
-//! the same function ([`widen`], Net2WiderNet).
+//! the same function ([`widen`], Net2WiderNet), and what layer T may read of the anchors — its own
+//! and the others' seen from it ([`anchor_inputs`]).
 
+pub mod anchor_inputs;
 pub mod batch_norm;
 pub mod cross_attention;
 pub mod decoder;

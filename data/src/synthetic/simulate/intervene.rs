@@ -68,6 +68,9 @@ pub(crate) struct DriverDraw {
     pub split_code: u32,
     pub index: u64,
     pub draw: u32,
+    /// Every other agent's route drawn anew too, uniformly from those it can still take from
+    /// where it is (its own included; an agent changing lanes keeps its own).
+    pub routes: bool,
 }
 
 impl DriverDraw {
@@ -128,6 +131,9 @@ impl World<'_> {
             let speed_limit = self.map.speed_limit;
             for a in self.agents.iter_mut().filter(|a| a.alive && a.uid != ov.uid) {
                 a.p = DriverParams::of_kind(a.kind, &mut rng, speed_limit);
+            }
+            if drivers.routes {
+                self.redraw_routes(ov.uid, &mut rng);
             }
         }
         self.begin_on(ov, agent, partner).map_err(Outcome::NotApplicable)
@@ -218,6 +224,31 @@ impl World<'_> {
                 .filter(|&r| r != a.route && self.map.net.routes[r].spec.segs.starts_with(prefix)),
         );
         out
+    }
+
+    /// Every other alive agent's route drawn uniformly from [`World::reachable_routes`] (after
+    /// the parameters, from the same stream); an agent changing lanes keeps its own. A new route
+    /// drops what the old one held: its stop point, amber decision and zone claims.
+    fn redraw_routes(&mut self, intervened: u32, rng: &mut SceneRng) {
+        let choices: Vec<(usize, usize)> = (0..self.agents.len())
+            .filter(|&i| self.agents[i].alive && self.agents[i].uid != intervened && self.agents[i].lc.is_none())
+            .filter_map(|i| {
+                let routes = self.reachable_routes(i);
+                let pick = routes[rng.weighted(&vec![1.0; routes.len()])];
+                (pick != self.agents[i].route).then_some((i, pick))
+            })
+            .collect();
+        if choices.is_empty() {
+            return;
+        }
+        for (i, route) in choices {
+            let a = &mut self.agents[i];
+            a.route = route;
+            a.stop_s = f64::INFINITY;
+            a.amber = None;
+            a.claims.clear();
+        }
+        self.index();
     }
 
     /// Another route for `i` that leaves its own after its current segment: of another turn if

@@ -1,0 +1,195 @@
+//! The anchor inputs of layer T (ours, not the paper's; [`crate::nn::decoder::DecoderConfig::anchor_inputs`]):
+//! what T reads of the anchors at every agent-step of every future, beside the encoding and the
+//! future id.
+//!
+//! - **Its own anchor** ([`OWN_FEATURES`] values): `x/S`, `y/S`, `(x² + y²)/S²` (`S` =
+//!   [`ANCHOR_INPUT_SCALE_M`]; the square lets an attention product of two agents' rows hold
+//!   minus their squared distance), `cos`, `sin` of its heading and the gap in units of 8 s.
+//! - **The others seen from it** ([`OTHERS_FEATURES`] values): every other real agent's anchor of
+//!   the same future at the same step, placed in the frame of this anchor (its position and
+//!   heading), summarised as a driver reads a scene: the gap to the nearest agent ahead in its
+//!   corridor (`dx > 0.5 m`, `|dy| < 2 m`) as `exp(−gap/10 m)` and `exp(−gap/30 m)`, the distance
+//!   to the nearest agent as `exp(−r/5 m)` and `exp(−r/15 m)`, and where the nearest agents are
+//!   (`tanh` of their longitudinal and lateral offsets over 20 m, weighted by `softmax(−r/2 m)`).
+//!   Nobody there reads 0 in every value but the gaps, `exp(−10)` and `exp(−10/3)` (100 m).
+//!
+//! Why the others: under CMP the conditioned agent's anchor at its shown steps *is* its shown
+//! future (gap 0), so a follower's row reads how far ahead the AV will be at that step along its
+//! own anchor — the quantity a driver reacts to — as one value instead of a difference of
+//! absolute coordinates that two attention layers of 16-wide heads would have to compute.
+
+use burn::module::Param;
+use burn::nn::{Linear, LinearConfig};
+use burn::tensor::{Device, Tensor, TensorData};
+
+/// Values of an agent's own anchor (module docs).
+pub const OWN_FEATURES: usize = 6;
+
+/// Values of the others seen from an agent's anchor (module docs).
+pub const OTHERS_FEATURES: usize = 6;
+
+/// Values per agent-step that [`crate::nn::decoder::Decoder::anchor_input`] reads.
+pub const ANCHOR_INPUT_FEATURES: usize = OWN_FEATURES + OTHERS_FEATURES;
+
+/// The length scale of the own-anchor inputs, metres.
+pub const ANCHOR_INPUT_SCALE_M: f64 = 50.0;
+
+/// Half the width of the corridor ahead in which the nearest agent is the leader, metres.
+pub const CORRIDOR_HALF_WIDTH_M: f64 = 2.0;
+
+/// What a gap reads when nobody is ahead in the corridor, metres.
+const NO_LEADER_M: f64 = 100.0;
+
+/// What a distance reads to an agent that is not there (padding, or the agent itself), metres.
+const ABSENT_M: f64 = 1000.0;
+
+/// `Linear(ANCHOR_INPUT_FEATURES → d)` without bias, burn's default initialisation scaled by
+/// `scale` (0: zero).
+pub fn anchor_input_layer(d: usize, scale: f64, device: &Device) -> Linear {
+    let mut linear = LinearConfig::new(ANCHOR_INPUT_FEATURES, d).with_bias(false).init(device);
+    linear.weight = Param::from_tensor(linear.weight.val().mul_scalar(scale).detach());
+    linear
+}
+
+/// The anchor inputs of T: `[batch, futures, agents + 1, time + 1, ANCHOR_INPUT_FEATURES]`, zero
+/// for the artificial agent and step; detached (the anchors are inputs, not parameters).
+///
+/// # Shapes
+/// - `anchors`: `[batch, futures or 1, agents, time, 5]` (position, heading, gap)
+/// - `agent_mask`: `[batch, agents + 1]` (1 for a real agent; the artificial one last)
+pub fn anchor_features(anchors: Tensor<5>, agent_mask: Tensor<2>, futures: usize, time_1: usize) -> Tensor<5> {
+    let [b, _, a, t, c] = anchors.dims();
+    let agents_1 = agent_mask.dims()[1];
+    let anchors = anchors.detach().expand([b, futures, a, t, c]);
+    let channel = |k: usize| anchors.clone().slice([0..b, 0..futures, 0..a, 0..t, k..k + 1]);
+    let (x, y) = (channel(0).div_scalar(ANCHOR_INPUT_SCALE_M), channel(1).div_scalar(ANCHOR_INPUT_SCALE_M));
+    let r2 = x.clone().powi_scalar(2).add(y.clone().powi_scalar(2));
+    let heading = channel(3);
+    let gap = channel(4).div_scalar(8.0);
+    let others = others_seen_from_anchor(anchors.clone(), agent_mask.detach().slice([0..b, 0..a]));
+    let values = Tensor::cat(vec![x, y, r2, heading.clone().cos(), heading.sin(), gap, others], 4);
+    let device = values.device();
+    let zeros = |shape: [usize; 5]| Tensor::<5>::zeros(shape, &device);
+    let padded = Tensor::cat(vec![values, zeros([b, futures, a, time_1 - t, ANCHOR_INPUT_FEATURES])], 3);
+    Tensor::cat(vec![padded, zeros([b, futures, agents_1 - a, time_1, ANCHOR_INPUT_FEATURES])], 2)
+}
+
+/// The others seen from each agent's anchor (module docs).
+///
+/// # Shapes
+/// - `anchors`: `[batch, futures, agents, time, 5]`
+/// - `real`: `[batch, agents]` (1 for a real agent)
+/// - output: `[batch, futures, agents, time, OTHERS_FEATURES]`
+pub fn others_seen_from_anchor(anchors: Tensor<5>, real: Tensor<2>) -> Tensor<5> {
+    let [b, f, a, t, _] = anchors.dims();
+    let device = anchors.device();
+    // [batch, futures, agents, time] per channel, then i (the viewer) on axis 2, j on axis 3.
+    let channel = |k: usize| anchors.clone().slice([0..b, 0..f, 0..a, 0..t, k..k + 1]).reshape([b, f, a, t]);
+    let (x, y, heading) = (channel(0), channel(1), channel(3));
+    let viewer = |v: Tensor<4>| v.reshape([b, f, a, 1, t]);
+    let seen = |v: Tensor<4>| v.reshape([b, f, 1, a, t]);
+    let (ddx, ddy) = (seen(x.clone()).sub(viewer(x)), seen(y.clone()).sub(viewer(y)));
+    let (cos, sin) = (viewer(heading.clone().cos()), viewer(heading.sin()));
+    let dx = ddx.clone().mul(cos.clone()).add(ddy.clone().mul(sin.clone()));
+    let dy = ddy.mul(cos).sub(ddx.mul(sin));
+    // j is another real agent: real, and not the viewer itself.
+    let not_self: Vec<f32> = (0..a * a).map(|k| if k / a == k % a { 0.0 } else { 1.0 }).collect();
+    let not_self = Tensor::<2>::from_data(TensorData::new(not_self, [a, a]), &device).reshape([1, 1, a, a, 1]);
+    let other = real.reshape([b, 1, 1, a, 1]).mul(not_self).expand([b, f, a, a, t]);
+    let absent = other.clone().lower_elem(0.5);
+    let ahead = dx
+        .clone()
+        .greater_elem(0.5)
+        .bool_and(dy.clone().abs().lower_elem(CORRIDOR_HALF_WIDTH_M))
+        .bool_and(absent.clone().bool_not());
+    let gap = dx.clone().mask_fill(ahead.bool_not(), NO_LEADER_M).min_dim(3).clamp(0.0, NO_LEADER_M);
+    let r = dx.clone().powi_scalar(2).add(dy.clone().powi_scalar(2)).sqrt().mask_fill(absent, ABSENT_M);
+    let nearest = r.clone().min_dim(3);
+    let weights = burn::tensor::activation::softmax(r.div_scalar(-2.0), 3).mul(other.clone());
+    let where_ = |v: Tensor<5>| v.mul(other.clone()).mul(weights.clone()).sum_dim(3).div_scalar(20.0).tanh();
+    let (near_dx, near_dy) = (where_(dx), where_(dy));
+    let decay = |v: &Tensor<5>, scale: f64| v.clone().div_scalar(-scale).exp();
+    let values =
+        vec![decay(&gap, 10.0), decay(&gap, 30.0), decay(&nearest, 5.0), decay(&nearest, 15.0), near_dx, near_dy];
+    // [batch, futures, agents, 1, time] each → [batch, futures, agents, time, OTHERS_FEATURES].
+    Tensor::cat(values, 3).swap_dims(3, 4)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One future, one step: `agents` as (x, y, heading).
+    fn anchors(agents: &[(f32, f32, f32)], d: &Device) -> Tensor<5> {
+        let values: Vec<f32> = agents.iter().flat_map(|&(x, y, h)| [x, y, 0.0, h, 1.0]).collect();
+        Tensor::from_data(TensorData::new(values, [1, 1, agents.len(), 1, 5]), d)
+    }
+
+    fn values(t: Tensor<5>) -> Vec<f32> {
+        t.into_data().try_to_vec::<f32>().expect("f32")
+    }
+
+    #[test]
+    fn the_leader_is_the_nearest_agent_ahead_in_the_corridor_and_nothing_else() {
+        let d = Device::flex();
+        // Agent 0 at the origin heading east; agent 1 12 m ahead, 0.5 m left (the leader); agent
+        // 2 5 m behind (the nearest, not a leader); agent 3 4 m ahead but 3 m to the right
+        // (outside the corridor); agent 4 right on top of agent 0 but padding.
+        let scene = [(0.0, 0.0, 0.0), (12.0, 0.5, 0.0), (-5.0, 0.0, 0.0), (4.0, -3.0, 0.0), (0.1, 0.0, 0.0)];
+        let real = Tensor::<2>::from_data(TensorData::new(vec![1.0f32, 1.0, 1.0, 1.0, 0.0], [1, 5]), &d);
+        let out = values(others_seen_from_anchor(anchors(&scene, &d), real));
+        let row = &out[..OTHERS_FEATURES];
+        let close = |got: f32, want: f64| assert!((got as f64 - want).abs() < 1e-4, "{got} against {want}: {row:?}");
+        close(row[0], (-12.0f64 / 10.0).exp());
+        close(row[1], (-12.0f64 / 30.0).exp());
+        close(row[2], (-5.0f64 / 5.0).exp());
+        close(row[3], (-5.0f64 / 15.0).exp());
+        // The two nearest, at 5 m each, are behind (2) and 3 m to the right (3): their mean
+        // lateral offset −1.5 m (agent 1, 12 m away, weighs e^−3.5 as much).
+        assert!((row[5] - (-1.49f32 / 20.0).tanh()).abs() < 2e-3, "nearest agents are to the right: {row:?}");
+        // Agent 2 (behind, heading east) has agents 0 and 1 ahead in its corridor: the leader is 0, 5 m.
+        let row2 = &out[2 * OTHERS_FEATURES..3 * OTHERS_FEATURES];
+        assert!((row2[0] as f64 - (-0.5f64).exp()).abs() < 1e-4, "{row2:?}");
+        // Agent 1 has nobody ahead.
+        let row1 = &out[OTHERS_FEATURES..2 * OTHERS_FEATURES];
+        assert!(row1[0] < 1e-4 && (row1[1] as f64 - (-100.0f64 / 30.0).exp()).abs() < 1e-4, "{row1:?}");
+    }
+
+    #[test]
+    fn the_others_are_seen_in_the_frame_of_the_anchor_whatever_the_scene_frame() {
+        let d = Device::flex();
+        let scene = [(1.0, 2.0, 0.3), (9.0, 5.0, 0.1), (-3.0, 4.0, 2.0)];
+        let real = Tensor::<2>::ones([1, 3], &d);
+        let before = values(others_seen_from_anchor(anchors(&scene, &d), real.clone()));
+        // The whole scene turned by 1.1 rad about (4, −7) and shifted.
+        let (c, s) = (1.1f32.cos(), 1.1f32.sin());
+        let turned: Vec<(f32, f32, f32)> =
+            scene.iter().map(|&(x, y, h)| (4.0 + c * x - s * y + 30.0, -7.0 + s * x + c * y, h + 1.1)).collect();
+        let after = values(others_seen_from_anchor(anchors(&turned, &d), real));
+        for (k, (p, q)) in before.iter().zip(&after).enumerate() {
+            assert!((p - q).abs() < 1e-4, "value {k}: {p} against {q}");
+        }
+        // And the agent alone in its scene sees nobody.
+        let alone = values(others_seen_from_anchor(anchors(&scene[..1], &d), Tensor::ones([1, 1], &d)));
+        assert!(alone[0] < 1e-4 && alone[2].abs() < 1e-6 && alone[4] == 0.0 && alone[5] == 0.0, "{alone:?}");
+    }
+
+    #[test]
+    fn t_reads_the_own_anchor_then_the_others_and_zero_for_the_artificial_agent_and_step() {
+        let d = Device::flex();
+        let scene = [(10.0, 0.0, 0.0), (22.0, 0.0, 0.0)];
+        let mask = Tensor::<2>::ones([1, 3], &d);
+        let all = anchor_features(anchors(&scene, &d), mask, 2, 2);
+        assert_eq!(all.dims(), [1, 2, 3, 2, ANCHOR_INPUT_FEATURES]);
+        let values = values(all);
+        // Future 1 (the one anchor is every future's), agent 0, step 0: x/50 = 0.2, then the
+        // leader 12 m ahead.
+        let row = |f: usize, agent: usize, step: usize| {
+            let start = ((f * 3 + agent) * 2 + step) * ANCHOR_INPUT_FEATURES;
+            &values[start..start + ANCHOR_INPUT_FEATURES]
+        };
+        assert!((row(1, 0, 0)[0] - 0.2).abs() < 1e-6, "{:?}", row(1, 0, 0));
+        assert!((row(1, 0, 0)[OWN_FEATURES] as f64 - (-1.2f64).exp()).abs() < 1e-5, "{:?}", row(1, 0, 0));
+        assert!(row(1, 0, 1).iter().chain(row(1, 2, 0)).all(|v| *v == 0.0), "artificial step and agent");
+    }
+}

@@ -186,11 +186,7 @@ impl World<'_> {
                     return Err("it is changing lanes".into());
                 }
                 if let Some(route) = self.sibling_route(agent) {
-                    let a = &mut self.agents[agent];
-                    a.route = route;
-                    a.stop_s = f64::INFINITY;
-                    a.amber = None;
-                    a.claims.clear();
+                    self.switch_route(agent, route);
                     self.index();
                 } else {
                     let s = a.s;
@@ -227,8 +223,7 @@ impl World<'_> {
     }
 
     /// Every other alive agent's route drawn uniformly from [`World::reachable_routes`] (after
-    /// the parameters, from the same stream); an agent changing lanes keeps its own. A new route
-    /// drops what the old one held: its stop point, amber decision and zone claims.
+    /// the parameters, from the same stream); an agent changing lanes keeps its own.
     fn redraw_routes(&mut self, intervened: u32, rng: &mut SceneRng) {
         let choices: Vec<(usize, usize)> = (0..self.agents.len())
             .filter(|&i| self.agents[i].alive && self.agents[i].uid != intervened && self.agents[i].lc.is_none())
@@ -242,13 +237,19 @@ impl World<'_> {
             return;
         }
         for (i, route) in choices {
-            let a = &mut self.agents[i];
-            a.route = route;
-            a.stop_s = f64::INFINITY;
-            a.amber = None;
-            a.claims.clear();
+            self.switch_route(i, route);
         }
         self.index();
+    }
+
+    /// Puts agent `i` on `route`, dropping what its old route held: its stop point, amber
+    /// decision and zone claims (the caller re-indexes).
+    fn switch_route(&mut self, i: usize, route: usize) {
+        let a = &mut self.agents[i];
+        a.route = route;
+        a.stop_s = f64::INFINITY;
+        a.amber = None;
+        a.claims.clear();
     }
 
     /// Another route for `i` that leaves its own after its current segment: of another turn if

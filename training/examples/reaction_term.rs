@@ -89,24 +89,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!("{step:4} {every:12.2} {every_alone:14.2} {best:18.2} {best_alone:14.2}");
     }
     let n = steps as f64;
-    let change = |model: f64, alone: f64| 100.0 * (model / alone - 1.0);
+    // "MODEL against ALONE alone (±x %)" for two sums over the batches.
+    let against = |model: f64, alone: f64| {
+        format!("{:.2} against {:.2} alone ({:+.1} %)", model / n, alone / n, 100.0 * (model / alone - 1.0))
+    };
     println!(
-        "mean over {steps} batches: every future {:.2} against {:.2} alone ({:+.1} %); best future {:.2} against {:.2} ({:+.1} %)",
-        sums[0] / n,
-        sums[1] / n,
-        change(sums[0], sums[1]),
-        sums[2] / n,
-        sums[3] / n,
-        change(sums[2], sums[3])
+        "mean over {steps} batches: every future {}; best future {}",
+        against(sums[0], sums[1]),
+        against(sums[2], sums[3])
     );
     println!(
-        "every future, reacting agents: {:.2} against {:.2} alone ({:+.1} %); the rest: {:.2} against {:.2} ({:+.1} %)",
-        split_sums[0] / n,
-        split_sums[2] / n,
-        change(split_sums[0], split_sums[2]),
-        split_sums[1] / n,
-        split_sums[3] / n,
-        change(split_sums[1], split_sums[3])
+        "every future, reacting agents: {}; the rest: {}",
+        against(split_sums[0], split_sums[2]),
+        against(split_sums[1], split_sums[3])
     );
     Ok(())
 }

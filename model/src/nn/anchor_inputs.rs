@@ -105,8 +105,9 @@ pub fn others_seen_from_anchor(anchors: Tensor<5>, real: Tensor<2>) -> Tensor<5>
     let gap = dx.clone().mask_fill(ahead.bool_not(), NO_LEADER_M).min_dim(3).clamp(0.0, NO_LEADER_M);
     let r = dx.clone().powi_scalar(2).add(dy.clone().powi_scalar(2)).sqrt().mask_fill(absent, ABSENT_M);
     let nearest = r.clone().min_dim(3);
-    let weights = burn::tensor::activation::softmax(r.div_scalar(-2.0), 3).mul(other.clone());
-    let where_ = |v: Tensor<5>| v.mul(other.clone()).mul(weights.clone()).sum_dim(3).div_scalar(20.0).tanh();
+    let weights = burn::tensor::activation::softmax(r.div_scalar(-2.0), 3).mul(other);
+    // The weights are 0 where nobody is (padding, the agent itself), the softmax's spread there too.
+    let where_ = |v: Tensor<5>| v.mul(weights.clone()).sum_dim(3).div_scalar(20.0).tanh();
     let (near_dx, near_dy) = (where_(dx), where_(dy));
     let decay = |v: &Tensor<5>, scale: f64| v.clone().div_scalar(-scale).exp();
     let values =

@@ -63,6 +63,14 @@ pub struct TrainArgs {
     /// (a mode of an agent does not move by the same metres as another; default: every future).
     #[arg(long, requires = "reaction_weight")]
     reaction_best_future: bool,
+    /// The reaction loss counts only the agents whose true future moves by more than 2 m (those
+    /// `eval --counterfactuals` scores as reacting; default: every other agent).
+    #[arg(long, requires = "reaction_weight")]
+    reaction_reacting_only: bool,
+    /// The reaction loss's Huber threshold, metres: squared below, linear above (100: a squared
+    /// error throughout).
+    #[arg(long, value_name = "M", default_value_t = 1.0, requires = "reaction_weight")]
+    reaction_huber_delta: f64,
     /// New anchor inputs (a fresh model, or --init weights without them) start drawn from burn's
     /// default initialisation scaled by S instead of at zero.
     #[arg(long, value_name = "S", default_value_t = 0.0, requires = "anchor_inputs")]
@@ -300,6 +308,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .with_reset_scale_outputs(args.reset_scale_outputs)
         .with_anchor_input_init_scale(args.anchor_input_init_scale)
         .with_reaction_best_future(args.reaction_best_future)
+        .with_reaction_reacting_only(args.reaction_reacting_only)
+        .with_reaction_huber_delta(args.reaction_huber_delta)
         .with_classification_weight(args.classification_weight)
         .with_seed(args.seed)
         .with_validate_every(args.validate_every)

@@ -252,6 +252,16 @@ pub struct TrainingConfig {
     /// Default: false (every future).
     #[config(default = false)]
     pub reaction_best_future: bool,
+    /// The reaction loss counts only the agents whose true future moves by more than 2 m
+    /// ([`crate::reaction_loss::ReactionAgents::Reacting`]), the others left to the paper's loss
+    /// of each sample. Needs [`Self::reaction_weight`]. Default: false (every other agent).
+    #[config(default = false)]
+    pub reaction_reacting_only: bool,
+    /// The reaction loss's Huber threshold, metres ([`crate::reaction_loss::ReactionTerm`]):
+    /// squared below, linear above; a threshold past every change (say 100) makes it a squared
+    /// error, whose minimiser under doubt is the mean change, not the median. Default: 1.
+    #[config(default = 1.0)]
+    pub reaction_huber_delta: f64,
 }
 
 impl TrainingConfig {
@@ -282,6 +292,8 @@ impl TrainingConfig {
         given.entry("reset_scale_outputs").or_insert(defaults.reset_scale_outputs.into());
         given.entry("anchor_input_init_scale").or_insert(defaults.anchor_input_init_scale.into());
         given.entry("reaction_best_future").or_insert(defaults.reaction_best_future.into());
+        given.entry("reaction_reacting_only").or_insert(defaults.reaction_reacting_only.into());
+        given.entry("reaction_huber_delta").or_insert(defaults.reaction_huber_delta.into());
     }
 
     /// Warm-up steps for a training set of `train_scenes` scenes: 0.1 epoch by default, at least 1.
@@ -357,6 +369,15 @@ impl TrainingConfig {
         }
         if self.reaction_best_future && self.reaction_weight <= 0.0 {
             return Err("the reaction loss's best future (reaction_best_future) needs a reaction weight".into());
+        }
+        if self.reaction_reacting_only && self.reaction_weight <= 0.0 {
+            return Err("the reaction loss's reacting agents only (reaction_reacting_only) need a reaction weight".into());
+        }
+        if !(self.reaction_huber_delta > 0.0 && self.reaction_huber_delta.is_finite()) {
+            return Err(format!(
+                "reaction Huber threshold {} m is not a positive number of metres",
+                self.reaction_huber_delta
+            ));
         }
         if self.reaction_weight > 0.0 && self.counterfactual_pairs == 0 {
             return Err("a reaction weight needs counterfactual pairs (--counterfactual-pairs P)".into());

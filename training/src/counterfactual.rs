@@ -15,6 +15,9 @@
 //!   factual one) and the true change; `no_reaction_error_m`: the same for a model whose
 //!   predicted change is zero (the mean true change); `predicted_change_m`: the mean length of
 //!   the predicted change (does the model react at all?);
+//! * `still_change_m`: the same length for the other agents, whose true future moves by no more
+//!   than the threshold (`still_agents` of them): the false reactions, so that a model that
+//!   moves everyone scores no better on the reacting agents unseen;
 //! * `order_accuracy`: for pairs whose interacting pair includes the intervened agent and whose
 //!   order at the conflict is decided after the current step, the share where the predicted
 //!   order matches the re-run's — the conflict point is the re-run's
@@ -145,6 +148,11 @@ pub struct CounterfactualMetrics {
     pub no_reaction_error_m: Option<f64>,
     /// The mean length of the predicted change (0 for a predictor that does not react).
     pub predicted_change_m: Option<f64>,
+    /// Agents predicted in both scenes whose true future moves by no more than the threshold.
+    pub still_agents: usize,
+    /// The mean length of their predicted change over their steps valid in both (0 for a
+    /// predictor that does not react; the truth's is at most the threshold).
+    pub still_change_m: Option<f64>,
     /// `reaction_error_m` with the change read from one future index in both predictions, the
     /// factual prediction's most likely (the same mode, shifted or not): what is left when
     /// the most likely future does not switch between modes.
@@ -172,6 +180,8 @@ struct Sums {
     reaction: (f64, f64, f64, usize),
     /// Sums of the reaction error of the same future index and of the best one (same steps).
     reaction_index: (f64, f64),
+    /// Agents that do not react; the sum of their predicted change and the steps counted.
+    still: (usize, f64, usize),
     order: (usize, usize),
     /// Correct and scored orders on the pairs whose intervention changed the order.
     flipped: (usize, usize),
@@ -189,6 +199,8 @@ impl Sums {
             reaction_error_m: mean((self.reaction.0, self.reaction.3)),
             no_reaction_error_m: mean((self.reaction.1, self.reaction.3)),
             predicted_change_m: mean((self.reaction.2, self.reaction.3)),
+            still_agents: self.still.0,
+            still_change_m: mean((self.still.1, self.still.2)),
             reaction_error_same_future_m: mean((self.reaction_index.0, self.reaction.3)),
             reaction_error_best_future_m: mean((self.reaction_index.1, self.reaction.3)),
             order_accuracy: (self.order.1 > 0).then(|| self.order.0 as f64 / self.order.1 as f64),
@@ -257,12 +269,20 @@ fn add_pair(
         let both: Vec<usize> =
             (0..t_cf.valid.len().min(t_f.valid.len())).filter(|&k| t_cf.valid[k] && t_f.valid[k]).collect();
         let shift = both.iter().map(|&k| dist(xy(t_cf.positions[k]), xy(t_f.positions[k]))).fold(0.0, f64::max);
+        let find = |f: &Forecast, a: usize| f.agents.iter().position(|x| x.agent == a);
+        let found = (find(said.counterfactual, t_cf.agent), find(said.factual, t_f.agent));
         if shift <= REACTION_THRESHOLD_M {
+            if let (Some(i_cf), Some(i_f)) = found {
+                let p_cf = &said.counterfactual.agents[i_cf].positions[cf_best[i_cf]];
+                let p_f = &said.factual.agents[i_f].positions[f_best[i_f]];
+                sums.still.0 += 1;
+                sums.still.1 += both.iter().map(|&k| dist(xy(p_cf[k]), xy(p_f[k]))).sum::<f64>();
+                sums.still.2 += both.len();
+            }
             continue;
         }
         sums.reacting += 1;
-        let find = |f: &Forecast, a: usize| f.agents.iter().position(|x| x.agent == a);
-        let (Some(i_cf), Some(i_f)) = (find(said.counterfactual, t_cf.agent), find(said.factual, t_f.agent)) else {
+        let (Some(i_cf), Some(i_f)) = found else {
             continue;
         };
         let a_cf = &said.counterfactual.agents[i_cf];

@@ -21,10 +21,47 @@
 //! same in both samples, so the anchors alone make `Δpredicted = 0` (the loss of not reacting).
 
 use burn::tensor::{Device, Int, Tensor, TensorData};
+use data::synthetic::counterfactual::REACTION_THRESHOLD_M;
 use model::input::features::SceneFeatures;
 
-/// Huber threshold of the reaction loss, metres.
+/// Huber threshold of the reaction loss, metres (the default of [`ReactionTerm::huber_delta`]).
 pub const REACTION_HUBER_DELTA: f64 = 1.0;
+
+/// Which agents, which futures and which penalty the reaction loss uses.
+///
+/// The defaults are the module docs' loss. The other choices test why a model trained with it
+/// reacts less than the truth: past the Huber threshold the penalty is an absolute error, whose
+/// minimiser under doubt is the *median* change — zero for every agent the model cannot tell
+/// reacts with better than even odds — while a squared error's is the mean; and counting every
+/// agent makes most of the term the agents that do not react (true change 0), where any change
+/// the model predicts costs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReactionTerm {
+    pub futures: ReactionFutures,
+    pub agents: ReactionAgents,
+    /// Huber threshold, metres: below it the penalty is squared, above it linear
+    /// ([`REACTION_HUBER_DELTA`]; a threshold past every change makes it a squared error).
+    pub huber_delta: f64,
+}
+
+impl Default for ReactionTerm {
+    fn default() -> Self {
+        Self { futures: ReactionFutures::Every, agents: ReactionAgents::Every, huber_delta: REACTION_HUBER_DELTA }
+    }
+}
+
+/// Which of a pair's other agents the reaction loss counts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ReactionAgents {
+    /// Every agent predicted in both samples except the intervened one.
+    #[default]
+    Every,
+    /// Only those whose true future moves by more than
+    /// [`data::synthetic::counterfactual::REACTION_THRESHOLD_M`] at some counted step — the agents
+    /// `eval --counterfactuals` scores as reacting. The others are left to the paper's loss of
+    /// each sample, which already asks them to stay where their truth (the same in both) is.
+    Reacting,
+}
 
 /// Two samples of one batch that show the same past with two futures of one agent: batch indices
 /// and, per agent the two share, its slot in each (matched by agent id, not by slot).
@@ -58,7 +95,7 @@ struct PairTarget {
     weight: Vec<f32>,
 }
 
-fn target(features: &[SceneFeatures], pair: &PairSlots) -> Option<PairTarget> {
+fn target(features: &[SceneFeatures], pair: &PairSlots, agents: ReactionAgents) -> Option<PairTarget> {
     let (f, c) = (&features[pair.factual], &features[pair.counterfactual]);
     let t = f.num_steps;
     if c.num_steps != t {
@@ -78,18 +115,24 @@ fn target(features: &[SceneFeatures], pair: &PairSlots) -> Option<PairTarget> {
             continue;
         }
         let mut any = false;
+        let mut shift = 0.0f32;
         for s in 0..t {
             let (i, j) = (sf * t + s, sc * t + s);
             let counts = f.hidden[i] && c.hidden[j] && f.ground_truth_valid[i] && c.ground_truth_valid[j];
             any |= counts;
             target.weight.push(if counts { 1.0 } else { 0.0 });
-            for k in 0..2 {
-                let change = c.ground_truth[j * 4 + k] - f.ground_truth[i * 4 + k];
-                target.change.push(if counts { change } else { 0.0 });
+            let mut change = [0.0f32; 2];
+            for (k, change) in change.iter_mut().enumerate() {
+                *change = c.ground_truth[j * 4 + k] - f.ground_truth[i * 4 + k];
+                target.change.push(if counts { *change } else { 0.0 });
                 target.factual_truth.push(if counts { f.ground_truth[i * 4 + k] } else { 0.0 });
             }
+            if counts {
+                shift = shift.max(change[0].hypot(change[1]));
+            }
         }
-        if any {
+        let reacts = agents == ReactionAgents::Every || f64::from(shift) > REACTION_THRESHOLD_M;
+        if any && reacts {
             target.factual_slots.push(sf as i64);
             target.counterfactual_slots.push(sc as i64);
         } else {
@@ -114,7 +157,7 @@ pub fn reaction_loss(
     pairs: &[PairSlots],
     device: &Device,
 ) -> Tensor<1> {
-    reaction_loss_of(trajectories, features, pairs, ReactionFutures::Every, device)
+    reaction_loss_of(trajectories, features, pairs, ReactionTerm::default(), device)
 }
 
 /// Which futures the reaction loss asks to move by the true change.
@@ -132,17 +175,18 @@ pub enum ReactionFutures {
     Best,
 }
 
-/// [`reaction_loss`] with the choice of futures.
+/// [`reaction_loss`] with the choice of futures, agents and penalty.
 pub fn reaction_loss_of(
     trajectories: &Tensor<5>,
     features: &[SceneFeatures],
     pairs: &[PairSlots],
-    futures: ReactionFutures,
+    term: ReactionTerm,
     device: &Device,
 ) -> Tensor<1> {
     let [_, f, a, t, _] = trajectories.dims();
     let mut total = Tensor::<1>::zeros([1], device);
-    for pair in pairs.iter().filter_map(|p| target(features, p)) {
+    let delta = term.huber_delta;
+    for pair in pairs.iter().filter_map(|p| target(features, p, term.agents)) {
         let n = pair.factual_slots.len();
         let positions = |index: usize, slots: Vec<i64>| {
             let slots = Tensor::<1, Int>::from_data(TensorData::new(slots, [n]), device);
@@ -153,7 +197,7 @@ pub fn reaction_loss_of(
         let change = Tensor::<5>::from_data(TensorData::new(pair.change, [1, 1, n, t, 2]), device);
         let weight = Tensor::<5>::from_data(TensorData::new(pair.weight, [1, 1, n, t, 1]), device);
         let mut futures_counted = f;
-        if futures == ReactionFutures::Best {
+        if term.futures == ReactionFutures::Best {
             let truth = Tensor::<5>::from_data(TensorData::new(pair.factual_truth, [1, 1, n, t, 2]), device);
             let distance = factual.detach().sub(truth).powi_scalar(2).sum_dim(4).sqrt().mul(weight.clone());
             let per_future = distance.sum_dim(3).sum_dim(2).reshape([f]);
@@ -163,12 +207,8 @@ pub fn reaction_loss_of(
             futures_counted = 1;
         }
         let error = predicted.sub(change).abs();
-        let clipped = error.clone().clamp_max(REACTION_HUBER_DELTA);
-        let huber = clipped
-            .clone()
-            .mul(clipped.clone())
-            .mul_scalar(0.5)
-            .add(error.sub(clipped).mul_scalar(REACTION_HUBER_DELTA));
+        let clipped = error.clone().clamp_max(delta);
+        let huber = clipped.clone().mul(clipped.clone()).mul_scalar(0.5).add(error.sub(clipped).mul_scalar(delta));
         total = total.add(huber.mul(weight).sum().div_scalar(futures_counted as f64));
     }
     total

@@ -272,6 +272,7 @@ fn features(
 mod tests {
     use super::*;
     use data::synthetic::Split;
+    use data::synthetic::counterfactual::REACTION_THRESHOLD_M;
     use model::ModelConfig;
     use model::nn::loss::LossFormulation;
 
@@ -443,7 +444,7 @@ mod tests {
 
     #[test]
     fn the_best_future_reaction_counts_only_the_mode_the_truth_took() {
-        use crate::reaction_loss::{ReactionFutures, reaction_loss_of};
+        use crate::reaction_loss::{ReactionFutures, ReactionTerm, reaction_loss_of};
         use burn::tensor::{Tensor, TensorData};
         let PairedStep { step, truth, dims: [b, a, t], futures: f, device } = first_paired_step(0.0);
         let is_counterfactual = |j: usize| step.pairs.iter().any(|p| p.counterfactual == j);
@@ -464,7 +465,10 @@ mod tests {
             }
         }
         let out = Tensor::<5>::from_data(TensorData::new(out, [b, f, a, t, 7]), &device);
-        let loss = |which| reaction_loss_of(&out, &step.features, &step.pairs, which, &device).into_scalar::<f32>();
+        let loss = |futures| {
+            let term = ReactionTerm { futures, ..ReactionTerm::default() };
+            reaction_loss_of(&out, &step.features, &step.pairs, term, &device).into_scalar::<f32>()
+        };
         assert!(
             loss(ReactionFutures::Best) < 1e-3,
             "the best future moves by the true change: {}",
@@ -473,8 +477,53 @@ mod tests {
         assert!(loss(ReactionFutures::Every) > 0.5, "the other futures do not: {}", loss(ReactionFutures::Every));
     }
 
+    /// What predicting no reaction costs under `term`, computed from the features by hand: the
+    /// penalty of each counted step's true change, every agent but the intervened one (only those
+    /// moved by more than 2 m for [`ReactionAgents::Reacting`]); the steps counted; and the
+    /// intervened agent's steps hidden in both samples.
+    fn no_reaction_cost(step: &StepBatch, t: usize, term: crate::reaction_loss::ReactionTerm) -> (f64, usize, usize) {
+        use crate::reaction_loss::ReactionAgents;
+        let delta = term.huber_delta;
+        let huber = |e: f64| {
+            let e = e.abs();
+            let c = e.min(delta);
+            0.5 * c * c + delta * (e - c)
+        };
+        let mut expected = 0.0;
+        let mut steps = 0;
+        let mut intervened_steps = 0;
+        for p in &step.pairs {
+            let (x, y) = (&step.features[p.factual], &step.features[p.counterfactual]);
+            let (av, av_cf) = p.intervened.expect("both samples keep the intervened agent");
+            intervened_steps += (0..t).filter(|&s| x.hidden[av * t + s] && y.hidden[av_cf * t + s]).count();
+            for &(sf, sc) in p.slots.iter().filter(|&&s| Some(s) != p.intervened) {
+                let counted: Vec<(usize, usize)> = (0..t)
+                    .map(|s| (sf * t + s, sc * t + s))
+                    .filter(|&(i, j)| {
+                        x.predicted[sf]
+                            && y.predicted[sc]
+                            && x.hidden[i]
+                            && y.hidden[j]
+                            && x.ground_truth_valid[i]
+                            && y.ground_truth_valid[j]
+                    })
+                    .collect();
+                let change = |i: usize, j: usize, k: usize| (y.ground_truth[j * 4 + k] - x.ground_truth[i * 4 + k]) as f64;
+                let shift = counted.iter().map(|&(i, j)| change(i, j, 0).hypot(change(i, j, 1))).fold(0.0, f64::max);
+                if term.agents == ReactionAgents::Reacting && shift <= REACTION_THRESHOLD_M {
+                    continue;
+                }
+                steps += counted.len();
+                for &(i, j) in &counted {
+                    expected += huber(change(i, j, 0)) + huber(change(i, j, 1));
+                }
+            }
+        }
+        (expected, steps, intervened_steps)
+    }
+
     fn check_reaction_loss(goal_share: f64) {
-        use crate::reaction_loss::{REACTION_HUBER_DELTA, reaction_loss};
+        use crate::reaction_loss::{ReactionAgents, ReactionTerm, reaction_loss, reaction_loss_of};
         use burn::tensor::{Tensor, TensorData};
         let PairedStep { step, truth, dims: [b, a, t], futures: f, device } = first_paired_step(goal_share);
         // xy of sample `i`, agent slot `s`, step `k` into every future of `out`'s sample `j`, slot
@@ -506,36 +555,36 @@ mod tests {
             None => (j, r),
         });
         let loss = reaction_loss(&still, &step.features, &step.pairs, &device).into_scalar::<f32>() as f64;
-        let huber = |e: f64| {
-            let e = e.abs();
-            let c = e.min(REACTION_HUBER_DELTA);
-            0.5 * c * c + REACTION_HUBER_DELTA * (e - c)
-        };
-        let mut expected = 0.0;
-        let mut intervened_steps = 0;
-        for p in &step.pairs {
-            let (x, y) = (&step.features[p.factual], &step.features[p.counterfactual]);
-            let (av, av_cf) = p.intervened.expect("both samples keep the intervened agent");
-            intervened_steps += (0..t).filter(|&s| x.hidden[av * t + s] && y.hidden[av_cf * t + s]).count();
-            for &(sf, sc) in p.slots.iter().filter(|&&s| Some(s) != p.intervened) {
-                for s in 0..t {
-                    let (i, j) = (sf * t + s, sc * t + s);
-                    if x.predicted[sf]
-                        && y.predicted[sc]
-                        && x.hidden[i]
-                        && y.hidden[j]
-                        && x.ground_truth_valid[i]
-                        && y.ground_truth_valid[j]
-                    {
-                        for k in 0..2 {
-                            expected += huber((y.ground_truth[j * 4 + k] - x.ground_truth[i * 4 + k]) as f64);
-                        }
-                    }
-                }
-            }
-        }
+        let (expected, _, intervened_steps) = no_reaction_cost(&step, t, ReactionTerm::default());
         assert!(expected > 1.0, "somebody reacts to the AV stopping ({expected})");
         assert!((loss - expected).abs() <= 1e-3 * expected, "no reaction costs {loss}, expected {expected}");
+        // Only the agents moved by more than 2 m, and a squared error: no reaction costs each term
+        // its own sum; a false reaction of everyone (every re-run's prediction the truth 3 m
+        // further along x) costs every counted step the same, fewer of them for the reacting
+        // agents alone (some agent does not react).
+        let reacting_only = ReactionTerm { agents: ReactionAgents::Reacting, ..ReactionTerm::default() };
+        let squared = ReactionTerm { huber_delta: 100.0, ..ReactionTerm::default() };
+        let is_counterfactual = |j: usize| step.pairs.iter().any(|p| p.counterfactual == j);
+        let moved = reacting.clone().add(Tensor::<5>::from_data(
+            TensorData::new(
+                (0..b * f * a * t * 7)
+                    .map(|o| if o % 7 == 0 && is_counterfactual(o / (f * a * t * 7)) { 3.0f32 } else { 0.0 })
+                    .collect(),
+                [b, f, a, t, 7],
+            ),
+            &device,
+        ));
+        let mut counted = Vec::new();
+        for term in [ReactionTerm::default(), reacting_only, squared] {
+            let (expected, steps, _) = no_reaction_cost(&step, t, term);
+            let loss = reaction_loss_of(&still, &step.features, &step.pairs, term, &device).into_scalar::<f32>() as f64;
+            assert!((loss - expected).abs() <= 1e-3 * expected, "{term:?}: no reaction costs {loss}, expected {expected}");
+            let loss = reaction_loss_of(&moved, &step.features, &step.pairs, term, &device).into_scalar::<f32>() as f64;
+            let expected = steps as f64 * if term.huber_delta > 3.0 { 4.5 } else { 2.5 };
+            assert!((loss - expected).abs() <= 1e-3 * expected, "{term:?}: moving all costs {loss}, expected {expected}");
+            counted.push(steps);
+        }
+        assert!(counted[1] > 0 && counted[1] < counted[0], "steps counted of the reacting agents and of all: {counted:?}");
         if goal_share == 0.0 {
             assert_eq!(intervened_steps, 0, "CMP shows the intervened agent's whole future");
         } else {

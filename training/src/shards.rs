@@ -18,7 +18,7 @@ use model::input::features::{FeatureError, SceneFeatures};
 use model::nn::loss::LossConfig;
 
 use crate::goal_path_loss::goal_path_loss;
-use crate::reaction_loss::{PairSlots, ReactionFutures, reaction_loss_of};
+use crate::reaction_loss::{PairSlots, ReactionTerm, reaction_loss_of};
 use crate::road_loss::{RoadSample, road_loss};
 use crate::sampler::StepBatch;
 
@@ -43,8 +43,10 @@ pub struct StepGradients {
 pub struct StepLoss {
     pub loss: LossConfig,
     pub reaction_weight: f64,
-    /// Which futures the reaction loss counts ([`crate::TrainingConfig::reaction_best_future`]).
-    pub reaction_futures: ReactionFutures,
+    /// Which futures and agents the reaction loss counts, and its Huber threshold
+    /// ([`crate::TrainingConfig::reaction_best_future`], `reaction_reacting_only`,
+    /// `reaction_huber_delta`).
+    pub reaction: ReactionTerm,
     /// A counterfactual pair's two samples share their best future (joint loss:
     /// [`LossConfig::forward_paired`]).
     pub pair_minimum: bool,
@@ -116,7 +118,7 @@ fn one_shard(
     let mut total = terms.total;
     let mut reaction = 0.0;
     if loss.reaction_weight > 0.0 && !pairs.is_empty() {
-        let term = reaction_loss_of(&output.trajectories, features, pairs, loss.reaction_futures, device)
+        let term = reaction_loss_of(&output.trajectories, features, pairs, loss.reaction, device)
             .div_scalar(features.len() as f64);
         reaction = scalar(&term);
         total = total.add(term.mul_scalar(loss.reaction_weight));
@@ -252,7 +254,7 @@ mod tests {
         StepLoss {
             loss: LossConfig::new(LossFormulation::Joint),
             reaction_weight: 0.0,
-            reaction_futures: ReactionFutures::Every,
+            reaction: ReactionTerm::default(),
             pair_minimum: false,
             road_weight: 0.0,
             goal_path_weight: 0.0,

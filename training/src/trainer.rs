@@ -7,7 +7,7 @@ use crate::config::TrainingConfig;
 use crate::dataset::SceneSet;
 use crate::evaluate::{EvalOptions, EvalReport, evaluate};
 use crate::optimizer::clip_global_norm;
-use crate::reaction_loss::ReactionFutures;
+use crate::reaction_loss::{ReactionAgents, ReactionFutures, ReactionTerm};
 use crate::sampler::{SampleError, Sampler};
 use crate::shards::{StepGradients, StepLoss, step_gradients};
 use burn::module::Module;
@@ -250,7 +250,11 @@ pub fn train(
             .with_label_smoothing(config.label_smoothing)
             .with_laplace_target_scale(config.laplace_target_scale),
         reaction_weight: config.reaction_weight,
-        reaction_futures: if config.reaction_best_future { ReactionFutures::Best } else { ReactionFutures::Every },
+        reaction: ReactionTerm {
+            futures: if config.reaction_best_future { ReactionFutures::Best } else { ReactionFutures::Every },
+            agents: if config.reaction_reacting_only { ReactionAgents::Reacting } else { ReactionAgents::Every },
+            huber_delta: config.reaction_huber_delta,
+        },
         pair_minimum: config.pair_minimum,
         road_weight: config.road_weight,
         goal_path_weight: config.goal_path_weight,

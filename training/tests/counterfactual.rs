@@ -84,6 +84,10 @@ fn a_model_that_predicts_the_rerun_scores_perfectly() {
     assert!(r.model.no_reaction_error_m.unwrap() > 1.0, "{:?}", r.model);
     // Its predicted change is the true change.
     assert!((r.model.predicted_change_m.unwrap() - r.model.no_reaction_error_m.unwrap()).abs() < 1e-5);
+    // The agents that do not react are counted apart; their predicted change is their truth's,
+    // at most the threshold and above zero (someone drifts a little).
+    let still = r.model.still_change_m.unwrap();
+    assert!(r.model.still_agents >= 5 && still > 0.0 && still <= 2.0, "{:?}", r.model);
     assert!(r.model.order_pairs >= 3, "{:?}", r.model);
     assert_eq!(r.model.order_accuracy, Some(1.0));
     assert!(r.model.order_flip_pairs >= 1 && r.model.order_flip_pairs < r.model.order_pairs, "{:?}", r.model);
@@ -150,6 +154,7 @@ fn a_model_that_ignores_the_intervention_scores_like_no_reaction() {
     let (e, none) = (r.model.reaction_error_m.unwrap(), r.model.no_reaction_error_m.unwrap());
     assert!((e - none).abs() < 1e-6, "{e} vs {none}");
     assert!(r.model.predicted_change_m.unwrap() < 1e-6, "it predicts no change: {:?}", r.model);
+    assert!(r.model.still_change_m.unwrap() < 1e-6, "nor for the others: {:?}", r.model);
     assert!(r.model.min_ade.unwrap() > 0.5, "{:?}", r.model);
     // Whoever went first in the factual future is predicted to go first again: wrong where the
     // intervention changed the order.

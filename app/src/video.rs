@@ -3,8 +3,7 @@
 //! whose stream the browser's `MediaRecorder` encodes. The caller moves the time step; a frame
 //! is copied two animation frames after it, once the maps have drawn it. A recording always ends
 //! in its `done` callback: with the video, or with an error that names what the browser's
-//! recorder did (an error event, no start event [`FINISH_TIMEOUT`] after the start, a refused
-//! stop, or no video [`FINISH_TIMEOUT`] after the stop).
+//! recorder did (an error event, a refused stop, or no video [`FINISH_TIMEOUT`] after the stop).
 
 use crate::draw::offscreen_canvas;
 use std::cell::RefCell;
@@ -16,8 +15,7 @@ use web_sys::{Blob, BlobEvent, CanvasRenderingContext2d, HtmlCanvasElement, Medi
 /// Frame rates a user can pick, and the longest video.
 pub const MAX_FPS: f64 = 30.0;
 pub const MAX_SECONDS: f64 = 60.0;
-/// How long after [`Recorder::stop`] the browser's recorder may take to hand over the video, and
-/// after [`Recorder::start`] to say it started.
+/// How long after [`Recorder::stop`] the browser's recorder may take to hand over the video.
 pub const FINISH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(15);
 
 /// What hears the end of a recording, once.
@@ -58,9 +56,6 @@ pub struct Recorder {
     ctx: CanvasRenderingContext2d,
     maps: Vec<HtmlCanvasElement>,
     done: Done,
-    /// When the browser's recorder said it started (`Date.now()` ms), once it has.
-    started: Rc<std::cell::Cell<Option<f64>>>,
-    _on_start: Closure<dyn FnMut()>,
     _on_data: Closure<dyn FnMut(BlobEvent)>,
     _on_stop: Closure<dyn FnMut()>,
     _on_error: Closure<dyn FnMut(web_sys::Event)>,
@@ -121,38 +116,14 @@ impl Recorder {
                 finish(&done, Err(format!("the browser's recorder stopped with an error ({})", ev.type_())));
             })
         };
-        // The video's clock starts at its first encoded frame, which a loaded page encodes a few
-        // hundred milliseconds after `start()`: the caller's clock starts when the recorder says so.
-        let started: Rc<std::cell::Cell<Option<f64>>> = Rc::default();
-        let on_start = {
-            let started = started.clone();
-            Closure::<dyn FnMut()>::new(move || started.set(Some(js_sys::Date::now())))
-        };
-        recorder.set_onstart(Some(on_start.as_ref().unchecked_ref()));
         recorder.set_ondataavailable(Some(on_data.as_ref().unchecked_ref()));
         recorder.set_onstop(Some(on_stop.as_ref().unchecked_ref()));
         recorder.set_onerror(Some(on_error.as_ref().unchecked_ref()));
-        let this = Recorder {
-            recorder,
-            compose,
-            ctx,
-            maps,
-            done,
-            started,
-            _on_start: on_start,
-            _on_data: on_data,
-            _on_stop: on_stop,
-            _on_error: on_error,
-        };
+        let this =
+            Recorder { recorder, compose, ctx, maps, done, _on_data: on_data, _on_stop: on_stop, _on_error: on_error };
         this.copy_frame();
         this.recorder.start().map_err(|e| format!("{e:?}"))?;
         Ok(this)
-    }
-
-    /// When the browser's recorder started (`Date.now()` milliseconds), once its start event came:
-    /// the time of the video's first frame.
-    pub fn started_at(&self) -> Option<f64> {
-        self.started.get()
     }
 
     /// Copies the maps as they are drawn now onto the recorded canvas.
@@ -165,12 +136,6 @@ impl Recorder {
             let _ = ctx.draw_image_with_html_canvas_element(map, x, 0.0);
             x += map.width() as f64;
         }
-    }
-
-    /// Ends the recording with the error `why` (the recorder stopped, its video dropped).
-    pub fn fail(&self, why: String) {
-        finish(&self.done, Err(why));
-        let _ = self.recorder.stop();
     }
 
     /// Ends the recording: the `done` callback gets the video, or an error when the recorder

@@ -414,7 +414,7 @@ fn print_goal_path(name: &str, r: &GoalPathReport) {
 
 fn print_counterfactual(name: &str, m: &CounterfactualMetrics) {
     println!(
-        "  {:<16} {:>5} {:>8}  {:>7}  {:>7}  {:>8}  {:>11}  {:>9}  {:>9}  {:>11}  {:>11}  {:>6} ({})  {:>6} ({})",
+        "  {:<16} {:>5} {:>8}  {:>7}  {:>7}  {:>8}  {:>11}  {:>9}  {:>9}  {:>11}  {:>15}  {:>11}  {:>11}  {:>6} ({})  {:>6} ({})",
         name,
         m.pairs,
         m.reacting_agents,
@@ -424,6 +424,8 @@ fn print_counterfactual(name: &str, m: &CounterfactualMetrics) {
         fmt(m.no_reaction_error_m),
         fmt(m.predicted_change_m),
         fmt(m.still_change_m),
+        fmt(m.still_error_m),
+        format!("{} / {}", fmt(m.all_reaction_error_m), fmt(m.all_no_reaction_error_m)),
         fmt(m.reaction_error_same_future_m),
         fmt(m.reaction_error_best_future_m),
         fmt(m.order_accuracy),
@@ -494,10 +496,10 @@ fn run_counterfactuals(
         report.model.horizon_s
     );
     println!(
-        "  (reacting agents: their true future moves > 2 m; reaction error: predicted change of the most likely future against the true change; predicted: the predicted change's mean length; same future: the change of the factual's most likely future index in both; best future: of the index closest to the true change; still: the predicted change's mean length for the other agents, whose truth moves <= 2 m — false reactions)"
+        "  (reacting agents: their true future moves > 2 m; reaction error: predicted change of the most likely future against the true change; predicted: the predicted change's mean length; same future: the change of the factual's most likely future index in both; best future: of the index closest to the true change; still: the predicted change's mean length for the other agents, whose truth moves <= 2 m — false reactions; still error: their reaction error; all: the reaction error / no-reaction error over every other agent, pooled by step)"
     );
     println!(
-        "  {:<16} {:>5} {:>8}  {:>7}  {:>7}  {:>8}  {:>11}  {:>9}  {:>9}  {:>11}  {:>11}  {:>6}  {:>6}",
+        "  {:<16} {:>5} {:>8}  {:>7}  {:>7}  {:>8}  {:>11}  {:>9}  {:>9}  {:>11}  {:>15}  {:>11}  {:>11}  {:>6}  {:>6}",
         "",
         "pairs",
         "reacting",
@@ -507,6 +509,8 @@ fn run_counterfactuals(
         "no reaction",
         "predicted",
         "still",
+        "still error",
+        "all",
         "same future",
         "best future",
         "order (pairs)",

@@ -371,7 +371,9 @@ impl TrainingConfig {
             return Err("the reaction loss's best future (reaction_best_future) needs a reaction weight".into());
         }
         if self.reaction_reacting_only && self.reaction_weight <= 0.0 {
-            return Err("the reaction loss's reacting agents only (reaction_reacting_only) need a reaction weight".into());
+            return Err(
+                "the reaction loss's reacting agents only (reaction_reacting_only) need a reaction weight".into()
+            );
         }
         if !(self.reaction_huber_delta > 0.0 && self.reaction_huber_delta.is_finite()) {
             return Err(format!(

@@ -17,7 +17,11 @@
 //!   the predicted change (does the model react at all?);
 //! * `still_change_m`: the same length for the other agents, whose true future moves by no more
 //!   than the threshold (`still_agents` of them): the false reactions, so that a model that
-//!   moves everyone scores no better on the reacting agents unseen;
+//!   moves everyone scores no better on the reacting agents unseen; `still_error_m`: their
+//!   reaction error (as `reaction_error_m`, against their small true change);
+//! * `all_reaction_error_m` / `all_no_reaction_error_m`: the reaction error and the no-reaction
+//!   error over every other agent predicted in both scenes, reacting or not, pooled by step: a
+//!   model gains here only when it reacts where the truth does and not elsewhere;
 //! * `order_accuracy`: for pairs whose interacting pair includes the intervened agent and whose
 //!   order at the conflict is decided after the current step, the share where the predicted
 //!   order matches the re-run's — the conflict point is the re-run's
@@ -153,6 +157,12 @@ pub struct CounterfactualMetrics {
     /// The mean length of their predicted change over their steps valid in both (0 for a
     /// predictor that does not react; the truth's is at most the threshold).
     pub still_change_m: Option<f64>,
+    /// Their reaction error: the mean distance between the predicted and the true change.
+    pub still_error_m: Option<f64>,
+    /// The reaction error over every other agent predicted in both scenes (reacting and still,
+    /// pooled by step), and the same for a predictor that does not react.
+    pub all_reaction_error_m: Option<f64>,
+    pub all_no_reaction_error_m: Option<f64>,
     /// `reaction_error_m` with the change read from one future index in both predictions, the
     /// factual prediction's most likely (the same mode, shifted or not): what is left when
     /// the most likely future does not switch between modes.
@@ -180,8 +190,9 @@ struct Sums {
     reaction: (f64, f64, f64, usize),
     /// Sums of the reaction error of the same future index and of the best one (same steps).
     reaction_index: (f64, f64),
-    /// Agents that do not react; the sum of their predicted change and the steps counted.
-    still: (usize, f64, usize),
+    /// Agents that do not react; the sums of their predicted change, their reaction error and
+    /// their true change; the steps counted.
+    still: (usize, f64, f64, f64, usize),
     order: (usize, usize),
     /// Correct and scored orders on the pairs whose intervention changed the order.
     flipped: (usize, usize),
@@ -200,7 +211,10 @@ impl Sums {
             no_reaction_error_m: mean((self.reaction.1, self.reaction.3)),
             predicted_change_m: mean((self.reaction.2, self.reaction.3)),
             still_agents: self.still.0,
-            still_change_m: mean((self.still.1, self.still.2)),
+            still_change_m: mean((self.still.1, self.still.4)),
+            still_error_m: mean((self.still.2, self.still.4)),
+            all_reaction_error_m: mean((self.reaction.0 + self.still.2, self.reaction.3 + self.still.4)),
+            all_no_reaction_error_m: mean((self.reaction.1 + self.still.3, self.reaction.3 + self.still.4)),
             reaction_error_same_future_m: mean((self.reaction_index.0, self.reaction.3)),
             reaction_error_best_future_m: mean((self.reaction_index.1, self.reaction.3)),
             order_accuracy: (self.order.1 > 0).then(|| self.order.0 as f64 / self.order.1 as f64),
@@ -271,13 +285,28 @@ fn add_pair(
         let shift = both.iter().map(|&k| dist(xy(t_cf.positions[k]), xy(t_f.positions[k]))).fold(0.0, f64::max);
         let find = |f: &Forecast, a: usize| f.agents.iter().position(|x| x.agent == a);
         let found = (find(said.counterfactual, t_cf.agent), find(said.factual, t_f.agent));
+        // The distance of a predicted change (future positions `p_cf` minus `p_f` at step `k`) from
+        // the true change, the true change's length and the predicted change's.
+        let change_error = |p_cf: &[[f32; 3]], p_f: &[[f32; 3]], k: usize| {
+            let predicted = [p_cf[k][0] as f64 - p_f[k][0] as f64, p_cf[k][1] as f64 - p_f[k][1] as f64];
+            let truth = [
+                t_cf.positions[k][0] as f64 - t_f.positions[k][0] as f64,
+                t_cf.positions[k][1] as f64 - t_f.positions[k][1] as f64,
+            ];
+            (dist(predicted, truth), dist([0.0, 0.0], truth), dist([0.0, 0.0], predicted))
+        };
         if shift <= REACTION_THRESHOLD_M {
             if let (Some(i_cf), Some(i_f)) = found {
                 let p_cf = &said.counterfactual.agents[i_cf].positions[cf_best[i_cf]];
                 let p_f = &said.factual.agents[i_f].positions[f_best[i_f]];
                 sums.still.0 += 1;
-                sums.still.1 += both.iter().map(|&k| dist(xy(p_cf[k]), xy(p_f[k]))).sum::<f64>();
-                sums.still.2 += both.len();
+                for &k in &both {
+                    let (error, truth, predicted) = change_error(p_cf, p_f, k);
+                    sums.still.1 += predicted;
+                    sums.still.2 += error;
+                    sums.still.3 += truth;
+                }
+                sums.still.4 += both.len();
             }
             continue;
         }
@@ -312,14 +341,6 @@ fn add_pair(
         }
         // The predicted change of the most likely future against the true change; the same
         // with one future index in both (the factual's most likely, then the best).
-        let change_error = |p_cf: &[[f32; 3]], p_f: &[[f32; 3]], k: usize| {
-            let predicted = [p_cf[k][0] as f64 - p_f[k][0] as f64, p_cf[k][1] as f64 - p_f[k][1] as f64];
-            let truth = [
-                t_cf.positions[k][0] as f64 - t_f.positions[k][0] as f64,
-                t_cf.positions[k][1] as f64 - t_f.positions[k][1] as f64,
-            ];
-            (dist(predicted, truth), dist([0.0, 0.0], truth), dist([0.0, 0.0], predicted))
-        };
         let (p_cf, p_f) = (&a_cf.positions[cf_best[i_cf]], &a_f.positions[f_best[i_f]]);
         for &k in &both {
             let (error, truth, predicted) = change_error(p_cf, p_f, k);

@@ -508,7 +508,8 @@ mod tests {
                             && y.ground_truth_valid[j]
                     })
                     .collect();
-                let change = |i: usize, j: usize, k: usize| (y.ground_truth[j * 4 + k] - x.ground_truth[i * 4 + k]) as f64;
+                let change =
+                    |i: usize, j: usize, k: usize| (y.ground_truth[j * 4 + k] - x.ground_truth[i * 4 + k]) as f64;
                 let shift = counted.iter().map(|&(i, j)| change(i, j, 0).hypot(change(i, j, 1))).fold(0.0, f64::max);
                 if term.agents == ReactionAgents::Reacting && shift <= REACTION_THRESHOLD_M {
                     continue;
@@ -578,13 +579,22 @@ mod tests {
         for term in [ReactionTerm::default(), reacting_only, squared] {
             let (expected, steps, _) = no_reaction_cost(&step, t, term);
             let loss = reaction_loss_of(&still, &step.features, &step.pairs, term, &device).into_scalar::<f32>() as f64;
-            assert!((loss - expected).abs() <= 1e-3 * expected, "{term:?}: no reaction costs {loss}, expected {expected}");
+            assert!(
+                (loss - expected).abs() <= 1e-3 * expected,
+                "{term:?}: no reaction costs {loss}, expected {expected}"
+            );
             let loss = reaction_loss_of(&moved, &step.features, &step.pairs, term, &device).into_scalar::<f32>() as f64;
             let expected = steps as f64 * if term.huber_delta > 3.0 { 4.5 } else { 2.5 };
-            assert!((loss - expected).abs() <= 1e-3 * expected, "{term:?}: moving all costs {loss}, expected {expected}");
+            assert!(
+                (loss - expected).abs() <= 1e-3 * expected,
+                "{term:?}: moving all costs {loss}, expected {expected}"
+            );
             counted.push(steps);
         }
-        assert!(counted[1] > 0 && counted[1] < counted[0], "steps counted of the reacting agents and of all: {counted:?}");
+        assert!(
+            counted[1] > 0 && counted[1] < counted[0],
+            "steps counted of the reacting agents and of all: {counted:?}"
+        );
         if goal_share == 0.0 {
             assert_eq!(intervened_steps, 0, "CMP shows the intervened agent's whole future");
         } else {

@@ -88,6 +88,12 @@ fn a_model_that_predicts_the_rerun_scores_perfectly() {
     // at most the threshold and above zero (someone drifts a little).
     let still = r.model.still_change_m.unwrap();
     assert!(r.model.still_agents >= 5 && still > 0.0 && still <= 2.0, "{:?}", r.model);
+    // … and the pooled reaction error over everyone is zero too, against a no-reaction error
+    // between the still agents' and the reacting agents'.
+    assert!(r.model.still_error_m.unwrap() < 1e-5, "{:?}", r.model);
+    assert!(r.model.all_reaction_error_m.unwrap() < 1e-5, "{:?}", r.model);
+    let all_none = r.model.all_no_reaction_error_m.unwrap();
+    assert!(all_none > still && all_none < r.model.no_reaction_error_m.unwrap(), "{:?}", r.model);
     assert!(r.model.order_pairs >= 3, "{:?}", r.model);
     assert_eq!(r.model.order_accuracy, Some(1.0));
     assert!(r.model.order_flip_pairs >= 1 && r.model.order_flip_pairs < r.model.order_pairs, "{:?}", r.model);
@@ -155,6 +161,11 @@ fn a_model_that_ignores_the_intervention_scores_like_no_reaction() {
     assert!((e - none).abs() < 1e-6, "{e} vs {none}");
     assert!(r.model.predicted_change_m.unwrap() < 1e-6, "it predicts no change: {:?}", r.model);
     assert!(r.model.still_change_m.unwrap() < 1e-6, "nor for the others: {:?}", r.model);
+    // Its error on the others is their true change, and so is the pooled error over everyone.
+    let truth_still = r.model.still_error_m.unwrap();
+    assert!(truth_still > 0.0 && truth_still <= 2.0, "{:?}", r.model);
+    let (all, all_none) = (r.model.all_reaction_error_m.unwrap(), r.model.all_no_reaction_error_m.unwrap());
+    assert!((all - all_none).abs() < 1e-6 && all < none, "{:?}", r.model);
     assert!(r.model.min_ade.unwrap() > 0.5, "{:?}", r.model);
     // Whoever went first in the factual future is predicted to go first again: wrong where the
     // intervention changed the order.

@@ -41,30 +41,17 @@ fn record_video(
     })?);
     report("recording".into(), None);
     // Frames go by the clock, not by the ticks: a tick the loaded page runs late shows the step
-    // due at that moment (skipping the ones it missed), so the video lasts as long as asked. The
-    // clock starts when the recorder does (its first frame), not when it was asked to.
-    let asked = js_sys::Date::now();
+    // due at that moment (skipping the ones it missed), so the video lasts as long as asked.
+    let started = js_sys::Date::now();
     let shown = Rc::new(Cell::new(None::<usize>));
     let handle: Rc<Cell<Option<IntervalHandle>>> = Rc::default();
     let tick = {
         let (handle, recorder) = (handle.clone(), recorder.clone());
         move || {
+            let k = ((js_sys::Date::now() - started) / 1000.0 * fps) as usize;
             // Every tick copies what the maps show now, so the stream has a frame at every
             // moment, the last one included, however late the page draws.
             recorder.copy_frame();
-            let Some(started) = recorder.started_at() else {
-                if js_sys::Date::now() - asked > video::FINISH_TIMEOUT.as_secs_f64() * 1000.0 {
-                    if let Some(h) = handle.take() {
-                        h.clear();
-                    }
-                    recorder.fail(format!(
-                        "the browser's recorder did not start within {} s",
-                        video::FINISH_TIMEOUT.as_secs()
-                    ));
-                }
-                return;
-            };
-            let k = ((js_sys::Date::now() - started) / 1000.0 * fps) as usize;
             if k >= steps.len() {
                 if let Some(h) = handle.take() {
                     h.clear();

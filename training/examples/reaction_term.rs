@@ -14,7 +14,7 @@ use model::input::batch::batch;
 use model::input::features::SceneFeatures;
 use model::nn::loss::LossFormulation;
 use std::path::PathBuf;
-use training::reaction_loss::{PairSlots, ReactionFutures, reaction_loss_of};
+use training::reaction_loss::{PairSlots, ReactionFutures, ReactionTerm, reaction_loss_of};
 use training::sampler::Sampler;
 use training::{SceneSet, Tasks, TrainingConfig};
 
@@ -72,8 +72,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let split = split_by_reaction(&b.features, &b.pairs);
         let terms = |m: &model::SceneTransformer| {
             let out = m.forward(input.clone());
-            let term = |pairs: &[PairSlots], which| {
-                reaction_loss_of(&out.trajectories, &b.features, pairs, which, &device).into_scalar::<f32>() as f64
+            let term = |pairs: &[PairSlots], futures| {
+                let term = ReactionTerm { futures, ..ReactionTerm::default() };
+                reaction_loss_of(&out.trajectories, &b.features, pairs, term, &device).into_scalar::<f32>() as f64
                     / scenes
             };
             let terms = [ReactionFutures::Every, ReactionFutures::Best].map(|which| term(&b.pairs, which));

@@ -186,37 +186,66 @@ struct Sums {
     horizon_s: f64,
     ade: (f64, usize),
     fde: (f64, usize),
-    /// Sums of the reaction error, the true change and the predicted change; steps counted.
-    reaction: (f64, f64, f64, usize),
+    /// The reacting agents' change sums.
+    reaction: ChangeSums,
     /// Sums of the reaction error of the same future index and of the best one (same steps).
     reaction_index: (f64, f64),
-    /// Agents that do not react; the sums of their predicted change, their reaction error and
-    /// their true change; the steps counted.
-    still: (usize, f64, f64, f64, usize),
+    /// The agents that do not react: how many, and their change sums.
+    still_agents: usize,
+    still: ChangeSums,
     order: (usize, usize),
     /// Correct and scored orders on the pairs whose intervention changed the order.
     flipped: (usize, usize),
 }
 
+/// Sums over counted steps of the reaction error, the true change's length and the predicted
+/// change's length, and the steps counted.
+#[derive(Debug, Clone, Copy, Default)]
+struct ChangeSums {
+    error: f64,
+    truth: f64,
+    predicted: f64,
+    steps: usize,
+}
+
+impl ChangeSums {
+    fn add(&mut self, (error, truth, predicted): (f64, f64, f64)) {
+        self.error += error;
+        self.truth += truth;
+        self.predicted += predicted;
+        self.steps += 1;
+    }
+
+    fn and(self, other: ChangeSums) -> ChangeSums {
+        ChangeSums {
+            error: self.error + other.error,
+            truth: self.truth + other.truth,
+            predicted: self.predicted + other.predicted,
+            steps: self.steps + other.steps,
+        }
+    }
+}
+
 impl Sums {
     fn report(&self) -> CounterfactualMetrics {
         let mean = |(s, n): (f64, usize)| (n > 0).then(|| s / n as f64);
+        let (r, all) = (self.reaction, self.reaction.and(self.still));
         CounterfactualMetrics {
             pairs: self.pairs,
             reacting_agents: self.reacting,
             horizon_s: self.horizon_s,
             min_ade: mean(self.ade),
             min_fde: mean(self.fde),
-            reaction_error_m: mean((self.reaction.0, self.reaction.3)),
-            no_reaction_error_m: mean((self.reaction.1, self.reaction.3)),
-            predicted_change_m: mean((self.reaction.2, self.reaction.3)),
-            still_agents: self.still.0,
-            still_change_m: mean((self.still.1, self.still.4)),
-            still_error_m: mean((self.still.2, self.still.4)),
-            all_reaction_error_m: mean((self.reaction.0 + self.still.2, self.reaction.3 + self.still.4)),
-            all_no_reaction_error_m: mean((self.reaction.1 + self.still.3, self.reaction.3 + self.still.4)),
-            reaction_error_same_future_m: mean((self.reaction_index.0, self.reaction.3)),
-            reaction_error_best_future_m: mean((self.reaction_index.1, self.reaction.3)),
+            reaction_error_m: mean((r.error, r.steps)),
+            no_reaction_error_m: mean((r.truth, r.steps)),
+            predicted_change_m: mean((r.predicted, r.steps)),
+            still_agents: self.still_agents,
+            still_change_m: mean((self.still.predicted, self.still.steps)),
+            still_error_m: mean((self.still.error, self.still.steps)),
+            all_reaction_error_m: mean((all.error, all.steps)),
+            all_no_reaction_error_m: mean((all.truth, all.steps)),
+            reaction_error_same_future_m: mean((self.reaction_index.0, r.steps)),
+            reaction_error_best_future_m: mean((self.reaction_index.1, r.steps)),
             order_accuracy: (self.order.1 > 0).then(|| self.order.0 as f64 / self.order.1 as f64),
             order_pairs: self.order.1,
             order_flip_accuracy: (self.flipped.1 > 0).then(|| self.flipped.0 as f64 / self.flipped.1 as f64),
@@ -299,14 +328,10 @@ fn add_pair(
             if let (Some(i_cf), Some(i_f)) = found {
                 let p_cf = &said.counterfactual.agents[i_cf].positions[cf_best[i_cf]];
                 let p_f = &said.factual.agents[i_f].positions[f_best[i_f]];
-                sums.still.0 += 1;
+                sums.still_agents += 1;
                 for &k in &both {
-                    let (error, truth, predicted) = change_error(p_cf, p_f, k);
-                    sums.still.1 += predicted;
-                    sums.still.2 += error;
-                    sums.still.3 += truth;
+                    sums.still.add(change_error(p_cf, p_f, k));
                 }
-                sums.still.4 += both.len();
             }
             continue;
         }
@@ -343,11 +368,7 @@ fn add_pair(
         // with one future index in both (the factual's most likely, then the best).
         let (p_cf, p_f) = (&a_cf.positions[cf_best[i_cf]], &a_f.positions[f_best[i_f]]);
         for &k in &both {
-            let (error, truth, predicted) = change_error(p_cf, p_f, k);
-            sums.reaction.0 += error;
-            sums.reaction.1 += truth;
-            sums.reaction.2 += predicted;
-            sums.reaction.3 += 1;
+            sums.reaction.add(change_error(p_cf, p_f, k));
         }
         let index_error =
             |j: usize| both.iter().map(|&k| change_error(&a_cf.positions[j], &a_f.positions[j], k).0).sum::<f64>();

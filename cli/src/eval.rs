@@ -414,7 +414,7 @@ fn print_goal_path(name: &str, r: &GoalPathReport) {
 
 fn print_counterfactual(name: &str, m: &CounterfactualMetrics) {
     println!(
-        "  {:<16} {:>5} {:>8}  {:>7}  {:>7}  {:>8}  {:>11}  {:>9}  {:>9}  {:>11}  {:>15}  {:>11}  {:>11}  {:>6} ({})  {:>6} ({})",
+        "  {:<16} {:>5} {:>8}  {:>7}  {:>7}  {:>8}  {:>11}  {:>9}  {:>6}  {:>9}  {:>11}  {:>15}  {:>21}  {:>11}  {:>11}  {:>6} ({})  {:>6} ({})",
         name,
         m.pairs,
         m.reacting_agents,
@@ -423,9 +423,11 @@ fn print_counterfactual(name: &str, m: &CounterfactualMetrics) {
         fmt(m.reaction_error_m),
         fmt(m.no_reaction_error_m),
         fmt(m.predicted_change_m),
+        fmt(m.reaction_gain),
         fmt(m.still_change_m),
         fmt(m.still_error_m),
         format!("{} / {}", fmt(m.all_reaction_error_m), fmt(m.all_no_reaction_error_m)),
+        format!("{} ({} / {})", fmt(m.who_reacts_auc), fmt(m.reacting_detected), fmt(m.still_false_alarms)),
         fmt(m.reaction_error_same_future_m),
         fmt(m.reaction_error_best_future_m),
         fmt(m.order_accuracy),
@@ -496,10 +498,10 @@ fn run_counterfactuals(
         report.model.horizon_s
     );
     println!(
-        "  (reacting agents: their true future moves > 2 m; reaction error: predicted change of the most likely future against the true change; predicted: the predicted change's mean length; same future: the change of the factual's most likely future index in both; best future: of the index closest to the true change; still: the predicted change's mean length for the other agents, whose truth moves <= 2 m — false reactions; still error: their reaction error; all: the reaction error / no-reaction error over every other agent, pooled by step)"
+        "  (reacting agents: their true future moves > 2 m; reaction error: predicted change of the most likely future against the true change; predicted: the predicted change's mean length; gain: the least-squares gain of the predicted change on the true one, sum p.t / sum |t|^2 (1: the truth, 0: no reaction); same future: the change of the factual's most likely future index in both; best future: of the index closest to the true change; still: the predicted change's mean length for the other agents, whose truth moves <= 2 m — false reactions; still error: their reaction error; all: the reaction error / no-reaction error over every other agent, pooled by step; who reacts: the AUC of each agent's largest predicted change between the reacting and the still agents (0.5: no better than chance) and the shares whose predicted change exceeds 2 m, reacting / still)"
     );
     println!(
-        "  {:<16} {:>5} {:>8}  {:>7}  {:>7}  {:>8}  {:>11}  {:>9}  {:>9}  {:>11}  {:>15}  {:>11}  {:>11}  {:>6}  {:>6}",
+        "  {:<16} {:>5} {:>8}  {:>7}  {:>7}  {:>8}  {:>11}  {:>9}  {:>6}  {:>9}  {:>11}  {:>15}  {:>21}  {:>11}  {:>11}  {:>6}  {:>6}",
         "",
         "pairs",
         "reacting",
@@ -508,9 +510,11 @@ fn run_counterfactuals(
         "reaction",
         "no reaction",
         "predicted",
+        "gain",
         "still",
         "still error",
         "all",
+        "who reacts (> 2 m)",
         "same future",
         "best future",
         "order (pairs)",

@@ -65,8 +65,12 @@ pub struct TrainArgs {
     reaction_best_future: bool,
     /// The reaction loss counts only the agents whose true future moves by more than 2 m (those
     /// `eval --counterfactuals` scores as reacting; default: every other agent).
-    #[arg(long, requires = "reaction_weight")]
+    #[arg(long, requires = "reaction_weight", conflicts_with = "reaction_still_weight")]
     reaction_reacting_only: bool,
+    /// The reaction loss's weight, in [0, 1], of the agents whose true future moves by no more
+    /// than 2 m (the reacting agents weigh 1; 0 is --reaction-reacting-only).
+    #[arg(long, value_name = "W", default_value_t = 1.0, requires = "reaction_weight")]
+    reaction_still_weight: f64,
     /// The reaction loss's Huber threshold, metres: squared below, linear above (100: a squared
     /// error throughout).
     #[arg(long, value_name = "M", default_value_t = 1.0, requires = "reaction_weight")]
@@ -309,6 +313,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .with_anchor_input_init_scale(args.anchor_input_init_scale)
         .with_reaction_best_future(args.reaction_best_future)
         .with_reaction_reacting_only(args.reaction_reacting_only)
+        .with_reaction_still_weight(args.reaction_still_weight)
         .with_reaction_huber_delta(args.reaction_huber_delta)
         .with_classification_weight(args.classification_weight)
         .with_seed(args.seed)

@@ -252,11 +252,17 @@ pub struct TrainingConfig {
     /// Default: false (every future).
     #[config(default = false)]
     pub reaction_best_future: bool,
-    /// The reaction loss counts only the agents whose true future moves by more than 2 m
-    /// ([`crate::reaction_loss::ReactionAgents::Reacting`]), the others left to the paper's loss
-    /// of each sample. Needs [`Self::reaction_weight`]. Default: false (every other agent).
+    /// The reaction loss counts only the agents whose true future moves by more than 2 m (a
+    /// still-agent weight of 0, [`crate::reaction_loss::ReactionTerm::still_weight`]), the others
+    /// left to the paper's loss of each sample. Needs [`Self::reaction_weight`]; not with a
+    /// [`Self::reaction_still_weight`] other than 1. Default: false (every other agent).
     #[config(default = false)]
     pub reaction_reacting_only: bool,
+    /// The reaction loss's weight of the agents whose true future moves by no more than 2 m
+    /// ([`crate::reaction_loss::ReactionTerm::still_weight`]), in [0, 1]; the reacting agents
+    /// weigh 1. Default: 1 (every other agent alike).
+    #[config(default = 1.0)]
+    pub reaction_still_weight: f64,
     /// The reaction loss's Huber threshold, metres ([`crate::reaction_loss::ReactionTerm`]):
     /// squared below, linear above; a threshold past every change (say 100) makes it a squared
     /// error, whose minimiser under doubt is the mean change, not the median. Default: 1.
@@ -294,6 +300,7 @@ impl TrainingConfig {
         given.entry("reaction_best_future").or_insert(defaults.reaction_best_future.into());
         given.entry("reaction_reacting_only").or_insert(defaults.reaction_reacting_only.into());
         given.entry("reaction_huber_delta").or_insert(defaults.reaction_huber_delta.into());
+        given.entry("reaction_still_weight").or_insert(defaults.reaction_still_weight.into());
     }
 
     /// Warm-up steps for a training set of `train_scenes` scenes: 0.1 epoch by default, at least 1.
@@ -374,6 +381,18 @@ impl TrainingConfig {
             return Err(
                 "the reaction loss's reacting agents only (reaction_reacting_only) need a reaction weight".into()
             );
+        }
+        if !(0.0..=1.0).contains(&self.reaction_still_weight) {
+            return Err(format!("reaction still-agent weight {} is not in [0, 1]", self.reaction_still_weight));
+        }
+        if self.reaction_still_weight != 1.0 && self.reaction_weight <= 0.0 {
+            return Err("the reaction loss's still-agent weight (reaction_still_weight) needs a reaction weight".into());
+        }
+        if self.reaction_reacting_only && self.reaction_still_weight != 1.0 {
+            return Err(format!(
+                "reaction_reacting_only is a still-agent weight of 0; give it or reaction_still_weight {}, not both",
+                self.reaction_still_weight
+            ));
         }
         if !(self.reaction_huber_delta > 0.0 && self.reaction_huber_delta.is_finite()) {
             return Err(format!(
@@ -515,6 +534,14 @@ mod tests {
         assert!(refused.contains("Laplace target scale -1"), "{refused}");
         assert!(c.clone().with_laplace_target_scale(0.0).check().is_ok());
         assert!(c.clone().with_pair_minimum(true).check().is_ok());
+        assert!(c.clone().with_reaction_still_weight(0.3).check().is_ok());
+        let refused = c.clone().with_reaction_still_weight(1.5).check().unwrap_err();
+        assert!(refused.contains("still-agent weight 1.5 is not in [0, 1]"), "{refused}");
+        let refused = c.clone().with_reaction_reacting_only(true).with_reaction_still_weight(0.5).check().unwrap_err();
+        assert!(refused.contains("not both"), "{refused}");
+        let unpaired = TrainingConfig::new(ModelConfig::small(), LossFormulation::Joint, Tasks::Multitask, 10);
+        let refused = unpaired.with_reaction_still_weight(0.5).check().unwrap_err();
+        assert!(refused.contains("needs a reaction weight"), "{refused}");
         let marginal = TrainingConfig { loss: LossFormulation::Marginal, ..c.with_pair_minimum(true) };
         assert!(marginal.check().unwrap_err().contains("the joint loss"));
     }

@@ -14,7 +14,9 @@
 //!   between the predicted change (the most likely counterfactual future minus the most likely
 //!   factual one) and the true change; `no_reaction_error_m`: the same for a model whose
 //!   predicted change is zero (the mean true change); `predicted_change_m`: the mean length of
-//!   the predicted change (does the model react at all?);
+//!   the predicted change (does the model react at all?); `reaction_gain`: the least-squares
+//!   gain of the predicted change on the true one, `Σ predicted · true / Σ |true|²` over the
+//!   same steps (1 for the truth, 0 for no reaction, 0.5 for the right way at half the size);
 //! * `still_change_m`: the same length for the other agents, whose true future moves by no more
 //!   than the threshold (`still_agents` of them): the false reactions, so that a model that
 //!   moves everyone scores no better on the reacting agents unseen; `still_error_m`: their
@@ -22,6 +24,14 @@
 //! * `all_reaction_error_m` / `all_no_reaction_error_m`: the reaction error and the no-reaction
 //!   error over every other agent predicted in both scenes, reacting or not, pooled by step: a
 //!   model gains here only when it reacts where the truth does and not elsewhere;
+//! * **who reacts**: each agent predicted in both scenes is scored by its predicted change's
+//!   largest length over the counted steps (the truth's largest length is what makes it a
+//!   reacting agent); `who_reacts_auc` is the probability that a reacting agent's score exceeds
+//!   a still agent's (ties count one half: 0.5 for a predictor that moves nobody or everybody
+//!   alike, 1 for one that ranks every reacting agent above every still one), whatever the
+//!   size of the change; `reacting_detected` is the share of reacting agents whose predicted
+//!   change exceeds the threshold somewhere, `still_false_alarms` the share of still agents whose
+//!   does — the app's user sees both as "who moves";
 //! * `order_accuracy`: for pairs whose interacting pair includes the intervened agent and whose
 //!   order at the conflict is decided after the current step, the share where the predicted
 //!   order matches the re-run's — the conflict point is the re-run's
@@ -152,6 +162,10 @@ pub struct CounterfactualMetrics {
     pub no_reaction_error_m: Option<f64>,
     /// The mean length of the predicted change (0 for a predictor that does not react).
     pub predicted_change_m: Option<f64>,
+    /// How much of the true change the predicted one carries, on the reacting agents' steps:
+    /// the least-squares gain `Σ predicted · true / Σ |true|²` (1 for the truth, 0 for no
+    /// reaction; a predictor that reacts the right way with half the size scores 0.5).
+    pub reaction_gain: Option<f64>,
     /// Agents predicted in both scenes whose true future moves by no more than the threshold.
     pub still_agents: usize,
     /// The mean length of their predicted change over their steps valid in both (0 for a
@@ -163,6 +177,13 @@ pub struct CounterfactualMetrics {
     /// pooled by step), and the same for a predictor that does not react.
     pub all_reaction_error_m: Option<f64>,
     pub all_no_reaction_error_m: Option<f64>,
+    /// Does the predictor tell who reacts? The probability that a reacting agent's largest
+    /// predicted change exceeds a still agent's (ties one half; module docs).
+    pub who_reacts_auc: Option<f64>,
+    /// The share of reacting agents whose predicted change exceeds the threshold at some step.
+    pub reacting_detected: Option<f64>,
+    /// The share of still agents whose predicted change exceeds the threshold at some step.
+    pub still_false_alarms: Option<f64>,
     /// `reaction_error_m` with the change read from one future index in both predictions, the
     /// factual prediction's most likely (the same mode, shifted or not): what is left when
     /// the most likely future does not switch between modes.
@@ -193,26 +214,46 @@ struct Sums {
     /// The agents that do not react: how many, and their change sums.
     still_agents: usize,
     still: ChangeSums,
+    /// Per agent predicted in both scenes: its largest predicted change and whether it reacts.
+    who_reacts: Vec<(f64, bool)>,
     order: (usize, usize),
     /// Correct and scored orders on the pairs whose intervention changed the order.
     flipped: (usize, usize),
 }
 
-/// Sums over counted steps of the reaction error, the true change's length and the predicted
-/// change's length, and the steps counted.
+/// One counted step's predicted change against the true change.
+#[derive(Debug, Clone, Copy)]
+struct StepChange {
+    /// The distance between the two changes.
+    error: f64,
+    /// The true change's length.
+    truth: f64,
+    /// The predicted change's length.
+    predicted: f64,
+    /// The predicted change's component along the true change, times the true change's length
+    /// (their dot product).
+    along: f64,
+}
+
+/// Sums over counted steps of [`StepChange`] (and of the true change's squared length), and the
+/// steps counted.
 #[derive(Debug, Clone, Copy, Default)]
 struct ChangeSums {
     error: f64,
     truth: f64,
     predicted: f64,
+    along: f64,
+    truth_squared: f64,
     steps: usize,
 }
 
 impl ChangeSums {
-    fn add(&mut self, (error, truth, predicted): (f64, f64, f64)) {
-        self.error += error;
-        self.truth += truth;
-        self.predicted += predicted;
+    fn add(&mut self, c: StepChange) {
+        self.error += c.error;
+        self.truth += c.truth;
+        self.predicted += c.predicted;
+        self.along += c.along;
+        self.truth_squared += c.truth * c.truth;
         self.steps += 1;
     }
 
@@ -221,8 +262,15 @@ impl ChangeSums {
             error: self.error + other.error,
             truth: self.truth + other.truth,
             predicted: self.predicted + other.predicted,
+            along: self.along + other.along,
+            truth_squared: self.truth_squared + other.truth_squared,
             steps: self.steps + other.steps,
         }
+    }
+
+    /// The least-squares gain of the predicted change on the true change, `Σ p·t / Σ |t|²`.
+    fn gain(&self) -> Option<f64> {
+        (self.truth_squared > 0.0).then(|| self.along / self.truth_squared)
     }
 }
 
@@ -239,11 +287,15 @@ impl Sums {
             reaction_error_m: mean((r.error, r.steps)),
             no_reaction_error_m: mean((r.truth, r.steps)),
             predicted_change_m: mean((r.predicted, r.steps)),
+            reaction_gain: r.gain(),
             still_agents: self.still_agents,
             still_change_m: mean((self.still.predicted, self.still.steps)),
             still_error_m: mean((self.still.error, self.still.steps)),
             all_reaction_error_m: mean((all.error, all.steps)),
             all_no_reaction_error_m: mean((all.truth, all.steps)),
+            who_reacts_auc: auc(&self.who_reacts),
+            reacting_detected: share(&self.who_reacts, true),
+            still_false_alarms: share(&self.who_reacts, false),
             reaction_error_same_future_m: mean((self.reaction_index.0, r.steps)),
             reaction_error_best_future_m: mean((self.reaction_index.1, r.steps)),
             order_accuracy: (self.order.1 > 0).then(|| self.order.0 as f64 / self.order.1 as f64),
@@ -252,6 +304,35 @@ impl Sums {
             order_flip_pairs: self.flipped.1,
         }
     }
+}
+
+/// The probability that a positive's score exceeds a negative's, ties counting one half (the
+/// area under the ROC curve, by the Mann–Whitney rank sum); `None` without both.
+fn auc(scored: &[(f64, bool)]) -> Option<f64> {
+    let positives = scored.iter().filter(|s| s.1).count();
+    let negatives = scored.len() - positives;
+    if positives == 0 || negatives == 0 {
+        return None;
+    }
+    let mut sorted = scored.to_vec();
+    sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+    // Sum of the positives' ranks (1-based), tied scores sharing their mean rank.
+    let mut rank_sum = 0.0;
+    let mut i = 0;
+    while i < sorted.len() {
+        let j = i + sorted[i..].iter().take_while(|s| s.0 == sorted[i].0).count();
+        let mean_rank = (i + 1 + j) as f64 / 2.0;
+        rank_sum += mean_rank * sorted[i..j].iter().filter(|s| s.1).count() as f64;
+        i = j;
+    }
+    let (p, n) = (positives as f64, negatives as f64);
+    Some((rank_sum - p * (p + 1.0) / 2.0) / (p * n))
+}
+
+/// The share of the agents with `reacts` whose largest predicted change exceeds the threshold.
+fn share(scored: &[(f64, bool)], reacts: bool) -> Option<f64> {
+    let of: Vec<f64> = scored.iter().filter(|s| s.1 == reacts).map(|s| s.0).collect();
+    (!of.is_empty()).then(|| of.iter().filter(|&&c| c > REACTION_THRESHOLD_M).count() as f64 / of.len() as f64)
 }
 
 /// How the intervened agent is shown to the model in both scenes of a pair.
@@ -322,16 +403,25 @@ fn add_pair(
                 t_cf.positions[k][0] as f64 - t_f.positions[k][0] as f64,
                 t_cf.positions[k][1] as f64 - t_f.positions[k][1] as f64,
             ];
-            (dist(predicted, truth), dist([0.0, 0.0], truth), dist([0.0, 0.0], predicted))
+            StepChange {
+                error: dist(predicted, truth),
+                truth: dist([0.0, 0.0], truth),
+                predicted: dist([0.0, 0.0], predicted),
+                along: predicted[0] * truth[0] + predicted[1] * truth[1],
+            }
         };
         if shift <= REACTION_THRESHOLD_M {
             if let (Some(i_cf), Some(i_f)) = found {
                 let p_cf = &said.counterfactual.agents[i_cf].positions[cf_best[i_cf]];
                 let p_f = &said.factual.agents[i_f].positions[f_best[i_f]];
                 sums.still_agents += 1;
+                let mut largest = 0.0f64;
                 for &k in &both {
-                    sums.still.add(change_error(p_cf, p_f, k));
+                    let change = change_error(p_cf, p_f, k);
+                    largest = largest.max(change.predicted);
+                    sums.still.add(change);
                 }
+                sums.who_reacts.push((largest, false));
             }
             continue;
         }
@@ -367,11 +457,15 @@ fn add_pair(
         // The predicted change of the most likely future against the true change; the same
         // with one future index in both (the factual's most likely, then the best).
         let (p_cf, p_f) = (&a_cf.positions[cf_best[i_cf]], &a_f.positions[f_best[i_f]]);
+        let mut largest = 0.0f64;
         for &k in &both {
-            sums.reaction.add(change_error(p_cf, p_f, k));
+            let change = change_error(p_cf, p_f, k);
+            largest = largest.max(change.predicted);
+            sums.reaction.add(change);
         }
+        sums.who_reacts.push((largest, true));
         let index_error =
-            |j: usize| both.iter().map(|&k| change_error(&a_cf.positions[j], &a_f.positions[j], k).0).sum::<f64>();
+            |j: usize| both.iter().map(|&k| change_error(&a_cf.positions[j], &a_f.positions[j], k).error).sum::<f64>();
         sums.reaction_index.0 += index_error(f_best[i_f]);
         sums.reaction_index.1 += (0..a_f.positions.len()).map(index_error).fold(f64::INFINITY, f64::min);
     }
@@ -530,4 +624,33 @@ pub fn evaluate_counterfactuals(
         }
     }
     Ok(scorer.finish())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{auc, share};
+
+    #[test]
+    fn auc_counts_the_ordered_pairs_and_ties_as_one_half() {
+        // Positives 3 and 1, negatives 2 and 0: of the four (positive, negative) pairs, three
+        // are ordered (3 > 2, 3 > 0, 1 > 0) and one is not (1 < 2).
+        let scored = [(3.0, true), (2.0, false), (1.0, true), (0.0, false)];
+        assert_eq!(auc(&scored), Some(0.75));
+        // A tie between a positive and a negative counts one half: (3 > 1) 1, (1 = 1) 0.5.
+        assert_eq!(auc(&[(3.0, true), (1.0, true), (1.0, false)]), Some(0.75));
+        // Everyone alike: one half; perfectly separated: 1; reversed: 0.
+        assert_eq!(auc(&[(0.0, true), (0.0, false), (0.0, false)]), Some(0.5));
+        assert_eq!(auc(&[(5.0, true), (4.0, true), (1.0, false)]), Some(1.0));
+        assert_eq!(auc(&[(0.0, true), (4.0, false)]), Some(0.0));
+        assert_eq!(auc(&[(1.0, true)]), None);
+        assert_eq!(auc(&[]), None);
+    }
+
+    #[test]
+    fn shares_count_changes_past_the_threshold() {
+        let scored = [(2.5, true), (1.0, true), (2.0, false), (3.0, false), (0.1, false), (0.0, false)];
+        assert_eq!(share(&scored, true), Some(0.5));
+        assert_eq!(share(&scored, false), Some(0.25));
+        assert_eq!(share(&[(3.0, true)], false), None);
+    }
 }

@@ -27,7 +27,8 @@ use model::input::features::SceneFeatures;
 /// Huber threshold of the reaction loss, metres (the default of [`ReactionTerm::huber_delta`]).
 pub const REACTION_HUBER_DELTA: f64 = 1.0;
 
-/// Which agents, which futures and which penalty the reaction loss uses.
+/// Which futures, how much of the agents that do not react, and which penalty the reaction
+/// loss uses.
 ///
 /// The defaults are the module docs' loss. The other choices test why a model trained with it
 /// reacts less than the truth: past the Huber threshold the penalty is an absolute error, whose
@@ -38,7 +39,14 @@ pub const REACTION_HUBER_DELTA: f64 = 1.0;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ReactionTerm {
     pub futures: ReactionFutures,
-    pub agents: ReactionAgents,
+    /// The weight of the agents whose true future moves by no more than
+    /// [`data::synthetic::counterfactual::REACTION_THRESHOLD_M`] at every counted step (the
+    /// agents `eval --counterfactuals` scores as still), those moved further weighing 1: 1 counts
+    /// every agent alike (the default), 0 only the reacting ones — the still ones are then left
+    /// to the paper's loss of each sample, which already asks them to stay where their truth (the
+    /// same in both) is — and a weight between trades the reacting agents' change against the
+    /// still agents' false reactions.
+    pub still_weight: f64,
     /// Huber threshold, metres: below it the penalty is squared, above it linear
     /// ([`REACTION_HUBER_DELTA`]; a threshold past every change makes it a squared error).
     pub huber_delta: f64,
@@ -46,21 +54,8 @@ pub struct ReactionTerm {
 
 impl Default for ReactionTerm {
     fn default() -> Self {
-        Self { futures: ReactionFutures::Every, agents: ReactionAgents::Every, huber_delta: REACTION_HUBER_DELTA }
+        Self { futures: ReactionFutures::Every, still_weight: 1.0, huber_delta: REACTION_HUBER_DELTA }
     }
-}
-
-/// Which of a pair's other agents the reaction loss counts.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum ReactionAgents {
-    /// Every agent predicted in both samples except the intervened one.
-    #[default]
-    Every,
-    /// Only those whose true future moves by more than
-    /// [`data::synthetic::counterfactual::REACTION_THRESHOLD_M`] at some counted step — the agents
-    /// `eval --counterfactuals` scores as reacting. The others are left to the paper's loss of
-    /// each sample, which already asks them to stay where their truth (the same in both) is.
-    Reacting,
 }
 
 /// Two samples of one batch that show the same past with two futures of one agent: batch indices
@@ -90,12 +85,13 @@ struct PairTarget {
     change: Vec<f32>,
     /// `[n, T, 2]`: the factual sample's ground truth (zero where the weight is).
     factual_truth: Vec<f32>,
-    /// `[n, T]`: 1 where both samples hide the step, both have its ground truth and both predict
-    /// the agent.
+    /// `[n, T]`: where both samples hide the step, both have its ground truth and both predict
+    /// the agent, the agent's weight (1, or [`ReactionTerm::still_weight`] for an agent that does
+    /// not react); 0 elsewhere.
     weight: Vec<f32>,
 }
 
-fn target(features: &[SceneFeatures], pair: &PairSlots, agents: ReactionAgents) -> Option<PairTarget> {
+fn target(features: &[SceneFeatures], pair: &PairSlots, still_weight: f64) -> Option<PairTarget> {
     let (f, c) = (&features[pair.factual], &features[pair.counterfactual]);
     let t = f.num_steps;
     if c.num_steps != t {
@@ -131,10 +127,12 @@ fn target(features: &[SceneFeatures], pair: &PairSlots, agents: ReactionAgents) 
                 shift = shift.max(change[0].hypot(change[1]));
             }
         }
-        let reacts = agents == ReactionAgents::Every || f64::from(shift) > REACTION_THRESHOLD_M;
-        if any && reacts {
+        let weight = if f64::from(shift) > REACTION_THRESHOLD_M { 1.0 } else { still_weight as f32 };
+        if any && weight > 0.0 {
             target.factual_slots.push(sf as i64);
             target.counterfactual_slots.push(sc as i64);
+            let n = target.weight.len();
+            target.weight[n - t..].iter_mut().for_each(|w| *w *= weight);
         } else {
             target.weight.truncate(target.weight.len() - t);
             target.change.truncate(target.change.len() - 2 * t);
@@ -175,7 +173,7 @@ pub enum ReactionFutures {
     Best,
 }
 
-/// [`reaction_loss`] with the choice of futures, agents and penalty.
+/// [`reaction_loss`] with the choice of futures, still agents' weight and penalty.
 pub fn reaction_loss_of(
     trajectories: &Tensor<5>,
     features: &[SceneFeatures],
@@ -186,7 +184,7 @@ pub fn reaction_loss_of(
     let [_, f, a, t, _] = trajectories.dims();
     let mut total = Tensor::<1>::zeros([1], device);
     let delta = term.huber_delta;
-    for pair in pairs.iter().filter_map(|p| target(features, p, term.agents)) {
+    for pair in pairs.iter().filter_map(|p| target(features, p, term.still_weight)) {
         let n = pair.factual_slots.len();
         let positions = |index: usize, slots: Vec<i64>| {
             let slots = Tensor::<1, Int>::from_data(TensorData::new(slots, [n]), device);

@@ -478,11 +478,10 @@ mod tests {
     }
 
     /// What predicting no reaction costs under `term`, computed from the features by hand: the
-    /// penalty of each counted step's true change, every agent but the intervened one (only those
-    /// moved by more than 2 m for [`ReactionAgents::Reacting`]); the steps counted; and the
-    /// intervened agent's steps hidden in both samples.
-    fn no_reaction_cost(step: &StepBatch, t: usize, term: crate::reaction_loss::ReactionTerm) -> (f64, usize, usize) {
-        use crate::reaction_loss::ReactionAgents;
+    /// penalty of each counted step's true change, every agent but the intervened one (those
+    /// moved by no more than 2 m weighted by the term's still-agent weight); the steps counted,
+    /// weighted alike; and the intervened agent's steps hidden in both samples.
+    fn no_reaction_cost(step: &StepBatch, t: usize, term: crate::reaction_loss::ReactionTerm) -> (f64, f64, usize) {
         let delta = term.huber_delta;
         let huber = |e: f64| {
             let e = e.abs();
@@ -490,7 +489,7 @@ mod tests {
             0.5 * c * c + delta * (e - c)
         };
         let mut expected = 0.0;
-        let mut steps = 0;
+        let mut steps = 0.0;
         let mut intervened_steps = 0;
         for p in &step.pairs {
             let (x, y) = (&step.features[p.factual], &step.features[p.counterfactual]);
@@ -511,12 +510,10 @@ mod tests {
                 let change =
                     |i: usize, j: usize, k: usize| (y.ground_truth[j * 4 + k] - x.ground_truth[i * 4 + k]) as f64;
                 let shift = counted.iter().map(|&(i, j)| change(i, j, 0).hypot(change(i, j, 1))).fold(0.0, f64::max);
-                if term.agents == ReactionAgents::Reacting && shift <= REACTION_THRESHOLD_M {
-                    continue;
-                }
-                steps += counted.len();
+                let weight = if shift > REACTION_THRESHOLD_M { 1.0 } else { term.still_weight };
+                steps += weight * counted.len() as f64;
                 for &(i, j) in &counted {
-                    expected += huber(change(i, j, 0)) + huber(change(i, j, 1));
+                    expected += weight * (huber(change(i, j, 0)) + huber(change(i, j, 1)));
                 }
             }
         }
@@ -524,7 +521,7 @@ mod tests {
     }
 
     fn check_reaction_loss(goal_share: f64) {
-        use crate::reaction_loss::{ReactionAgents, ReactionTerm, reaction_loss, reaction_loss_of};
+        use crate::reaction_loss::{ReactionTerm, reaction_loss, reaction_loss_of};
         use burn::tensor::{Tensor, TensorData};
         let PairedStep { step, truth, dims: [b, a, t], futures: f, device } = first_paired_step(goal_share);
         // xy of sample `i`, agent slot `s`, step `k` into every future of `out`'s sample `j`, slot
@@ -559,11 +556,13 @@ mod tests {
         let (expected, _, intervened_steps) = no_reaction_cost(&step, t, ReactionTerm::default());
         assert!(expected > 1.0, "somebody reacts to the AV stopping ({expected})");
         assert!((loss - expected).abs() <= 1e-3 * expected, "no reaction costs {loss}, expected {expected}");
-        // Only the agents moved by more than 2 m, and a squared error: no reaction costs each term
-        // its own sum; a false reaction of everyone (every re-run's prediction the truth 3 m
-        // further along x) costs every counted step the same, fewer of them for the reacting
-        // agents alone (some agent does not react).
-        let reacting_only = ReactionTerm { agents: ReactionAgents::Reacting, ..ReactionTerm::default() };
+        // Only the agents moved by more than 2 m, the still ones at a weight of 0.3, and a squared
+        // error: no reaction costs each term its own sum; a false reaction of everyone (every
+        // re-run's prediction the truth 3 m further along x) costs every counted step the same,
+        // fewer of them for the reacting agents alone (some agent does not react), the still
+        // ones' steps at 0.3 between.
+        let reacting_only = ReactionTerm { still_weight: 0.0, ..ReactionTerm::default() };
+        let still_weighted = ReactionTerm { still_weight: 0.3, ..ReactionTerm::default() };
         let squared = ReactionTerm { huber_delta: 100.0, ..ReactionTerm::default() };
         let is_counterfactual = |j: usize| step.pairs.iter().any(|p| p.counterfactual == j);
         let moved = reacting.clone().add(Tensor::<5>::from_data(
@@ -576,7 +575,7 @@ mod tests {
             &device,
         ));
         let mut counted = Vec::new();
-        for term in [ReactionTerm::default(), reacting_only, squared] {
+        for term in [ReactionTerm::default(), reacting_only, squared, still_weighted] {
             let (expected, steps, _) = no_reaction_cost(&step, t, term);
             let loss = reaction_loss_of(&still, &step.features, &step.pairs, term, &device).into_scalar::<f32>() as f64;
             assert!(
@@ -584,7 +583,7 @@ mod tests {
                 "{term:?}: no reaction costs {loss}, expected {expected}"
             );
             let loss = reaction_loss_of(&moved, &step.features, &step.pairs, term, &device).into_scalar::<f32>() as f64;
-            let expected = steps as f64 * if term.huber_delta > 3.0 { 4.5 } else { 2.5 };
+            let expected = steps * if term.huber_delta > 3.0 { 4.5 } else { 2.5 };
             assert!(
                 (loss - expected).abs() <= 1e-3 * expected,
                 "{term:?}: moving all costs {loss}, expected {expected}"
@@ -592,9 +591,11 @@ mod tests {
             counted.push(steps);
         }
         assert!(
-            counted[1] > 0 && counted[1] < counted[0],
+            counted[1] > 0.0 && counted[1] < counted[0],
             "steps counted of the reacting agents and of all: {counted:?}"
         );
+        let between = counted[1] + 0.3 * (counted[0] - counted[1]);
+        assert!((counted[3] - between).abs() < 1e-6, "the still agents' steps at 0.3: {counted:?}");
         if goal_share == 0.0 {
             assert_eq!(intervened_steps, 0, "CMP shows the intervened agent's whole future");
         } else {

@@ -43,9 +43,9 @@ pub struct StepGradients {
 pub struct StepLoss {
     pub loss: LossConfig,
     pub reaction_weight: f64,
-    /// Which futures and agents the reaction loss counts, and its Huber threshold
-    /// ([`crate::TrainingConfig::reaction_best_future`], `reaction_reacting_only`,
-    /// `reaction_huber_delta`).
+    /// Which futures the reaction loss counts, the weight of its still agents and its Huber
+    /// threshold ([`crate::TrainingConfig::reaction_best_future`], `reaction_reacting_only` and
+    /// `reaction_still_weight`, `reaction_huber_delta`).
     pub reaction: ReactionTerm,
     /// A counterfactual pair's two samples share their best future (joint loss:
     /// [`LossConfig::forward_paired`]).

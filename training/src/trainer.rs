@@ -7,7 +7,7 @@ use crate::config::TrainingConfig;
 use crate::dataset::SceneSet;
 use crate::evaluate::{EvalOptions, EvalReport, evaluate};
 use crate::optimizer::clip_global_norm;
-use crate::reaction_loss::{ReactionAgents, ReactionFutures, ReactionTerm};
+use crate::reaction_loss::{ReactionFutures, ReactionTerm};
 use crate::sampler::{SampleError, Sampler};
 use crate::shards::{StepGradients, StepLoss, step_gradients};
 use burn::module::Module;
@@ -252,7 +252,7 @@ pub fn train(
         reaction_weight: config.reaction_weight,
         reaction: ReactionTerm {
             futures: if config.reaction_best_future { ReactionFutures::Best } else { ReactionFutures::Every },
-            agents: if config.reaction_reacting_only { ReactionAgents::Reacting } else { ReactionAgents::Every },
+            still_weight: if config.reaction_reacting_only { 0.0 } else { config.reaction_still_weight },
             huber_delta: config.reaction_huber_delta,
         },
         pair_minimum: config.pair_minimum,

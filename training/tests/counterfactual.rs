@@ -84,6 +84,7 @@ fn a_model_that_predicts_the_rerun_scores_perfectly() {
     assert!(r.model.no_reaction_error_m.unwrap() > 1.0, "{:?}", r.model);
     // Its predicted change is the true change.
     assert!((r.model.predicted_change_m.unwrap() - r.model.no_reaction_error_m.unwrap()).abs() < 1e-5);
+    assert!((r.model.reaction_gain.unwrap() - 1.0).abs() < 1e-9, "{:?}", r.model);
     // The agents that do not react are counted apart; their predicted change is their truth's,
     // at most the threshold and above zero (someone drifts a little).
     let still = r.model.still_change_m.unwrap();
@@ -94,6 +95,10 @@ fn a_model_that_predicts_the_rerun_scores_perfectly() {
     assert!(r.model.all_reaction_error_m.unwrap() < 1e-5, "{:?}", r.model);
     let all_none = r.model.all_no_reaction_error_m.unwrap();
     assert!(all_none > still && all_none < r.model.no_reaction_error_m.unwrap(), "{:?}", r.model);
+    // It tells who reacts without fail: every reacting agent moves more than every still one.
+    assert_eq!(r.model.who_reacts_auc, Some(1.0), "{:?}", r.model);
+    assert_eq!(r.model.reacting_detected, Some(1.0), "{:?}", r.model);
+    assert_eq!(r.model.still_false_alarms, Some(0.0), "{:?}", r.model);
     assert!(r.model.order_pairs >= 3, "{:?}", r.model);
     assert_eq!(r.model.order_accuracy, Some(1.0));
     assert!(r.model.order_flip_pairs >= 1 && r.model.order_flip_pairs < r.model.order_pairs, "{:?}", r.model);
@@ -160,12 +165,17 @@ fn a_model_that_ignores_the_intervention_scores_like_no_reaction() {
     let (e, none) = (r.model.reaction_error_m.unwrap(), r.model.no_reaction_error_m.unwrap());
     assert!((e - none).abs() < 1e-6, "{e} vs {none}");
     assert!(r.model.predicted_change_m.unwrap() < 1e-6, "it predicts no change: {:?}", r.model);
+    assert!(r.model.reaction_gain.unwrap().abs() < 1e-9, "{:?}", r.model);
     assert!(r.model.still_change_m.unwrap() < 1e-6, "nor for the others: {:?}", r.model);
     // Its error on the others is their true change, and so is the pooled error over everyone.
     let truth_still = r.model.still_error_m.unwrap();
     assert!(truth_still > 0.0 && truth_still <= 2.0, "{:?}", r.model);
     let (all, all_none) = (r.model.all_reaction_error_m.unwrap(), r.model.all_no_reaction_error_m.unwrap());
     assert!((all - all_none).abs() < 1e-6 && all < none, "{:?}", r.model);
+    // Moving nobody, it cannot tell who reacts: chance, nobody detected, no false alarm.
+    assert_eq!(r.model.who_reacts_auc, Some(0.5), "{:?}", r.model);
+    assert_eq!(r.model.reacting_detected, Some(0.0), "{:?}", r.model);
+    assert_eq!(r.model.still_false_alarms, Some(0.0), "{:?}", r.model);
     assert!(r.model.min_ade.unwrap() > 0.5, "{:?}", r.model);
     // Whoever went first in the factual future is predicted to go first again: wrong where the
     // intervention changed the order.
@@ -187,4 +197,53 @@ fn scenes_without_their_factual_scene_are_refused() {
         all.into_iter().filter(|s| !s.metadata.extra.contains_key("counterfactual_of")).collect();
     let e = pair_up(&only_factual).unwrap_err();
     assert!(e.to_string().contains("generate --counterfactuals"), "{e}");
+}
+
+#[test]
+fn a_model_that_moves_everyone_alike_cannot_tell_who_reacts() {
+    // Its factual futures are the truth rounded to whole metres (so that the change below is
+    // exact in f32), its counterfactual ones those moved 3 m sideways, for every agent: each
+    // predicted change is 3 m, above the threshold for the reacting and the still agents alike.
+    let pairs = pair_up(&scenes()).unwrap();
+    let mut scorer = CounterfactualScorer::new(LossFormulation::Joint, Conditioning::Future);
+    let rounded = |mut t: AgentTruth, dy: f32| {
+        t.positions.iter_mut().for_each(|q| (q[0], q[1]) = (q[0].round(), q[1].round() + dy));
+        t
+    };
+    for p in &pairs {
+        let (f, cf) = (&p.factual, &p.counterfactual);
+        let factual = predict_as(f, p.factual_agent, &|a| rounded(truth(f, a), 0.0));
+        let moved = |a: usize| rounded(truth(f, same(cf, f, a)), 3.0);
+        scorer.add(p, &factual, &predict_as(cf, p.counterfactual_agent, &moved));
+    }
+    let m = scorer.finish().model;
+    assert!(m.reacting_agents >= 5 && m.still_agents >= 5, "{m:?}");
+    assert!((m.still_change_m.unwrap() - 3.0).abs() < 1e-5, "{m:?}");
+    assert_eq!(m.who_reacts_auc, Some(0.5), "{m:?}");
+    assert_eq!(m.reacting_detected, Some(1.0), "{m:?}");
+    assert_eq!(m.still_false_alarms, Some(1.0), "{m:?}");
+}
+
+#[test]
+fn the_reaction_gain_is_the_share_of_the_true_change_predicted() {
+    // The counterfactual futures move half way from the factual truth to the re-run: the gain
+    // is one half, and the reaction error half the no-reaction error.
+    let pairs = pair_up(&scenes()).unwrap();
+    let mut scorer = CounterfactualScorer::new(LossFormulation::Joint, Conditioning::Future);
+    for p in &pairs {
+        let (f, cf) = (&p.factual, &p.counterfactual);
+        let factual = predict_as(f, p.factual_agent, &|a| truth(f, a));
+        let half = |a: usize| {
+            let mut t = truth(cf, a);
+            let was = truth(f, same(cf, f, a));
+            for (q, w) in t.positions.iter_mut().zip(&was.positions) {
+                (q[0], q[1]) = ((q[0] + w[0]) / 2.0, (q[1] + w[1]) / 2.0);
+            }
+            t
+        };
+        scorer.add(p, &factual, &predict_as(cf, p.counterfactual_agent, &half));
+    }
+    let m = scorer.finish().model;
+    assert!((m.reaction_gain.unwrap() - 0.5).abs() < 1e-4, "{m:?}");
+    assert!((m.reaction_error_m.unwrap() - 0.5 * m.no_reaction_error_m.unwrap()).abs() < 1e-4, "{m:?}");
 }

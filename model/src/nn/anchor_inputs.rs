@@ -12,6 +12,14 @@
 //!   to the nearest agent as `exp(−r/5 m)` and `exp(−r/15 m)`, and where the nearest agents are
 //!   (`tanh` of their longitudinal and lateral offsets over 20 m, weighted by `softmax(−r/2 m)`).
 //!   Nobody there reads 0 in every value but the gaps, `exp(−10)` and `exp(−10/3)` (100 m).
+//! - **Conflicts ahead along the anchors** (the last [`CONFLICT_FEATURES`] of the others' values):
+//!   how close anyone's anchor comes to this agent's at the same step, `exp(−r²/2σ²)` with
+//!   `σ` = [`CONFLICT_SIGMA_M`] and `r` the nearest distance at that step, looked for at this step
+//!   and every later one, discounted by the seconds to it (the gap channel's difference) as
+//!   `exp(−Δt/2 s)` and `exp(−Δt/6 s)`, the largest taken. Under CMP the conditioned agent's
+//!   anchor is its shown future, so a partner whose anchor would be where the AV is shown to be
+//!   a few seconds ahead reads it here — the conflict a driver yields at, which the leader gap
+//!   (same step, own corridor) does not see when the paths cross.
 //!
 //! Why the others: under CMP the conditioned agent's anchor at its shown steps *is* its shown
 //! future (gap 0), so a follower's row reads how far ahead the AV will be at that step along its
@@ -25,8 +33,17 @@ use burn::tensor::{Device, Tensor, TensorData};
 /// Values of an agent's own anchor (module docs).
 pub const OWN_FEATURES: usize = 6;
 
-/// Values of the others seen from an agent's anchor (module docs).
-pub const OTHERS_FEATURES: usize = 6;
+/// Values of the others seen from an agent's anchor (module docs), the conflicts ahead last.
+pub const OTHERS_FEATURES: usize = 6 + CONFLICT_FEATURES;
+
+/// Values of the conflicts ahead along the anchors (module docs).
+pub const CONFLICT_FEATURES: usize = 2;
+
+/// The distance scale of a conflict between two anchors at one step, metres.
+pub const CONFLICT_SIGMA_M: f64 = 3.0;
+
+/// The time scales a conflict ahead is discounted by, seconds.
+const CONFLICT_HORIZONS_S: [f64; CONFLICT_FEATURES] = [2.0, 6.0];
 
 /// Values per agent-step that [`crate::nn::decoder::Decoder::anchor_input`] reads.
 pub const ANCHOR_INPUT_FEATURES: usize = OWN_FEATURES + OTHERS_FEATURES;
@@ -110,10 +127,39 @@ pub fn others_seen_from_anchor(anchors: Tensor<5>, real: Tensor<2>) -> Tensor<5>
     let where_ = |v: Tensor<5>| v.mul(weights.clone()).sum_dim(3).div_scalar(20.0).tanh();
     let (near_dx, near_dy) = (where_(dx), where_(dy));
     let decay = |v: &Tensor<5>, scale: f64| v.clone().div_scalar(-scale).exp();
-    let values =
+    let seconds = channel(4).reshape([b, f, a, 1, t]);
+    let conflicts = conflicts_ahead(nearest.clone(), seconds);
+    let mut values =
         vec![decay(&gap, 10.0), decay(&gap, 30.0), decay(&nearest, 5.0), decay(&nearest, 15.0), near_dx, near_dy];
+    values.extend(conflicts);
     // [batch, futures, agents, 1, time] each → [batch, futures, agents, time, OTHERS_FEATURES].
     Tensor::cat(values, 3).swap_dims(3, 4)
+}
+
+/// The conflicts ahead along the anchors (module docs), one value per time scale of
+/// [`CONFLICT_HORIZONS_S`]: at step `s`, `max over u ≥ s of exp(−r_u²/2σ²) · exp(−(g_u − g_s)/τ)`.
+///
+/// # Shapes
+/// - `nearest`: `[batch, futures, agents, 1, time]`: the nearest other anchor's distance, metres
+/// - `seconds`: `[batch, futures, agents, 1, time]`: the anchors' gap channel (seconds to the
+///   agent's nearest visible step, growing by the step's length along a hidden future)
+/// - output: [`CONFLICT_FEATURES`] of `[batch, futures, agents, 1, time]`
+pub fn conflicts_ahead(nearest: Tensor<5>, seconds: Tensor<5>) -> Vec<Tensor<5>> {
+    let [b, f, a, _, t] = nearest.dims();
+    let device = nearest.device();
+    let sigma2 = 2.0 * CONFLICT_SIGMA_M * CONFLICT_SIGMA_M;
+    // [.., s, u]: the closeness at step u seen from step s.
+    let close = nearest.powi_scalar(2).div_scalar(-sigma2).exp().reshape([b, f, a, 1, t]);
+    let ahead = seconds.clone().reshape([b, f, a, 1, t]).sub(seconds.reshape([b, f, a, t, 1])).clamp_min(0.0);
+    let later: Vec<f32> = (0..t * t).map(|k| if k % t >= k / t { 1.0 } else { 0.0 }).collect();
+    let later = Tensor::<2>::from_data(TensorData::new(later, [t, t]), &device).reshape([1, 1, 1, t, t]);
+    CONFLICT_HORIZONS_S
+        .iter()
+        .map(|&tau| {
+            let seen = close.clone().mul(ahead.clone().div_scalar(-tau).exp()).mul(later.clone());
+            seen.max_dim(4).reshape([b, f, a, 1, t])
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -173,6 +219,44 @@ mod tests {
         // And the agent alone in its scene sees nobody.
         let alone = values(others_seen_from_anchor(anchors(&scene[..1], &d), Tensor::ones([1, 1], &d)));
         assert!(alone[0] < 1e-4 && alone[2].abs() < 1e-6 && alone[4] == 0.0 && alone[5] == 0.0, "{alone:?}");
+    }
+
+    #[test]
+    fn a_conflict_ahead_is_read_before_it_discounted_by_the_seconds_to_it() {
+        let d = Device::flex();
+        // Two agents over five steps of 1 s (gaps 0, 1, 2, 3, 4: the first step visible):
+        // agent 0 drives east along y = 0, agent 1 north along x = 20, their anchors 1 m apart
+        // at step 2 and far apart at every other step.
+        let steps = 5;
+        let mut rows = Vec::new();
+        for agent in 0..2 {
+            for s in 0..steps {
+                let (x, y, h) = if agent == 0 {
+                    (10.0 * s as f32, 0.0, 0.0)
+                } else {
+                    (20.0, 10.0 * (s as f32 - 2.0) + 1.0, std::f32::consts::FRAC_PI_2)
+                };
+                rows.extend([x, y, 0.0, h, s as f32]);
+            }
+        }
+        let anchors = Tensor::<5>::from_data(TensorData::new(rows, [1, 1, 2, steps, 5]), &d);
+        let out = values(others_seen_from_anchor(anchors, Tensor::ones([1, 2], &d)));
+        let conflict = |agent: usize, step: usize, k: usize| {
+            out[(agent * steps + step) * OTHERS_FEATURES + OTHERS_FEATURES - CONFLICT_FEATURES + k] as f64
+        };
+        let at = (-1.0f64 / (2.0 * CONFLICT_SIGMA_M * CONFLICT_SIGMA_M)).exp();
+        for agent in 0..2 {
+            // Two seconds ahead from step 0, one from step 1, now at step 2.
+            for (step, seconds) in [(0, 2.0), (1, 1.0), (2, 0.0)] {
+                for (k, tau) in [2.0f64, 6.0].into_iter().enumerate() {
+                    let want = at * (-seconds / tau).exp();
+                    let got = conflict(agent, step, k);
+                    assert!((got - want).abs() < 1e-4, "agent {agent} step {step} scale {k}: {got} against {want}");
+                }
+            }
+            // Once passed, it is behind: at steps 3 and 4 the anchors are 15 m and more apart.
+            assert!(conflict(agent, 3, 1) < 1e-4 && conflict(agent, 4, 0) < 1e-4, "{out:?}");
+        }
     }
 
     #[test]

@@ -56,20 +56,35 @@ fn same(from: &Scene, to: &Scene, a: usize) -> usize {
     to.agents.iter().position(|x| x.id == from.agents[a].id).unwrap()
 }
 
-fn score(pairs: &[CounterfactualPair], ignores: bool) -> training::counterfactual::CounterfactualReport {
+/// Scores single-future predictions of every pair: the factual scene's agent `a` predicted as
+/// `factual(pair, a)`, the counterfactual scene's as `counterfactual(pair, a)` (truths in the
+/// factual scene's frame, which both scenes share).
+fn score_as(
+    pairs: &[CounterfactualPair],
+    factual: &dyn Fn(&CounterfactualPair, usize) -> AgentTruth,
+    counterfactual: &dyn Fn(&CounterfactualPair, usize) -> AgentTruth,
+) -> training::counterfactual::CounterfactualReport {
     let mut scorer = CounterfactualScorer::new(LossFormulation::Joint, Conditioning::Future);
     for p in pairs {
-        let (f, cf) = (&p.factual, &p.counterfactual);
-        let factual = predict_as(f, p.factual_agent, &|a| truth(f, a));
-        let counterfactual = if ignores {
-            // Its counterfactual futures are its factual ones.
-            predict_as(cf, p.counterfactual_agent, &|a| truth(f, same(cf, f, a)))
-        } else {
-            predict_as(cf, p.counterfactual_agent, &|a| truth(cf, a))
-        };
-        scorer.add(p, &factual, &counterfactual);
+        let f = predict_as(&p.factual, p.factual_agent, &|a| factual(p, a));
+        let cf = predict_as(&p.counterfactual, p.counterfactual_agent, &|a| counterfactual(p, a));
+        scorer.add(p, &f, &cf);
     }
     scorer.finish()
+}
+
+/// The factual truth of the counterfactual scene's agent `a` (matched by id).
+fn factual_truth(p: &CounterfactualPair, a: usize) -> AgentTruth {
+    truth(&p.factual, same(&p.counterfactual, &p.factual, a))
+}
+
+fn score(pairs: &[CounterfactualPair], ignores: bool) -> training::counterfactual::CounterfactualReport {
+    if ignores {
+        // Its counterfactual futures are its factual ones.
+        score_as(pairs, &|p, a| truth(&p.factual, a), &factual_truth)
+    } else {
+        score_as(pairs, &|p, a| truth(&p.factual, a), &|p, a| truth(&p.counterfactual, a))
+    }
 }
 
 #[test]
@@ -204,19 +219,14 @@ fn a_model_that_moves_everyone_alike_cannot_tell_who_reacts() {
     // Its factual futures are the truth rounded to whole metres (so that the change below is
     // exact in f32), its counterfactual ones those moved 3 m sideways, for every agent: each
     // predicted change is 3 m, above the threshold for the reacting and the still agents alike.
-    let pairs = pair_up(&scenes()).unwrap();
-    let mut scorer = CounterfactualScorer::new(LossFormulation::Joint, Conditioning::Future);
     let rounded = |mut t: AgentTruth, dy: f32| {
         t.positions.iter_mut().for_each(|q| (q[0], q[1]) = (q[0].round(), q[1].round() + dy));
         t
     };
-    for p in &pairs {
-        let (f, cf) = (&p.factual, &p.counterfactual);
-        let factual = predict_as(f, p.factual_agent, &|a| rounded(truth(f, a), 0.0));
-        let moved = |a: usize| rounded(truth(f, same(cf, f, a)), 3.0);
-        scorer.add(p, &factual, &predict_as(cf, p.counterfactual_agent, &moved));
-    }
-    let m = scorer.finish().model;
+    let r = score_as(&pair_up(&scenes()).unwrap(), &|p, a| rounded(truth(&p.factual, a), 0.0), &|p, a| {
+        rounded(factual_truth(p, a), 3.0)
+    });
+    let m = r.model;
     assert!(m.reacting_agents >= 5 && m.still_agents >= 5, "{m:?}");
     assert!((m.still_change_m.unwrap() - 3.0).abs() < 1e-5, "{m:?}");
     assert_eq!(m.who_reacts_auc, Some(0.5), "{m:?}");
@@ -228,22 +238,15 @@ fn a_model_that_moves_everyone_alike_cannot_tell_who_reacts() {
 fn the_reaction_gain_is_the_share_of_the_true_change_predicted() {
     // The counterfactual futures move half way from the factual truth to the re-run: the gain
     // is one half, and the reaction error half the no-reaction error.
-    let pairs = pair_up(&scenes()).unwrap();
-    let mut scorer = CounterfactualScorer::new(LossFormulation::Joint, Conditioning::Future);
-    for p in &pairs {
-        let (f, cf) = (&p.factual, &p.counterfactual);
-        let factual = predict_as(f, p.factual_agent, &|a| truth(f, a));
-        let half = |a: usize| {
-            let mut t = truth(cf, a);
-            let was = truth(f, same(cf, f, a));
-            for (q, w) in t.positions.iter_mut().zip(&was.positions) {
-                (q[0], q[1]) = ((q[0] + w[0]) / 2.0, (q[1] + w[1]) / 2.0);
-            }
-            t
-        };
-        scorer.add(p, &factual, &predict_as(cf, p.counterfactual_agent, &half));
-    }
-    let m = scorer.finish().model;
+    let half = |p: &CounterfactualPair, a: usize| {
+        let mut t = truth(&p.counterfactual, a);
+        for (q, w) in t.positions.iter_mut().zip(&factual_truth(p, a).positions) {
+            (q[0], q[1]) = ((q[0] + w[0]) / 2.0, (q[1] + w[1]) / 2.0);
+        }
+        t
+    };
+    let r = score_as(&pair_up(&scenes()).unwrap(), &|p, a| truth(&p.factual, a), &half);
+    let m = r.model;
     assert!((m.reaction_gain.unwrap() - 0.5).abs() < 1e-4, "{m:?}");
     assert!((m.reaction_error_m.unwrap() - 0.5 * m.no_reaction_error_m.unwrap()).abs() < 1e-4, "{m:?}");
 }

@@ -211,10 +211,10 @@ struct Sums {
     reaction: ChangeSums,
     /// Sums of the reaction error of the same future index and of the best one (same steps).
     reaction_index: (f64, f64),
-    /// The agents that do not react: how many, and their change sums.
-    still_agents: usize,
+    /// The change sums of the agents that do not react.
     still: ChangeSums,
-    /// Per agent predicted in both scenes: its largest predicted change and whether it reacts.
+    /// Per agent predicted in both scenes: its largest predicted change and whether it reacts
+    /// (the still agents are those that do not).
     who_reacts: Vec<(f64, bool)>,
     order: (usize, usize),
     /// Correct and scored orders on the pairs whose intervention changed the order.
@@ -288,7 +288,7 @@ impl Sums {
             no_reaction_error_m: mean((r.truth, r.steps)),
             predicted_change_m: mean((r.predicted, r.steps)),
             reaction_gain: r.gain(),
-            still_agents: self.still_agents,
+            still_agents: self.who_reacts.iter().filter(|(_, reacts)| !reacts).count(),
             still_change_m: mean((self.still.predicted, self.still.steps)),
             still_error_m: mean((self.still.error, self.still.steps)),
             all_reaction_error_m: mean((all.error, all.steps)),
@@ -410,17 +410,20 @@ fn add_pair(
                 along: predicted[0] * truth[0] + predicted[1] * truth[1],
             }
         };
+        // Adds the agent's counted steps of the change from `p_f` to `p_cf` to `into`; returns the
+        // largest predicted change among them.
+        let add_steps = |into: &mut ChangeSums, p_cf: &[[f32; 3]], p_f: &[[f32; 3]]| {
+            let changes = both.iter().map(|&k| change_error(p_cf, p_f, k));
+            changes.fold(0.0f64, |largest, change| {
+                into.add(change);
+                largest.max(change.predicted)
+            })
+        };
         if shift <= REACTION_THRESHOLD_M {
             if let (Some(i_cf), Some(i_f)) = found {
                 let p_cf = &said.counterfactual.agents[i_cf].positions[cf_best[i_cf]];
                 let p_f = &said.factual.agents[i_f].positions[f_best[i_f]];
-                sums.still_agents += 1;
-                let mut largest = 0.0f64;
-                for &k in &both {
-                    let change = change_error(p_cf, p_f, k);
-                    largest = largest.max(change.predicted);
-                    sums.still.add(change);
-                }
+                let largest = add_steps(&mut sums.still, p_cf, p_f);
                 sums.who_reacts.push((largest, false));
             }
             continue;
@@ -457,12 +460,7 @@ fn add_pair(
         // The predicted change of the most likely future against the true change; the same
         // with one future index in both (the factual's most likely, then the best).
         let (p_cf, p_f) = (&a_cf.positions[cf_best[i_cf]], &a_f.positions[f_best[i_f]]);
-        let mut largest = 0.0f64;
-        for &k in &both {
-            let change = change_error(p_cf, p_f, k);
-            largest = largest.max(change.predicted);
-            sums.reaction.add(change);
-        }
+        let largest = add_steps(&mut sums.reaction, p_cf, p_f);
         sums.who_reacts.push((largest, true));
         let index_error =
             |j: usize| both.iter().map(|&k| change_error(&a_cf.positions[j], &a_f.positions[j], k).error).sum::<f64>();

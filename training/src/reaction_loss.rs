@@ -165,7 +165,8 @@ pub enum ReactionFutures {
     #[default]
     Every,
     /// Only the factual sample's best future: the one whose positions of the pair's agents are
-    /// nearest the factual ground truth (summed distance over the counted steps, as the joint
+    /// nearest the factual ground truth (summed distance over the counted steps, each agent's
+    /// weighted as the term weighs it ([`ReactionTerm::still_weight`]), as the joint
     /// loss picks a scene's best future), not divided by `F`. A future is a mode — fast, slow,
     /// another route — and an intervention does not move every mode by the same metres (a
     /// follower of an AV that stops ends behind it whatever its speed was), so only the mode the

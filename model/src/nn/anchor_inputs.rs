@@ -148,9 +148,10 @@ pub fn conflicts_ahead(nearest: Tensor<5>, seconds: Tensor<5>) -> Vec<Tensor<5>>
     let [b, f, a, _, t] = nearest.dims();
     let device = nearest.device();
     let sigma2 = 2.0 * CONFLICT_SIGMA_M * CONFLICT_SIGMA_M;
-    // [.., s, u]: the closeness at step u seen from step s.
-    let close = nearest.powi_scalar(2).div_scalar(-sigma2).exp().reshape([b, f, a, 1, t]);
-    let ahead = seconds.clone().reshape([b, f, a, 1, t]).sub(seconds.reshape([b, f, a, t, 1])).clamp_min(0.0);
+    // [.., s, u]: the closeness at step u (broadcast over s) and the seconds from s to u — never
+    // below 0, as the gap shrinks again toward a later visible step (a goal).
+    let close = nearest.powi_scalar(2).div_scalar(-sigma2).exp();
+    let ahead = seconds.clone().sub(seconds.reshape([b, f, a, t, 1])).clamp_min(0.0);
     let later: Vec<f32> = (0..t * t).map(|k| if k % t >= k / t { 1.0 } else { 0.0 }).collect();
     let later = Tensor::<2>::from_data(TensorData::new(later, [t, t]), &device).reshape([1, 1, 1, t, t]);
     CONFLICT_HORIZONS_S

@@ -223,10 +223,10 @@ fn a_model_that_moves_everyone_alike_cannot_tell_who_reacts() {
         t.positions.iter_mut().for_each(|q| (q[0], q[1]) = (q[0].round(), q[1].round() + dy));
         t
     };
-    let r = score_as(&pair_up(&scenes()).unwrap(), &|p, a| rounded(truth(&p.factual, a), 0.0), &|p, a| {
+    let m = score_as(&pair_up(&scenes()).unwrap(), &|p, a| rounded(truth(&p.factual, a), 0.0), &|p, a| {
         rounded(factual_truth(p, a), 3.0)
-    });
-    let m = r.model;
+    })
+    .model;
     assert!(m.reacting_agents >= 5 && m.still_agents >= 5, "{m:?}");
     assert!((m.still_change_m.unwrap() - 3.0).abs() < 1e-5, "{m:?}");
     assert_eq!(m.who_reacts_auc, Some(0.5), "{m:?}");
@@ -245,8 +245,7 @@ fn the_reaction_gain_is_the_share_of_the_true_change_predicted() {
         }
         t
     };
-    let r = score_as(&pair_up(&scenes()).unwrap(), &|p, a| truth(&p.factual, a), &half);
-    let m = r.model;
+    let m = score_as(&pair_up(&scenes()).unwrap(), &|p, a| truth(&p.factual, a), &half).model;
     assert!((m.reaction_gain.unwrap() - 0.5).abs() < 1e-4, "{m:?}");
     assert!((m.reaction_error_m.unwrap() - 0.5 * m.no_reaction_error_m.unwrap()).abs() < 1e-4, "{m:?}");
 }

@@ -6,7 +6,7 @@
 //! --test reference_outputs` writes it), and recorded there again with the fix of issue 18's leak
 //! applied (`model/src/input/frame.rs`: agents seen only after the current step no longer rank by
 //! their future positions under the agent cap), which changes which agents these scenes keep.
-//! Recorded again for each joint model shipped since (2026-12-20, three times: new weights, the
+//! Recorded again for each joint model shipped since (2026-12-20 three times, 2026-12-24: new weights, the
 //! implementation as it was when this test last passed on the old ones). Tolerance 1e-5,
 //! relative above 1.
 

@@ -111,9 +111,11 @@ fn config_summary(c: &ModelConfig) -> String {
 /// model shipped first on 2026-12-20 moved up to 2.66 cm with every matrix in f16, 2.52 cm with
 /// only the heads kept, 0.72 cm with the heads and embeddings; the one shipped after it (goal-
 /// conditioned pairs) 1.24 cm with those, 1.07 cm with T and W, X too, 0.89 cm with P, Q too; the
-/// one shipped after that (kind weights) 1.63 cm with those, 0.80 cm with D, E too.
+/// one shipped after that (kind weights) 1.63 cm with those, 0.80 cm with D, E too; the one
+/// shipped after that (LaplaceKL, nineteenth try) 1.19 cm with those, 0.80 cm with the decoder's
+/// first pair U, V too.
 /// The anchor inputs (`anchor_input`) are part of T and stay with it.
-const FULL_PRECISION_MODULES: [&str; 10] = [
+const FULL_PRECISION_MODULES: [&str; 11] = [
     "agent_embedding",
     "dynamic_embedding",
     "static_pointnet",
@@ -121,6 +123,7 @@ const FULL_PRECISION_MODULES: [&str; 10] = [
     "pair_pq",
     "future_mlp",
     "anchor_input",
+    "pair_uv",
     "pair_wx",
     "trajectory_head",
     "score_head",
@@ -311,7 +314,8 @@ mod tests {
         let model = config.init(&device);
         let full = to_bytes(&model, &config, Precision::F32).expect("f32");
         let half = to_bytes(&model, &config, Precision::F16).expect("f16");
-        assert!(half.len() * 4 < full.len() * 3, "f16 {} vs f32 {} bytes", half.len(), full.len());
+        // Eleven of the small preset's modules keep their matrices in f32: 0.77 of the bytes.
+        assert!(half.len() * 5 < full.len() * 4, "f16 {} vs f32 {} bytes", half.len(), full.len());
         let loaded = load(&half, &config, &device).expect("load f16");
         for (x, y) in parameter_values(&model).iter().zip(parameter_values(&loaded)) {
             assert!((x - y).abs() <= x.abs() * 1e-3 + 1e-7, "{x} vs {y}");
@@ -330,6 +334,8 @@ mod tests {
         assert!(exact(model.decoder.future_mlp.weight.val(), loaded.decoder.future_mlp.weight.val()), "T stays f32");
         let (d, e) = (&model.encoder.pair_de.across_time, &loaded.encoder.pair_de.across_time);
         assert!(exact(d.key.weight.val(), e.key.weight.val()), "D, the first layer after the embeddings, stays f32");
+        let (u, v) = (&model.decoder.pair_uv.across_time, &loaded.decoder.pair_uv.across_time);
+        assert!(exact(u.value.weight.val(), v.value.weight.val()), "U, the decoder's first layer, stays f32");
         let (f, g) = (&model.encoder.pair_fg.across_time, &loaded.encoder.pair_fg.across_time);
         assert!(!exact(f.key.weight.val(), g.key.weight.val()), "F's keys are rounded");
     }

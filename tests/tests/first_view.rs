@@ -29,6 +29,24 @@ async fn pixels_of(client: &fantoccini::Client, rgb: [u8; 3]) -> u64 {
     js(client, &script).await.as_u64().expect("pixel count")
 }
 
+/// The number of agents the map drew once the frame it drew is `scene_id` at `step`. The page
+/// reports the state (`data-scene-id`, `data-step`) at once and the drawn frame (`data-drawn-frame`,
+/// `data-drawn-agents`) one animation frame later, so the counts are read with the frame they belong to.
+async fn drawn_agents(client: &fantoccini::Client, scene_id: &str, step: usize, what: &str) -> usize {
+    let frame = format!("{scene_id}@{step}");
+    wait_for(Duration::from_secs(30), what, || async {
+        let v = js(
+            client,
+            "const m = document.getElementById('map'); return [m.dataset.sceneId, m.dataset.step, m.dataset.drawnFrame, m.dataset.drawnAgents];",
+        )
+        .await;
+        let a = v.as_array()?;
+        let state = format!("{}@{}", a[0].as_str()?, a[1].as_str()?);
+        (state == frame && a[2].as_str()? == frame).then(|| a[3].as_str()?.parse::<usize>().ok()).flatten()
+    })
+    .await
+}
+
 /// The map's view as the page reports it: centre x, centre y (metres), scale (px per metre).
 async fn view(client: &fantoccini::Client) -> (f64, f64, f64) {
     let v = js(client, "return document.getElementById('map').dataset.view;").await;
@@ -70,13 +88,7 @@ async fn selecting_a_scene_draws_its_agents_and_the_timeline_plays_it() {
         .expect("click the scene");
 
     let current = entry.scene.timing.current_step;
-    let drawn = wait_for(Duration::from_secs(30), "the selected scene to be drawn", || async {
-        let v = js(&client, "const m = document.getElementById('map'); return [m.dataset.sceneId, m.dataset.step, m.dataset.drawnAgents];").await;
-        let a = v.as_array()?;
-        let (id, step, n) = (a[0].as_str()?, a[1].as_str()?.parse::<usize>().ok()?, a[2].as_str()?.parse::<usize>().ok()?);
-        (id == target && step == current && n > 0).then_some(n)
-    })
-    .await;
+    let drawn = drawn_agents(&client, &target, current, "the selected scene to be drawn").await;
     assert_eq!(drawn, valid_at(&entry.scene, current), "every agent valid at the current step is drawn, no other");
 
     // The canvas really holds them: vehicle blue and the AV's colour are on it.
@@ -94,14 +106,7 @@ async fn selecting_a_scene_draws_its_agents_and_the_timeline_plays_it() {
         ),
     )
     .await;
-    let drawn_last = wait_for(Duration::from_secs(10), "the last step to be drawn", || async {
-        let v =
-            js(&client, "const m = document.getElementById('map'); return [m.dataset.step, m.dataset.drawnAgents];")
-                .await;
-        let a = v.as_array()?;
-        (a[0].as_str()?.parse::<usize>().ok()? == last).then(|| a[1].as_str()?.parse::<usize>().ok()).flatten()
-    })
-    .await;
+    let drawn_last = drawn_agents(&client, &target, last, "the last step to be drawn").await;
     assert_eq!(drawn_last, valid_at(&entry.scene, last));
     let label = js(&client, "return document.getElementById('step-label').textContent;").await;
     assert!(label.as_str().is_some_and(|l| l.contains("future")), "the label says the step is in the future: {label}");

@@ -85,7 +85,10 @@ pub fn MapView(
 ) -> impl IntoView {
     let a = expect_context::<Analysis>();
     let canvas = NodeRef::<Canvas>::new();
-    let (drawn, set_drawn) = signal(DrawStats::default());
+    // What the last drawn frame held, and which scene and step it showed (`scene-id@step`): the
+    // canvas is drawn in the next animation frame, so these lag `data-scene-id`/`data-step` by one
+    // frame, and a reader checks the counts against the frame they belong to.
+    let (drawn, set_drawn) = signal((DrawStats::default(), String::new()));
     let (resized, set_resized) = signal(0u32);
     let drag = StoredValue::new(None::<Drag>);
     // The road graph under the current scene and view, drawn once (the page's thread only).
@@ -153,7 +156,7 @@ pub fn MapView(
         let stats = draw_scene(&ctx, &f.scene, f.step, &f.view, f.ratio, layer.as_ref());
         road_layer.set_value(layer);
         draw_overlay(&ctx, &f.scene, f.step, &f.view, &f.overlay());
-        set_drawn.set(stats);
+        set_drawn.set((stats, format!("{}@{}", f.scene.id, f.step)));
         last_frame.set_value(Some(f));
     };
     // The figure of what was drawn last: SVG or PNG, offered as a download.
@@ -355,8 +358,9 @@ pub fn MapView(
             style="width:100%;height:100%"
             data-scene-id=move || scene.get().map(|s| s.id.clone()).unwrap_or_default()
             data-step=move || a.step.get().to_string()
-            data-drawn-agents=move || drawn.get().agents.to_string()
-            data-drawn-polylines=move || drawn.get().polylines.to_string()
+            data-drawn-frame=move || drawn.with(|d| d.1.clone())
+            data-drawn-agents=move || drawn.with(|d| d.0.agents.to_string())
+            data-drawn-polylines=move || drawn.with(|d| d.0.polylines.to_string())
             data-goal-star=move || star_screen.get()
             data-export=move || export_state.get()
             data-view=move || {
@@ -377,7 +381,7 @@ pub fn MapView(
             ></canvas>
             <div class="overlay" style="left:auto;right:8px">
                 {move || {
-                    let d = drawn.get();
+                    let d = drawn.with(|d| d.0);
                     let label = match model_index() {
                         Some(i) => a.round.with(|r| r.predictions.get(i).map(|p| format!("{} · ", p.model))).unwrap_or_default(),
                         None => String::new(),

@@ -31,10 +31,6 @@ pub struct ModelBenchArgs {
     /// Presets to measure.
     #[arg(long, value_enum, value_delimiter = ',', default_value = "paper-womd,small")]
     presets: Vec<Preset>,
-    /// Also measure the small preset at these widths (`D`, and the embedding width with it), named
-    /// `small-d<D>`: what a larger browser model would cost before one is trained.
-    #[arg(long, value_delimiter = ',')]
-    small_widths: Vec<usize>,
     /// Agent counts.
     #[arg(long, value_delimiter = ',', default_value = "8,32,64,128")]
     agents: Vec<usize>,
@@ -199,17 +195,10 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
         let reference = matmul_gflops(&device, args.repeats);
         eprintln!("{backend:?}: 1024² matmul {reference:.1} GFLOP/s");
         references.push(BackendReference { backend, matmul_gflops: reference });
-        let presets = args.presets.iter().map(|&preset| {
-            (preset.config(), preset.to_possible_value().map(|v| v.get_name().to_string()).unwrap_or_default())
-        });
-        let widths = args.small_widths.iter().map(|&d| {
-            let mut config = ModelConfig::small();
-            config.d_model = d;
-            config.embedding_dim = d;
-            (config, format!("small-d{d}"))
-        });
-        for (config, name) in presets.chain(widths) {
+        for &preset in &args.presets {
+            let config = preset.config();
             let model = config.init(&device);
+            let name = preset.to_possible_value().map(|v| v.get_name().to_string()).unwrap_or_default();
             let mut step_counts = vec![91];
             if config.input.time_stride > 1 {
                 step_counts.push(scene::Timing::WOMD.num_steps.div_ceil(config.input.time_stride));

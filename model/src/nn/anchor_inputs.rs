@@ -12,6 +12,15 @@
 //!   to the nearest agent as `exp(−r/5 m)` and `exp(−r/15 m)`, and where the nearest agents are
 //!   (`tanh` of their longitudinal and lateral offsets over 20 m, weighted by `softmax(−r/2 m)`).
 //!   Nobody there reads 0 in every value but the gaps, `exp(−10)` and `exp(−10/3)` (100 m).
+//! - **The leader kept, driven through or not** ([`TRACKED_FEATURES`] values, since
+//!   2026-12-24): the gap above forgets a leader as soon as this anchor reaches it — an anchor
+//!   that drives on through a stopped AV sees nobody ahead from then on, exactly where the
+//!   follower should have stopped. Here an agent that was ahead in the corridor at this step or
+//!   any earlier one (the past included) stays tracked while it is laterally in the corridor,
+//!   and its longitudinal offset is read signed: `tanh(dx/10 m)` of the nearest tracked
+//!   (negative once this anchor has passed it) and the overshoot `min(max(−dx, 0), 50 m)/10 m`,
+//!   how far this anchor has driven through it — the distance the follower's future has to give
+//!   back. Nobody tracked reads `tanh(10)` and 0.
 //! - **Conflicts ahead along the anchors** (the last [`CONFLICT_FEATURES`] of the others' values):
 //!   how close anyone's anchor comes to this agent's at the same step, `exp(−r²/2σ²)` with
 //!   `σ` = [`CONFLICT_SIGMA_M`] and `r` the nearest distance at that step, looked for at this step
@@ -34,7 +43,13 @@ use burn::tensor::{Device, Tensor, TensorData};
 pub const OWN_FEATURES: usize = 6;
 
 /// Values of the others seen from an agent's anchor (module docs), the conflicts ahead last.
-pub const OTHERS_FEATURES: usize = 6 + CONFLICT_FEATURES;
+pub const OTHERS_FEATURES: usize = 6 + TRACKED_FEATURES + CONFLICT_FEATURES;
+
+/// Values of the leader kept when this anchor drives through it (module docs).
+pub const TRACKED_FEATURES: usize = 2;
+
+/// The largest overshoot read, metres (module docs).
+const OVERSHOOT_CAP_M: f64 = 50.0;
 
 /// Values of the conflicts ahead along the anchors (module docs).
 pub const CONFLICT_FEATURES: usize = 2;
@@ -119,6 +134,14 @@ pub fn others_seen_from_anchor(anchors: Tensor<5>, real: Tensor<2>) -> Tensor<5>
         .greater_elem(0.5)
         .bool_and(dy.clone().abs().lower_elem(CORRIDOR_HALF_WIDTH_M))
         .bool_and(absent.clone().bool_not());
+    // Ahead in the corridor at this step or any earlier one, and still laterally in it.
+    let was_ahead = ahead.clone().float().cumsum(4).greater_elem(0.5);
+    let tracked = was_ahead
+        .bool_and(dy.clone().abs().lower_elem(CORRIDOR_HALF_WIDTH_M))
+        .bool_and(absent.clone().bool_not());
+    let kept = dx.clone().mask_fill(tracked.bool_not(), NO_LEADER_M).min_dim(3).clamp(-NO_LEADER_M, NO_LEADER_M);
+    let overshoot = kept.clone().neg().clamp(0.0, OVERSHOOT_CAP_M).div_scalar(10.0);
+    let kept = kept.div_scalar(10.0).tanh();
     let gap = dx.clone().mask_fill(ahead.bool_not(), NO_LEADER_M).min_dim(3).clamp(0.0, NO_LEADER_M);
     let r = dx.clone().powi_scalar(2).add(dy.clone().powi_scalar(2)).sqrt().mask_fill(absent, ABSENT_M);
     let nearest = r.clone().min_dim(3);
@@ -129,8 +152,16 @@ pub fn others_seen_from_anchor(anchors: Tensor<5>, real: Tensor<2>) -> Tensor<5>
     let decay = |v: &Tensor<5>, scale: f64| v.clone().div_scalar(-scale).exp();
     let seconds = channel(4).reshape([b, f, a, 1, t]);
     let conflicts = conflicts_ahead(nearest.clone(), seconds);
-    let mut values =
-        vec![decay(&gap, 10.0), decay(&gap, 30.0), decay(&nearest, 5.0), decay(&nearest, 15.0), near_dx, near_dy];
+    let mut values = vec![
+        decay(&gap, 10.0),
+        decay(&gap, 30.0),
+        decay(&nearest, 5.0),
+        decay(&nearest, 15.0),
+        near_dx,
+        near_dy,
+        kept,
+        overshoot,
+    ];
     values.extend(conflicts);
     // [batch, futures, agents, 1, time] each → [batch, futures, agents, time, OTHERS_FEATURES].
     Tensor::cat(values, 3).swap_dims(3, 4)
@@ -220,6 +251,52 @@ mod tests {
         // And the agent alone in its scene sees nobody.
         let alone = values(others_seen_from_anchor(anchors(&scene[..1], &d), Tensor::ones([1, 1], &d)));
         assert!(alone[0] < 1e-4 && alone[2].abs() < 1e-6 && alone[4] == 0.0 && alone[5] == 0.0, "{alone:?}");
+    }
+
+    #[test]
+    fn a_leader_driven_through_stays_tracked_with_the_overshoot_and_no_one_else_is() {
+        let d = Device::flex();
+        // Three steps. Agent 0 drives east at 10 m a step from the origin; agent 1 stands 15 m
+        // ahead of it in its lane (a stopped AV); agent 2 stands 3 m to the left of agent 0's
+        // lane, 25 m ahead (never in the corridor); agent 3 starts 8 m behind agent 0 and stays
+        // behind at first, then (step 2) is 1 m ahead (in the corridor from then on).
+        let steps = 3;
+        let path = |agent: usize, s: usize| -> (f32, f32) {
+            match agent {
+                0 => (10.0 * s as f32, 0.0),
+                1 => (15.0, 0.2),
+                2 => (25.0, 3.0),
+                _ => [(-8.0, 0.0), (5.0, 0.0), (21.0, 0.0)][s],
+            }
+        };
+        let mut rows = Vec::new();
+        for agent in 0..4 {
+            for s in 0..steps {
+                let (x, y) = path(agent, s);
+                rows.extend([x, y, 0.0, 0.0, s as f32]);
+            }
+        }
+        let anchors = Tensor::<5>::from_data(TensorData::new(rows, [1, 1, 4, steps, 5]), &d);
+        let out = values(others_seen_from_anchor(anchors, Tensor::ones([1, 4], &d)));
+        let read = |agent: usize, step: usize| {
+            let start = (agent * steps + step) * OTHERS_FEATURES + 6;
+            (out[start] as f64, out[start + 1] as f64)
+        };
+        let close = |got: (f64, f64), want: (f64, f64)| {
+            assert!((got.0 - want.0).abs() < 1e-4 && (got.1 - want.1).abs() < 1e-4, "{got:?} against {want:?}")
+        };
+        // Agent 0: 15 m to agent 1 at step 0, 5 m at step 1, then 5 m through it at step 2 —
+        // where the plain gap sees agent 3 (1 m ahead) instead and agent 1 no more; the nearest
+        // tracked is then agent 1 at −5 m (agent 3 at +1 m).
+        close(read(0, 0), ((1.5f64).tanh(), 0.0));
+        close(read(0, 1), ((0.5f64).tanh(), 0.0));
+        close(read(0, 2), ((-0.5f64).tanh(), 0.5));
+        // Agent 1 (standing) has agent 2 outside its corridor and agents 0 and 3 behind it, until
+        // they pass it: agent 0 at step 2 is 5 m ahead of it (tracked from step 2 on), agent 3
+        // 6 m ahead.
+        close(read(1, 0), ((10.0f64).tanh(), 0.0));
+        close(read(1, 1), ((10.0f64).tanh(), 0.0));
+        close(read(1, 2), ((0.5f64).tanh(), 0.0));
     }
 
     #[test]

@@ -12,8 +12,8 @@ fn read(path: &str) -> String {
 }
 
 /// The top-level folders whose paths ARCHITECTURE.md names.
-const TOP_LEVEL: [&str; 10] =
-    ["scene", "model", "data", "training", "cli", "server", "app", "tests", "static", "scripts"];
+const TOP_LEVEL: [&str; 11] =
+    ["scene", "model", "data", "training", "cli", "server", "app", "tests", "static", "scripts", "vendor"];
 
 /// Backticked words of `text` that are paths into the workspace: `model/src/input/`,
 /// `scene/src/codec.rs`, `tests/tests/architecture.rs`.

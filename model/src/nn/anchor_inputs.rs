@@ -136,9 +136,8 @@ pub fn others_seen_from_anchor(anchors: Tensor<5>, real: Tensor<2>) -> Tensor<5>
         .bool_and(absent.clone().bool_not());
     // Ahead in the corridor at this step or any earlier one, and still laterally in it.
     let was_ahead = ahead.clone().float().cumsum(4).greater_elem(0.5);
-    let tracked = was_ahead
-        .bool_and(dy.clone().abs().lower_elem(CORRIDOR_HALF_WIDTH_M))
-        .bool_and(absent.clone().bool_not());
+    let tracked =
+        was_ahead.bool_and(dy.clone().abs().lower_elem(CORRIDOR_HALF_WIDTH_M)).bool_and(absent.clone().bool_not());
     let kept = dx.clone().mask_fill(tracked.bool_not(), NO_LEADER_M).min_dim(3).clamp(-NO_LEADER_M, NO_LEADER_M);
     let overshoot = kept.clone().neg().clamp(0.0, OVERSHOOT_CAP_M).div_scalar(10.0);
     let kept = kept.div_scalar(10.0).tanh();

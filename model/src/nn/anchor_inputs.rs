@@ -129,15 +129,11 @@ pub fn others_seen_from_anchor(anchors: Tensor<5>, real: Tensor<2>) -> Tensor<5>
     let not_self = Tensor::<2>::from_data(TensorData::new(not_self, [a, a]), &device).reshape([1, 1, a, a, 1]);
     let other = real.reshape([b, 1, 1, a, 1]).mul(not_self).expand([b, f, a, a, t]);
     let absent = other.clone().lower_elem(0.5);
-    let ahead = dx
-        .clone()
-        .greater_elem(0.5)
-        .bool_and(dy.clone().abs().lower_elem(CORRIDOR_HALF_WIDTH_M))
-        .bool_and(absent.clone().bool_not());
+    // Another real agent laterally in this anchor's corridor, wherever along it.
+    let beside = dy.clone().abs().lower_elem(CORRIDOR_HALF_WIDTH_M).bool_and(absent.clone().bool_not());
+    let ahead = dx.clone().greater_elem(0.5).bool_and(beside.clone());
     // Ahead in the corridor at this step or any earlier one, and still laterally in it.
-    let was_ahead = ahead.clone().float().cumsum(4).greater_elem(0.5);
-    let tracked =
-        was_ahead.bool_and(dy.clone().abs().lower_elem(CORRIDOR_HALF_WIDTH_M)).bool_and(absent.clone().bool_not());
+    let tracked = ahead.clone().float().cumsum(4).greater_elem(0.5).bool_and(beside);
     let kept = dx.clone().mask_fill(tracked.bool_not(), NO_LEADER_M).min_dim(3).clamp(-NO_LEADER_M, NO_LEADER_M);
     let overshoot = kept.clone().neg().clamp(0.0, OVERSHOOT_CAP_M).div_scalar(10.0);
     let kept = kept.div_scalar(10.0).tanh();

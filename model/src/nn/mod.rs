@@ -8,9 +8,12 @@
 //! Ours, not the paper's: the decoder's anchored outputs ([`decoder::Decoder::anchor_trajectories`],
 //! `ModelConfig::anchored_outputs`) and the widening of a trained model to twice its width with
 //! the same function ([`widen`], Net2WiderNet), and what layer T may read of the anchors — its own
-//! and the others' seen from it ([`anchor_inputs`]).
+//! and the others' seen from it ([`anchor_inputs`]); with the `autodiff` feature, the attention
+//! softmax's gradient written out (`attention_softmax`).
 
 pub mod anchor_inputs;
+#[cfg(feature = "autodiff")]
+pub mod attention_softmax;
 pub mod batch_norm;
 pub mod cross_attention;
 pub mod decoder;

@@ -9,7 +9,16 @@
 use burn::config::Config;
 use burn::module::{Module, Param};
 use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig};
-use burn::tensor::activation::{relu, softmax};
+use burn::tensor::activation::relu;
+
+#[cfg(feature = "autodiff")]
+use super::attention_softmax::softmax_last;
+
+/// Softmax over the scores' last axis (with the `autodiff` feature: [`super::attention_softmax`]).
+#[cfg(not(feature = "autodiff"))]
+fn softmax_last(scores: Tensor<4>) -> Tensor<4> {
+    burn::tensor::activation::softmax(scores, 3)
+}
 use burn::tensor::{Device, Tensor};
 
 /// Score given to masked keys before the softmax; finite so that an all-masked row stays finite.
@@ -127,12 +136,15 @@ impl TransformerLayer {
         let q = split(self.query.forward(queries), length).mul(scale);
         let k = split(self.key.forward(context.clone()), context_length);
         let v = split(self.value.forward(context), context_length);
-        let mask = mask.reshape([batch, 1, 1, context_length]);
-        let scores = q.matmul(k.swap_dims(2, 3));
-        let scores =
-            scores.mask_fill(mask.clone().equal_elem(0.0).expand([batch, heads, length, context_length]), MASKED_SCORE);
-        let weights = softmax(scores, 3).mul(mask);
-        let attended = weights.matmul(v).swap_dims(1, 2).reshape([batch, length, heads * head_dim]);
+        // A masked key's score is pushed to MASKED_SCORE by an added bias (0 or MASKED_SCORE,
+        // broadcast over heads and queries), so its weight is exactly 0 whenever the row has a
+        // valid key; a row with none (no valid key in this batch element) is zeroed after the
+        // product with V, on `[batch, heads, length, head_dim]` rather than on the scores.
+        let bias = mask.clone().sub_scalar(1.0).mul_scalar(-MASKED_SCORE).reshape([batch, 1, 1, context_length]);
+        let any_key = mask.max_dim(1).reshape([batch, 1, 1, 1]);
+        let scores = q.matmul(k.swap_dims(2, 3)).add(bias);
+        let weights = softmax_last(scores);
+        let attended = weights.matmul(v).mul(any_key).swap_dims(1, 2).reshape([batch, length, heads * head_dim]);
         let y2 = self.output.forward(attended);
         let f1 = relu(self.ff_hidden.forward(y2));
         let f2 = self.ff_output.forward(f1);

@@ -10,6 +10,7 @@ use burn::config::Config;
 use burn::module::{Module, Param};
 use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::tensor::activation::relu;
+use burn::tensor::{Device, Tensor};
 
 #[cfg(feature = "autodiff")]
 use super::attention_softmax::softmax_last;
@@ -19,7 +20,6 @@ use super::attention_softmax::softmax_last;
 fn softmax_last(scores: Tensor<4>) -> Tensor<4> {
     burn::tensor::activation::softmax(scores, 3)
 }
-use burn::tensor::{Device, Tensor};
 
 /// Score given to masked keys before the softmax; finite so that an all-masked row stays finite.
 const MASKED_SCORE: f32 = -1.0e9;

@@ -5,7 +5,7 @@
 
 use crate::nn::batch_norm::{MaskedBatchNorm, MaskedBatchNormConfig};
 use crate::nn::factorized_attention::{FactorizedAttention, FactorizedAttentionConfig};
-use crate::nn::transformer_layer::TransformerLayerConfig;
+use crate::nn::transformer_layer::{TransformerLayerConfig, linear_rows};
 use burn::config::Config;
 use burn::module::{Module, Param};
 use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig};
@@ -218,9 +218,7 @@ impl Decoder {
         let x = self.pair_wx.forward(x, mask.clone());
         let x = self.norm.forward(x);
 
-        let trajectories = self
-            .trajectory_head
-            .forward(x.clone().slice([0..b * f, 0..a1 - 1, 0..t1 - 1, 0..d]))
+        let trajectories = linear_rows(&self.trajectory_head, x.clone().slice([0..b * f, 0..a1 - 1, 0..t1 - 1, 0..d]))
             .reshape([b, f, a1 - 1, t1 - 1, TRAJECTORY_OUTPUTS]);
         let summary = x.slice([0..b * f, 0..a1, t1 - 1..t1, 0..d]).reshape([b * f * a1, d]);
         let head = &self.score_head;

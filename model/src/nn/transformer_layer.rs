@@ -24,6 +24,21 @@ fn softmax_last(scores: Tensor<4>) -> Tensor<4> {
 /// Score given to masked keys before the softmax; finite so that an all-masked row stays finite.
 const MASKED_SCORE: f32 = -1.0e9;
 
+/// `linear` applied to the rows of `x` (`[..., d_in]` → `[..., d_out]`) as one
+/// `[rows, d_in] @ [d_in, d_out]` product: the leading axes are folded into the rows first.
+/// burn's own `Linear` keeps a `[batch, length, d]` input batched when `length` is short (its
+/// matmul policy is tuned for GPU tiles), which on the CPU backend is one small gemm call per
+/// batch element, forward and backward: for the time attention's `[batch · agents, time, d]`
+/// that is hundreds of 20-row products where one would do.
+pub(crate) fn linear_rows<const D: usize>(linear: &Linear, x: Tensor<D>) -> Tensor<D> {
+    let mut dims = x.dims();
+    let d_in = dims[D - 1];
+    let rows = dims[..D - 1].iter().product::<usize>();
+    let y = linear.forward(x.reshape([rows, d_in]));
+    dims[D - 1] = y.dims()[1];
+    y.reshape(dims)
+}
+
 /// Configuration of a [`TransformerLayer`].
 #[derive(Config, Debug)]
 pub struct TransformerLayerConfig {
@@ -133,9 +148,9 @@ impl TransformerLayer {
         let head_dim = self.query_scale.dims()[0];
         let split = |t: Tensor<3>, l: usize| t.reshape([batch, l, heads, head_dim]).swap_dims(1, 2);
         let scale = self.query_scale.val().reshape([1, 1, 1, head_dim]);
-        let q = split(self.query.forward(queries), length).mul(scale);
-        let k = split(self.key.forward(context.clone()), context_length);
-        let v = split(self.value.forward(context), context_length);
+        let q = split(linear_rows(&self.query, queries), length).mul(scale);
+        let k = split(linear_rows(&self.key, context.clone()), context_length);
+        let v = split(linear_rows(&self.value, context), context_length);
         // A masked key's score is pushed to MASKED_SCORE by an added bias (0 or MASKED_SCORE,
         // broadcast over heads and queries), so its weight is exactly 0 whenever the row has a
         // valid key; a row with none (no valid key in this batch element) is zeroed after the
@@ -145,9 +160,9 @@ impl TransformerLayer {
         let scores = q.matmul(k.swap_dims(2, 3)).add(bias);
         let weights = softmax_last(scores);
         let attended = weights.matmul(v).mul(any_key).swap_dims(1, 2).reshape([batch, length, heads * head_dim]);
-        let y2 = self.output.forward(attended);
-        let f1 = relu(self.ff_hidden.forward(y2));
-        let f2 = self.ff_output.forward(f1);
+        let y2 = linear_rows(&self.output, attended);
+        let f1 = relu(linear_rows(&self.ff_hidden, y2));
+        let f2 = linear_rows(&self.ff_output, f1);
         self.output_norm.forward(f2.add(residual))
     }
 }

@@ -10,6 +10,7 @@ use data::synthetic::{self, GeneratorConfig, Split};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use scene::Scene;
 use scene::is_scene_file_name;
 use std::path::{Path, PathBuf};
@@ -90,13 +91,16 @@ impl SceneSet {
         }
     }
 
-    /// Generates every scene now (for sets read many times, such as validation).
+    /// Generates every scene now (for sets read many times, such as validation), on every core
+    /// (each scene depends only on its index); the first scene that fails is the error.
     pub fn materialize(self) -> Result<SceneSet, DatasetError> {
         match self {
             SceneSet::Loaded { .. } => Ok(self),
             SceneSet::Synthetic { .. } => {
                 let description = self.describe();
-                let scenes = (0..self.len()).map(|i| self.get(i)).collect::<Result<Vec<_>, _>>()?;
+                let generated: Vec<Result<Scene, DatasetError>> =
+                    (0..self.len()).into_par_iter().map(|i| self.get(i)).collect();
+                let scenes = generated.into_iter().collect::<Result<Vec<_>, _>>()?;
                 Ok(SceneSet::Loaded { scenes, description })
             }
         }

@@ -1,5 +1,5 @@
 //! One optimiser step's gradients, optionally over data-parallel shards of the batch: each shard
-//! runs the forward and backward pass on its own thread with its own replica of the model
+//! runs the forward and backward pass as a task of rayon's pool with its own replica of the model
 //! (`Module::fork`: the same parameters as fresh autodiff leaves, so the shards' graphs are
 //! independent), and the gradients are summed weighted by each shard's share of the scenes. The
 //! loss is a mean over the batch's scenes, so this is the gradient of the whole batch except for
@@ -16,6 +16,7 @@ use model::SceneTransformer;
 use model::input::batch::batch;
 use model::input::features::{FeatureError, SceneFeatures};
 use model::nn::loss::LossConfig;
+use rayon::prelude::*;
 
 use crate::goal_path_loss::goal_path_loss;
 use crate::reaction_loss::{PairSlots, ReactionTerm, reaction_loss_of};
@@ -152,7 +153,7 @@ struct Shard<'a> {
     roads: &'a [Option<RoadSample>],
 }
 
-/// The gradients of the batch on `shards` threads (1, or 0: on this one, no replica; never more
+/// The gradients of the batch in `shards` tasks of rayon's pool (1, or 0: on this thread, no replica; never more
 /// shards than scenes). A pair cut by the split loses its reaction term (the config check
 /// refuses such splits).
 pub fn step_gradients(
@@ -189,19 +190,20 @@ pub fn step_gradients(
             Shard { features: part, pairs, roads }
         })
         .collect();
-    let results: Vec<Result<StepGradients, FeatureError>> = std::thread::scope(|scope| {
-        let handles: Vec<_> = parts
-            .iter()
-            .enumerate()
-            .map(|(i, Shard { features: part, pairs, roads })| {
-                // The first shard runs on the model itself, the others on replicas; gradients are
-                // keyed by parameter id, which a replica shares with `model`.
-                let replica = if i == 0 { model.clone() } else { model.clone().fork(device) };
-                scope.spawn(move || one_shard(&replica, part, pairs, roads, embedding_dim, loss, device))
-            })
-            .collect();
-        handles.into_iter().map(|h| h.join().expect("a shard's thread panicked")).collect()
-    });
+    // The first shard runs on the model itself, the others on replicas; gradients are keyed by
+    // parameter id, which a replica shares with `model`.
+    let replicas: Vec<SceneTransformer> =
+        (0..parts.len()).map(|i| if i == 0 { model.clone() } else { model.clone().fork(device) }).collect();
+    // The shards run as tasks of rayon's pool, the one burn-flex's kernels (gemm, softmax) split
+    // their work on: a shard waiting for such a kernel then works on it (or on the other shard)
+    // instead of blocking its own thread beside the pool's.
+    let results: Vec<Result<StepGradients, FeatureError>> = replicas
+        .into_par_iter()
+        .zip(parts.par_iter())
+        .map(|(replica, Shard { features: part, pairs, roads })| {
+            one_shard(&replica, part, pairs, roads, embedding_dim, loss, device)
+        })
+        .collect();
     let mut total = StepGradients {
         grads: GradientsParams::new(),
         loss: 0.0,

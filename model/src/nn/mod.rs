@@ -9,7 +9,7 @@
 //! `ModelConfig::anchored_outputs`) and the widening of a trained model to twice its width with
 //! the same function ([`widen`], Net2WiderNet), and what layer T may read of the anchors — its own
 //! and the others' seen from it ([`anchor_inputs`]); with the `autodiff` feature, the attention
-//! softmax's gradient written out (`attention_softmax`).
+//! softmax's forward and gradient written out on flex (`attention_softmax`).
 
 pub mod anchor_inputs;
 #[cfg(feature = "autodiff")]

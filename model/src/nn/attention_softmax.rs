@@ -163,7 +163,7 @@ pub fn exp_nonpositive(x: f32) -> f32 {
     p = p * r + 8.333_452e-3;
     p = p * r + 4.166_579_6e-2;
     p = p * r + 1.666_666_5e-1;
-    p = p * r + 5.000_000_1e-1;
+    p = p * r + 0.5;
     let e = (p * r * r + r) + 1.0;
     // t's bits are ROUND's plus n: (n + 127) << 23 is 2ⁿ.
     let scale = f32::from_bits(t.to_bits().wrapping_sub(ROUND.to_bits() - 127) << 23);
@@ -260,7 +260,7 @@ mod kernels {
 
     /// Softmax of each `row`-long row of `input` into `output` (whole rows only).
     pub fn softmax_rows(input: &[f32], output: &mut [f32], row: usize) {
-        assert!(input.len() == output.len() && input.len() % row == 0, "softmax_rows: whole rows");
+        assert!(input.len() == output.len() && input.len().is_multiple_of(row), "softmax_rows: whole rows");
         #[cfg(target_arch = "x86_64")]
         if has_avx2() {
             // SAFETY: the CPU has AVX2 and FMA (checked just above).
@@ -271,7 +271,10 @@ mod kernels {
 
     /// The softmax gradient of each row: `dx = y ⊙ (g − Σ g ⊙ y)` (whole rows only).
     pub fn softmax_backward_rows(y: &[f32], g: &[f32], dx: &mut [f32], row: usize) {
-        assert!(y.len() == g.len() && y.len() == dx.len() && y.len() % row == 0, "softmax_backward_rows: whole rows");
+        assert!(
+            y.len() == g.len() && y.len() == dx.len() && y.len().is_multiple_of(row),
+            "softmax_backward_rows: whole rows"
+        );
         #[cfg(target_arch = "x86_64")]
         if has_avx2() {
             // SAFETY: the CPU has AVX2 and FMA (checked just above).

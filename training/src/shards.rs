@@ -153,9 +153,9 @@ struct Shard<'a> {
     roads: &'a [Option<RoadSample>],
 }
 
-/// The gradients of the batch in `shards` tasks of rayon's pool (1, or 0: on this thread, no replica; never more
-/// shards than scenes). A pair cut by the split loses its reaction term (the config check
-/// refuses such splits).
+/// The gradients of the batch in `shards` tasks of rayon's pool (1, or 0: on this thread, no
+/// replica; never more shards than scenes). A pair cut by the split loses its reaction term (the
+/// config check refuses such splits).
 pub fn step_gradients(
     model: &SceneTransformer,
     step: &StepBatch,

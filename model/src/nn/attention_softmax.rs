@@ -24,7 +24,7 @@ use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
 use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops, OpsKind, unary};
-use burn::backend::ops::{ActivationOps, FloatTensorOps};
+use burn::backend::ops::ActivationOps;
 use burn::backend::{Autodiff, Backend, Dispatch, Flex, TensorMetadata, backend_extension, tensor::FloatTensor};
 use burn::tensor::activation::softmax;
 use burn::tensor::{DType, Device, Tensor, TensorData};
@@ -42,15 +42,19 @@ pub trait SoftmaxLastBackend: Backend {
     /// The gradient at the input of [`Self::softmax_last`] from its output `y` and the gradient
     /// `g` at that output: `y ⊙ (g − Σ_last g ⊙ y)`. By default composed of backend operations.
     fn softmax_last_backward(y: FloatTensor<Self>, g: FloatTensor<Self>) -> FloatTensor<Self> {
-        let last = y.shape().num_dims() - 1;
-        let gy = Self::float_mul(g, y.clone());
-        let sum = Self::float_sum_dim(gy.clone(), last);
-        Self::float_sub(gy, Self::float_mul(y, sum))
+        composed_backward::<Self>(y, g)
     }
 }
 
-/// Rows per parallel task: enough that a task outweighs its scheduling at the shortest rows
-/// (20 keys), few enough that the small preset's tensors still split across both cores.
+/// `y ⊙ (g − Σ_last g ⊙ y)` composed of `B`'s operations (two products, a sum, a subtraction).
+fn composed_backward<B: Backend>(y: FloatTensor<B>, g: FloatTensor<B>) -> FloatTensor<B> {
+    let last = y.shape().num_dims() - 1;
+    let gy = B::float_mul(g, y.clone());
+    let sum = B::float_sum_dim(gy.clone(), last);
+    B::float_sub(gy, B::float_mul(y, sum))
+}
+
+/// Rows per parallel task, as burn-flex's own softmax splits its rows (not tuned here).
 const ROWS_PER_TASK: usize = 64;
 
 impl SoftmaxLastBackend for Flex {
@@ -77,10 +81,7 @@ impl SoftmaxLastBackend for Flex {
 
     fn softmax_last_backward(y: FloatTensor<Self>, g: FloatTensor<Self>) -> FloatTensor<Self> {
         if y.dtype() != DType::F32 || g.dtype() != DType::F32 || y.shape() != g.shape() {
-            let last = y.shape().num_dims() - 1;
-            let gy = Self::float_mul(g, y.clone());
-            let sum = Self::float_sum_dim(gy.clone(), last);
-            return Self::float_sub(gy, Self::float_mul(y, sum));
+            return composed_backward::<Self>(y, g);
         }
         let (y, g) = (y.to_contiguous(), g.to_contiguous());
         let shape = y.shape();

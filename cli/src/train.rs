@@ -105,6 +105,11 @@ pub struct TrainArgs {
     /// The decay's final rate, as a fraction of the peak.
     #[arg(long, default_value_t = 0.1)]
     decay_final_fraction: f64,
+    /// Stochastic weight averaging: from this step on, keep the mean of the weights after every
+    /// step and export it (and validate it at the end) in place of the last weights; the
+    /// checkpoints hold both (0: none; a resumed run may add it).
+    #[arg(long, default_value_t = 0)]
+    average_from_step: usize,
     /// Data-parallel shards of each batch, one thread and model replica each, gradients summed
     /// (batch norm's batch statistics become per shard). A resumed run may change it.
     #[arg(long, default_value_t = 1)]
@@ -296,6 +301,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .with_learning_rate(args.lr)
         .with_decay_from_step(args.decay_from_step)
         .with_decay_final_fraction(args.decay_final_fraction)
+        .with_average_from_step(args.average_from_step)
         .with_shards(args.shards)
         .with_label_smoothing(args.label_smoothing)
         .with_counterfactual_pairs(args.counterfactual_pairs)
@@ -355,6 +361,14 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         outcome.scenes_per_second,
         args.run.display()
     );
+    if let Some(steps) = &outcome.averaged {
+        eprintln!(
+            "the model is the mean of the weights after steps {} to {} ({} steps)",
+            steps.start(),
+            steps.end(),
+            steps.end() + 1 - steps.start()
+        );
+    }
     if let Some(dir) = &args.export {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let id = args.id.clone().unwrap_or_else(|| format!("{:?}", args.loss).to_lowercase());
@@ -374,7 +388,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                     Some(init) => format!("{}, starting from the weights {}", train_set.describe(), init.display()),
                 },
                 tasks: format!(
-                    "{}{}{}{}",
+                    "{}{}{}{}{}",
                     match args.counterfactual_pairs {
                         0 => args.tasks.as_str().to_string(),
                         p => format!(
@@ -419,6 +433,14 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                         let w: Vec<String> =
                             args.kind_weights.iter().map(|w| format!("{}×{}", w.kind, w.weight)).collect();
                         format!(", loss weighted {}", w.join(", "))
+                    },
+                    match &outcome.averaged {
+                        Some(steps) => format!(
+                            ", the weights averaged over steps {}-{} (stochastic weight averaging)",
+                            steps.start(),
+                            steps.end()
+                        ),
+                        None => String::new(),
                     }
                 ),
                 steps: outcome.steps,

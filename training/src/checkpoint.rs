@@ -3,7 +3,8 @@
 //! ```text
 //! RUN/training.json            the TrainingConfig
 //! RUN/metrics.jsonl            one JSON object per logged step / validation
-//! RUN/checkpoints/step-000400/ model.stw (weights), optimizer.bin (Adam state), state.json
+//! RUN/checkpoints/step-000400/ model.stw (weights), optimizer.bin (Adam state), state.json,
+//!                               average.stw (the weight average, when the run keeps one)
 //! RUN/checkpoints/latest       the name of the newest complete checkpoint
 //! ```
 //!
@@ -36,6 +37,10 @@ pub struct CheckpointState {
     pub step: usize,
     /// Training seconds spent so far (over all resumed segments).
     pub elapsed_seconds: f64,
+    /// How many steps' weights the checkpoint's weight average (`average.stw`) holds, the last
+    /// of them this checkpoint's step; 0: the run keeps none ([`crate::weight_average`]).
+    #[serde(default)]
+    pub averaged_steps: usize,
 }
 
 /// Writes `bytes` to `path` through a temporary file and a rename.
@@ -56,6 +61,7 @@ pub fn save(
     model: &SceneTransformer,
     config: &ModelConfig,
     optimizer: &[u8],
+    average: Option<&SceneTransformer>,
     state: &CheckpointState,
 ) -> Result<PathBuf, CheckpointError> {
     let dir = checkpoints_dir(run);
@@ -69,6 +75,11 @@ pub fn save(
     let weights = weights::to_bytes(model, config, Precision::F32)
         .map_err(|e| CheckpointError::Invalid { path: tmp.clone(), reason: e.to_string() })?;
     std::fs::write(tmp.join("model.stw"), weights).map_err(io(&tmp))?;
+    if let Some(average) = average {
+        let bytes = weights::to_bytes(average, config, Precision::F32)
+            .map_err(|e| CheckpointError::Invalid { path: tmp.clone(), reason: e.to_string() })?;
+        std::fs::write(tmp.join("average.stw"), bytes).map_err(io(&tmp))?;
+    }
     std::fs::write(tmp.join("optimizer.bin"), optimizer).map_err(io(&tmp))?;
     let json = serde_json::to_vec_pretty(state).expect("state serialises");
     std::fs::write(tmp.join("state.json"), json).map_err(io(&tmp))?;
@@ -106,6 +117,8 @@ pub struct Checkpoint {
     pub dir: PathBuf,
     pub model: SceneTransformer,
     pub optimizer: Vec<u8>,
+    /// The weight average (`average.stw`) when [`CheckpointState::averaged_steps`] is not 0.
+    pub average: Option<SceneTransformer>,
     pub state: CheckpointState,
 }
 
@@ -131,5 +144,12 @@ pub fn load_latest(
     let state_path = ckpt.join("state.json");
     let state_text = std::fs::read_to_string(&state_path).map_err(io(&state_path))?;
     let state: CheckpointState = serde_json::from_str(&state_text).map_err(|e| invalid(e.to_string()))?;
-    Ok(Some(Checkpoint { dir: ckpt, model, optimizer, state }))
+    let average = if state.averaged_steps > 0 {
+        let path = ckpt.join("average.stw");
+        let bytes = std::fs::read(&path).map_err(io(&path))?;
+        Some(weights::load(&bytes, config, device).map_err(|e| invalid(format!("average.stw: {e}")))?)
+    } else {
+        None
+    };
+    Ok(Some(Checkpoint { dir: ckpt, model, optimizer, average, state }))
 }

@@ -163,6 +163,13 @@ pub struct TrainingConfig {
     /// Where the decay ends, as a fraction of the peak rate. Default: 0.1.
     #[config(default = 0.1)]
     pub decay_final_fraction: f64,
+    /// Stochastic weight averaging ([`crate::weight_average`]): from this step on, the run keeps
+    /// the mean of the weights after every step, validates it at the end and exports it in place
+    /// of the last weights (its checkpoints hold both). 0: none, the last weights are the model.
+    /// A resumed run may add or move it, like `steps`; a mean a checkpoint does not hold starts at
+    /// the step the run resumes from. Default: 0.
+    #[config(default = 0)]
+    pub average_from_step: usize,
     /// Data-parallel shards of each batch, each on its own thread with its own replica of the
     /// model, gradients summed (`crate::shards`). Batch norm's batch statistics are then per
     /// shard. Default: 1 (the whole batch on one thread).
@@ -282,6 +289,7 @@ impl TrainingConfig {
         let defaults = TrainingConfig::new(ModelConfig::small(), LossFormulation::Joint, Tasks::Mp, 1);
         given.entry("decay_from_step").or_insert(defaults.decay_from_step.into());
         given.entry("decay_final_fraction").or_insert(defaults.decay_final_fraction.into());
+        given.entry("average_from_step").or_insert(defaults.average_from_step.into());
         given.entry("shards").or_insert(defaults.shards.into());
         given.entry("counterfactual_pairs").or_insert(defaults.counterfactual_pairs.into());
         given.entry("reaction_weight").or_insert(defaults.reaction_weight.into());
@@ -349,6 +357,12 @@ impl TrainingConfig {
             return Err(format!(
                 "the decay starts at step {} but the run ends at {}",
                 self.decay_from_step, self.steps
+            ));
+        }
+        if self.average_from_step > self.steps {
+            return Err(format!(
+                "the weight average starts at step {} but the run ends at {}",
+                self.average_from_step, self.steps
             ));
         }
         if 2 * self.counterfactual_pairs > self.batch_size {

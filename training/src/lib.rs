@@ -1,6 +1,7 @@
 //! Native training and evaluation of the Scene Transformer (`model`): the data a run reads
 //! ([`dataset`]), the batches it builds ([`sampler`]), the optimiser step ([`optimizer`]), the loop
-//! with its log and checkpoints ([`trainer`], [`checkpoint`]) and the metrics tables
+//! with its log and checkpoints ([`trainer`], [`checkpoint`]; the weight average it may export:
+//! [`weight_average`]) and the metrics tables
 //! ([`evaluate`]; what goal conditioning learned: [`goal_path`]); the counterfactual pairs' reaction
 //! loss ([`reaction_loss`]); the browsable evaluation report of `eval --report` ([`report`]). The `scene-transformer` CLI only parses flags, picks the device and shows
 //! progress.
@@ -20,6 +21,7 @@ pub mod road_loss;
 pub mod sampler;
 pub mod shards;
 pub mod trainer;
+pub mod weight_average;
 
 pub use config::{Tasks, TrainingConfig};
 pub use dataset::SceneSet;

@@ -10,6 +10,7 @@ use crate::optimizer::clip_global_norm;
 use crate::reaction_loss::{ReactionFutures, ReactionTerm};
 use crate::sampler::{SampleError, Sampler};
 use crate::shards::{StepGradients, StepLoss, step_gradients};
+use crate::weight_average::WeightAverage;
 use burn::module::Module;
 use burn::optim::AdamConfig;
 use burn::tensor::{Bytes, Device};
@@ -46,6 +47,8 @@ pub enum TrainError {
     Optimizer(String),
     #[error("--init {path}: {reason}")]
     InitWeights { path: PathBuf, reason: String },
+    #[error("weight average: {0}")]
+    Average(#[from] model::artifact::weights::WeightsError),
 }
 
 /// One logged optimiser step.
@@ -91,8 +94,11 @@ impl Observer for Silent {}
 
 /// What a finished run gives.
 pub struct TrainOutcome {
-    /// The trained model (validation mode, on the plain device).
+    /// The trained model (validation mode, on the plain device): the weight average when the
+    /// run keeps one ([`TrainingConfig::average_from_step`]), else the last weights.
     pub model: SceneTransformer,
+    /// The steps whose weights [`Self::model`] averages (the weights after each), if it does.
+    pub averaged: Option<std::ops::RangeInclusive<usize>>,
     pub steps: usize,
     /// Training seconds over all segments of the run.
     pub wall_seconds: f64,
@@ -189,14 +195,14 @@ pub fn train(
     let config_json = serde_json::to_string_pretty(config).expect("config serialises");
     if resume {
         if let Ok(existing) = std::fs::read_to_string(&config_path) {
-            // Everything but the step count, the decay and the shards must match: a resumed run
-            // may be extended, annealed and spread over another number of threads (fields an
-            // older config lacks count as their defaults).
+            // Everything but the step count, the decay, the weight average's start and the shards
+            // must match: a resumed run may be extended, annealed, averaged and spread over
+            // another number of threads (fields an older config lacks count as their defaults).
             let without_steps = |text: &str| {
                 let mut v: serde_json::Value = serde_json::from_str(text).unwrap_or_default();
                 TrainingConfig::fill_defaults(&mut v);
                 if let Some(o) = v.as_object_mut() {
-                    for schedule in ["steps", "decay_from_step", "decay_final_fraction", "shards"] {
+                    for schedule in ["steps", "decay_from_step", "decay_final_fraction", "average_from_step", "shards"] {
                         o.remove(schedule);
                     }
                 }
@@ -235,7 +241,14 @@ pub fn train(
     }
     let mut optim = AdamConfig::new().with_beta_1(config.beta_1).with_beta_2(config.beta_2).init();
     let (mut start, mut elapsed_before) = (0usize, 0.0f64);
+    let mut average: Option<WeightAverage> = None;
     if resume && let Some(ckpt) = checkpoint::load_latest(run, &config.model, &ad)? {
+        // A mean the checkpoint holds goes on unless the resumed config averages from a later
+        // step than its first (or not at all); then it starts again where the config says.
+        average = ckpt
+            .average
+            .map(|mean| WeightAverage::resumed(&mean, ckpt.state.averaged_steps, ckpt.state.step))
+            .filter(|a| config.average_from_step > 0 && a.first_step() >= config.average_from_step);
         model = ckpt.model;
         optim = optim
             .from_bytes(Bytes::from_bytes_vec(ckpt.optimizer))
@@ -297,6 +310,13 @@ pub fn train(
             let grad_norm = clip_global_norm(&model, &mut grads, config.grad_clip_norm);
             let learning_rate = config.learning_rate_at(step + 1, warmup);
             model = optim.step(learning_rate, model.clone(), grads);
+            let done = step + 1;
+            if config.average_from_step > 0 && done >= config.average_from_step {
+                match &mut average {
+                    Some(mean) => mean.add(&model)?,
+                    None => average = Some(WeightAverage::start(&model, done)),
+                }
+            }
             let seconds = began.elapsed().as_secs_f64();
             let record = StepRecord {
                 step: step + 1,
@@ -314,7 +334,6 @@ pub fn train(
             };
             log.write("step", &record)?;
             observer.step(&record);
-            let done = step + 1;
             let last = done == config.steps;
             if config.validate_every > 0
                 && done.is_multiple_of(config.validate_every)
@@ -327,9 +346,13 @@ pub fn train(
             }
             if (config.checkpoint_every > 0 && done.is_multiple_of(config.checkpoint_every)) || last {
                 let optimizer = optim.into_bytes().map_err(|e| TrainError::Optimizer(e.to_string()))?;
-                let state =
-                    CheckpointState { step: done, elapsed_seconds: elapsed_before + began.elapsed().as_secs_f64() };
-                let dir = checkpoint::save(run, &model, &config.model, &optimizer, &state)?;
+                let state = CheckpointState {
+                    step: done,
+                    elapsed_seconds: elapsed_before + began.elapsed().as_secs_f64(),
+                    averaged_steps: average.as_ref().map_or(0, WeightAverage::count),
+                };
+                let mean = average.as_ref().map(|a| a.model(&model)).transpose()?;
+                let dir = checkpoint::save(run, &model, &config.model, &optimizer, mean.as_ref(), &state)?;
                 observer.checkpoint(done, &dir);
             }
         }
@@ -337,13 +360,19 @@ pub fn train(
     })?;
     let seconds = began.elapsed().as_secs_f64();
     let steps_run = config.steps.saturating_sub(start);
+    let averaged = average.as_ref().map(|a| a.first_step()..=a.last_step());
+    let model = match &average {
+        Some(mean) => mean.model(&model)?,
+        None => model.valid(),
+    };
     if let Some(v) = validate(&model, config.steps)? {
         log.write("validation", &v)?;
         observer.validation(&v);
         last_validation = Some(v);
     }
     Ok(TrainOutcome {
-        model: model.valid(),
+        model,
+        averaged,
         steps: config.steps,
         wall_seconds: elapsed_before + seconds,
         scenes_per_second: (steps_run * config.batch_size) as f64 / seconds.max(1e-9),

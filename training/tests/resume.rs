@@ -27,6 +27,10 @@ fn config(steps: usize) -> TrainingConfig {
     .with_validate_every(0)
 }
 
+/// The device's random stream is shared by every run of the process (`Device::seed`): two runs
+/// at once would draw from it in turn and neither would repeat itself, so the tests take turns.
+static ONE_RUN_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn tmp(name: &str) -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!("training-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -35,6 +39,7 @@ fn tmp(name: &str) -> std::path::PathBuf {
 
 #[test]
 fn resumed_run_matches_uninterrupted_run() {
+    let _turn = ONE_RUN_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let device = Device::flex();
     let scenes = SceneSet::synthetic(11, Split::Train, 0, 3).materialize().expect("scenes");
     let straight = tmp("straight");
@@ -62,6 +67,57 @@ fn resumed_run_matches_uninterrupted_run() {
         .collect();
     assert_eq!(steps, vec![1, 2, 3, 4]);
     for dir in [straight, split] {
+        std::fs::remove_dir_all(dir).ok();
+    }
+}
+
+/// With `average_from_step`, the exported model is the mean of the weights after each of those
+/// steps — checked against the checkpoints' own last weights of a run stopped at every step — and
+/// a run resumed in the middle of the average ends with the same mean as one never stopped.
+#[test]
+fn weight_average_is_the_mean_of_the_steps_and_survives_a_resume() {
+    let _turn = ONE_RUN_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let device = Device::flex();
+    let scenes = SceneSet::synthetic(12, Split::Train, 0, 3).materialize().expect("scenes");
+    let averaged = |steps| config(steps).with_average_from_step(2).with_checkpoint_every(1);
+    // Stopped and resumed at every step: each segment's last weights are the step's weights.
+    let stepwise = tmp("average-stepwise");
+    let mut after = Vec::new();
+    for steps in 1..=4 {
+        // The first segment ends before the average starts (a run that never reaches its start
+        // is refused), so it has none; a resumed run may add one.
+        let segment = if steps == 1 { config(1).with_checkpoint_every(1) } else { averaged(steps) };
+        let outcome = train(&segment, &scenes, None, &stepwise, steps > 1, &device, &mut Silent).expect("segment");
+        let weights = std::fs::read(stepwise.join(format!("checkpoints/step-{steps:06}/model.stw"))).expect("ckpt");
+        let (_, last) = model::artifact::weights::from_bytes(&weights, &device).expect("weights");
+        after.push(parameter_values(&last));
+        if steps == 1 {
+            assert!(outcome.averaged.is_none(), "nothing averaged before step 2");
+            assert_eq!(parameter_values(&outcome.model), after[0], "without a mean the model is the last weights");
+        } else {
+            assert_eq!(outcome.averaged, Some(2..=steps));
+        }
+    }
+    let never = config(1).with_average_from_step(2);
+    let err = train(&never, &scenes, None, &tmp("average-never"), false, &device, &mut Silent).err().expect("refused");
+    assert!(err.to_string().contains("weight average starts at step 2"), "{err}");
+    let straight = tmp("average-straight");
+    let whole = train(&averaged(4), &scenes, None, &straight, false, &device, &mut Silent).expect("train");
+    assert_eq!(whole.averaged, Some(2..=4));
+    let mean = parameter_values(&whole.model);
+    let expected: Vec<f32> = (0..mean.len()).map(|i| (after[1][i] + after[2][i] + after[3][i]) / 3.0).collect();
+    let diff = mean.iter().zip(&expected).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    assert!(diff < 1e-5, "the exported mean differs from the steps' mean by {diff}");
+    let moved = after[3].iter().zip(&mean).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    assert!(moved > 1e-4, "the mean is not the last weights (they differ by {moved})");
+    let resumed = tmp("average-resumed");
+    train(&averaged(3), &scenes, None, &resumed, false, &device, &mut Silent).expect("first part");
+    let resumed_outcome = train(&averaged(4), &scenes, None, &resumed, true, &device, &mut Silent).expect("resume");
+    assert_eq!(resumed_outcome.averaged, Some(2..=4));
+    let b = parameter_values(&resumed_outcome.model);
+    let diff = mean.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    assert!(diff < 1e-5, "the resumed run's mean differs by {diff}");
+    for dir in [stepwise, straight, resumed] {
         std::fs::remove_dir_all(dir).ok();
     }
 }

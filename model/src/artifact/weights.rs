@@ -282,6 +282,47 @@ pub fn parameter_values(model: &SceneTransformer) -> Vec<f32> {
     collect.0
 }
 
+/// `model` with every floating parameter (running statistics included) replaced, in the visiting
+/// order of [`parameter_values`], by the next values of `values`: the inverse of
+/// [`parameter_values`], for tools that compute on the flat vector (a weight average). An error
+/// when `values` holds more or fewer numbers than the model has.
+pub fn with_parameter_values(model: SceneTransformer, values: &[f32]) -> Result<SceneTransformer, WeightsError> {
+    struct Replace<'a> {
+        values: &'a [f32],
+        at: usize,
+        short: bool,
+    }
+    impl ModuleMapper for Replace<'_> {
+        fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+            let (at, values) = (self.at, self.values);
+            let mut short = false;
+            let param = param.map(|t| {
+                let n = t.shape().num_elements();
+                if at + n > values.len() {
+                    short = true;
+                    return t;
+                }
+                let data = TensorData::new(values[at..at + n].to_vec(), t.shape()).convert_dtype(t.dtype());
+                Tensor::from_data(data, &t.device())
+            });
+            self.short |= short;
+            self.at += param.val().shape().num_elements();
+            param
+        }
+    }
+    let model = model.valid();
+    let mut replace = Replace { values, at: 0, short: false };
+    let model = model.map(&mut replace);
+    if replace.short || replace.at != values.len() {
+        return Err(WeightsError::Record(format!(
+            "{} parameter values given for a model of {}",
+            values.len(),
+            replace.at
+        )));
+    }
+    Ok(model)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

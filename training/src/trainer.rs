@@ -202,7 +202,8 @@ pub fn train(
                 let mut v: serde_json::Value = serde_json::from_str(text).unwrap_or_default();
                 TrainingConfig::fill_defaults(&mut v);
                 if let Some(o) = v.as_object_mut() {
-                    for schedule in ["steps", "decay_from_step", "decay_final_fraction", "average_from_step", "shards"] {
+                    for schedule in ["steps", "decay_from_step", "decay_final_fraction", "average_from_step", "shards"]
+                    {
                         o.remove(schedule);
                     }
                 }

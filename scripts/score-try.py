@@ -12,8 +12,8 @@ DATA (default runs/tries) holds the sets, made once with (B = target/release/sce
   DR_USA_Roundabout_FT in $DATA/inter-FT-val and of DR_USA_Intersection_EP0 in $DATA/inter-EP0-val.
 Prints seed 77's minADE@8s by kind and against its anchors alone, CMP / MP on the others, the AV's
 path to its goal, seeds 0 and 2024, the seed-78 pairs' reaction (future shown, goal only), and the
-INTERACTION validation parts with their off-road rates. The anchors-alone figures of the three
-seeds are those of every small lane-anchor model (`eval --anchors-alone`: 3.292, 3.173, 3.231).
+INTERACTION validation parts with their off-road rates; "below anchors" is against the same
+weights' anchors alone (`eval --anchors-alone`) on each seed.
 """
 import os, re, subprocess, sys
 B = os.environ.get("B", "target/release/scene-transformer")
@@ -34,7 +34,8 @@ def kinds(out):
 def cmp(out):
     m = re.search(r"\(CMP\) ([\d.]+) against ([\d.]+)", out)
     return f"{m.group(1)} / {m.group(2)}"
-anchors = {"s77": 3.292, "s0": 3.173, "s2024": 3.231}
+# The anchors alone of these weights (`--anchors-alone`), measured, not assumed.
+anchors = {s: kinds(run("--scenes", f"{D}/{s}", "--anchors-alone"))["all"] for s in ["s77", "s0", "s2024"]}
 row = {}
 o = run("--scenes", f"{D}/s77")
 k = kinds(o)

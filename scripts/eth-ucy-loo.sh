@@ -5,7 +5,9 @@
 # the held-out test/, beside the anchors alone and scored jointly too. Usage:
 # scripts/eth-ucy-loo.sh [STEPS] [SCENE...] (default 250 steps, all five scenes); writes
 # runs/eth-ucy/. Skips with a message without ../shared/data. Each batch is split into SHARDS
-# data-parallel shards, one per core (default 2; SHARDS=1 for one whole-batch step).
+# data-parallel shards, one per core (default 2; SHARDS=1 for one whole-batch step). TRAIN_ARGS
+# adds to every `train` command (e.g. TRAIN_ARGS="--anchor-turns 5 --anchor-turn-rate 0.15", the
+# fan of anchors of the README's table); OUT moves the output folder.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DATA=../shared/data/eth_ucy
@@ -14,12 +16,13 @@ STEPS=${1:-250}; shift || true
 SCENES=("$@"); [ ${#SCENES[@]} -eq 0 ] && SCENES=(eth hotel univ zara1 zara2)
 B=./target/release/scene-transformer
 cargo build --release -p cli
-OUT=runs/eth-ucy
+OUT=${OUT:-runs/eth-ucy}
 $B import --format eth-ucy --out "$OUT/scenes" "$DATA" > /dev/null
+SCENES_DIR=$(cd "$OUT/scenes" && pwd)
 for s in "${SCENES[@]}"; do
   for split in train val test; do
     mkdir -p "$OUT/$s/$split"
-    find "$OUT/scenes" -name "$s-$split-*.scene" -exec ln -sf "$PWD/{}" "$OUT/$s/$split/" \;
+    find "$SCENES_DIR" -name "$s-$split-*.scene" -exec ln -sf {} "$OUT/$s/$split/" \;
   done
   mkdir -p "$OUT/$s/val100"
   # (awk stops at 100 itself: `head` closing the pipe early kills `awk` with SIGPIPE, which
@@ -29,7 +32,7 @@ for s in "${SCENES[@]}"; do
   $B train --preset small --time-stride 1 --futures 20 --loss marginal --tasks mp \
     --train "$OUT/$s/train" --val "$OUT/$s/val100" --steps "$STEPS" --batch-size 8 --lr 1e-3 \
     --validate-every "$STEPS" --checkpoint-every 100 --run "$OUT/$s/run" --export "$OUT/$s" --id "$s" \
-    --shards "${SHARDS:-2}" > "$OUT/$s/train.log" 2>&1
+    --shards "${SHARDS:-2}" ${TRAIN_ARGS:-} > "$OUT/$s/train.log" 2>&1
   echo "$s: trained in $(( $(date +%s) - start )) s"
   # Best-of-20 per pedestrian (the published protocol) and scored jointly, one future index for
   # every pedestrian of a window (the joint view's minSADE / minSFDE): a minimum over futures

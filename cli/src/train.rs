@@ -83,6 +83,14 @@ pub struct TrainArgs {
     /// routes) or `straight` (constant velocity at spread speed factors).
     #[arg(long, value_enum)]
     anchors: Option<Anchors>,
+    /// The straight futures (pedestrians', cyclists', vehicles' off a lane; everyone's with
+    /// `--anchors straight`) fan out on arcs of N constant turn rates from -R to R
+    /// (`--anchor-turn-rate`), future k at rate k mod N (`model::InputConfig::anchor_turns`).
+    #[arg(long, value_name = "N", requires = "anchor_turn_rate")]
+    anchor_turns: Option<usize>,
+    /// The largest turn rate of `--anchor-turns`, radians per second.
+    #[arg(long, value_name = "R", requires = "anchor_turns")]
+    anchor_turn_rate: Option<f64>,
     /// Loss formulation.
     #[arg(long, value_enum, default_value = "joint")]
     loss: Loss,
@@ -287,6 +295,15 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     }
     if let Some(anchors) = args.anchors {
         model.input.lane_anchors = anchors == Anchors::Lanes;
+    }
+    if let (Some(turns), Some(rate)) = (args.anchor_turns, args.anchor_turn_rate) {
+        anyhow::ensure!(turns >= 2, "--anchor-turns must be at least 2 for a fan of paths, not {turns}");
+        anyhow::ensure!(
+            rate.is_finite() && rate > 0.0,
+            "--anchor-turn-rate must be a positive number of radians per second, not {rate}"
+        );
+        model.input.anchor_turns = turns;
+        model.input.anchor_turn_rate_max = rate;
     }
     if let Some(n) = args.max_agents {
         model.input.max_agents = Some(n);

@@ -42,6 +42,16 @@ pub struct InputConfig {
     /// against 4.281 straight; trained (1,600 steps, joint) 2.671 against 3.962.
     #[config(default = false)]
     pub lane_anchors: bool,
+    /// The straight futures (every agent's without [`Self::lane_anchors`]; with them every
+    /// pedestrian's and cyclist's, and a vehicle's on no lane) fan out past the last visible
+    /// step on arcs of constant turn rate: future `k` at level `k mod anchor_turns` of rates
+    /// evenly spaced from `-anchor_turn_rate_max` to `anchor_turn_rate_max`, at its own speed
+    /// factor ([`crate::input::anchors`]). Default: 1, straight lines only.
+    #[config(default = 1)]
+    pub anchor_turns: usize,
+    /// The largest turn rate of [`Self::anchor_turns`], radians per second. Default: 0.
+    #[config(default = 0.0)]
+    pub anchor_turn_rate_max: f64,
 }
 
 impl InputConfig {
@@ -73,6 +83,8 @@ impl InputConfig {
             speed_min: self.anchor_speed_min as f32,
             speed_max: self.anchor_speed_max as f32,
             follow_lanes: self.lane_anchors,
+            turns: self.anchor_turns,
+            turn_rate_max: self.anchor_turn_rate_max as f32,
         }
     }
 }

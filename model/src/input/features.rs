@@ -505,7 +505,7 @@ mod tests {
             lane(3, bend),
         ];
         let mask = TaskMask::motion_prediction(&s);
-        let speeds = AnchorConfig { num_futures: 2, speed_min: 1.0, speed_max: 1.0, follow_lanes: true };
+        let speeds = AnchorConfig { num_futures: 2, follow_lanes: true, ..AnchorConfig::straight() };
         let lanes = scene_features(&s, &mask, &FeatureConfig::new(4).with_anchors(speeds)).expect("features");
         let straight = FeatureConfig::new(4).with_anchors(AnchorConfig { follow_lanes: false, ..speeds });
         let straight = scene_features(&s, &mask, &straight).expect("features");

@@ -7,7 +7,10 @@
 //! visible step future `k` goes on at a speed factor of the last speed:
 //! - without lanes (or for a vehicle on no lane, or any other agent), in a straight line, constant
 //!   velocity scaled by factors evenly spaced from [`AnchorConfig::speed_min`] to
-//!   [`AnchorConfig::speed_max`];
+//!   [`AnchorConfig::speed_max`] — or, with [`AnchorConfig::turns`] above 1, on an arc of
+//!   constant speed and constant turn rate, future `k` at turn rate `k mod turns` of rates
+//!   evenly spaced from `-turn_rate_max` to `turn_rate_max` (a fan of paths, at the same speed
+//!   factor as a straight future `k`);
 //! - with lanes, along one of the agent's routes ([`LaneGraph::routes`]: up to
 //!   [`MAX_ROUTES`], straightest first), route `k mod R`, at the same speed factor as a straight
 //!   future `k`, so that a future's speed means the same for every agent and each route gets
@@ -39,12 +42,31 @@ pub struct AnchorConfig {
     pub speed_max: f32,
     /// Vehicles on a lane follow its routes.
     pub follow_lanes: bool,
+    /// Turn rates of the straight futures (1: straight lines only).
+    pub turns: usize,
+    /// The largest of those turn rates, radians per second (left positive).
+    pub turn_rate_max: f32,
 }
 
 impl AnchorConfig {
     /// One straight constant-velocity anchor.
     pub fn straight() -> Self {
-        AnchorConfig { num_futures: 1, speed_min: 1.0, speed_max: 1.0, follow_lanes: false }
+        AnchorConfig {
+            num_futures: 1,
+            speed_min: 1.0,
+            speed_max: 1.0,
+            follow_lanes: false,
+            turns: 1,
+            turn_rate_max: 0.0,
+        }
+    }
+
+    /// Turn rate (radians per second) of straight future `k`: level `k mod turns` of rates
+    /// evenly spaced from `-turn_rate_max` to `turn_rate_max`, both ends included; 0 for one
+    /// level.
+    fn turn_rate(&self, k: usize) -> f32 {
+        let n = self.turns.max(1);
+        if n == 1 { 0.0 } else { self.turn_rate_max * (2.0 * (k % n) as f32 / (n - 1) as f32 - 1.0) }
     }
 
     /// Speed factor of future `j` of `m`: evenly spaced, both ends included.
@@ -86,6 +108,13 @@ pub(crate) fn future_anchors(
                     let moved = last.velocity[0].hypot(last.velocity[1]) * factor * (s - last.step) as f32 * dt;
                     along_route(&routes[k % r], last, moved)
                 }
+                // Past the last visible step `gap` is the seconds since it.
+                _ if config.turn_rate(k) != 0.0 && extrapolated != [0.0; 3] => {
+                    let angle = config.turn_rate(k) * gap;
+                    let turned = turned(extrapolated, angle);
+                    let p = [0, 1, 2].map(|c| anchor[c] - extrapolated[c] + turned[c] * factor);
+                    [p[0], p[1], p[2], angle_difference(heading + angle, 0.0)]
+                }
                 _ => {
                     let p = [0, 1, 2].map(|c| anchor[c] + extrapolated[c] * (factor - 1.0));
                     [p[0], p[1], p[2], heading]
@@ -94,6 +123,18 @@ pub(crate) fn future_anchors(
         }
     }
     (anchors, gaps)
+}
+
+/// A straight displacement `d` (constant velocity for some seconds) bent into the arc of the
+/// same length that turns by `angle` radians at a constant rate: `sin(a)/a` of it along `d` and
+/// `(1 − cos(a))/a` across it, to the left for a positive angle. `d` itself for no turn.
+fn turned(d: [f32; 3], angle: f32) -> [f32; 3] {
+    if angle.abs() < 1e-6 {
+        return d;
+    }
+    let (sin, cos) = angle.sin_cos();
+    let (along, across) = (sin / angle, (1.0 - cos) / angle);
+    [along * d[0] - across * d[1], along * d[1] + across * d[0], d[2]]
 }
 
 /// The routes of an agent whose last visible state is `last`, long enough for `horizon` seconds
@@ -259,7 +300,14 @@ mod tests {
         LaneGraph::new(&road, &SceneFrame { origin: [0.0; 3], heading: 0.0 })
     }
 
-    const SPEEDS: AnchorConfig = AnchorConfig { num_futures: 4, speed_min: 0.5, speed_max: 1.5, follow_lanes: true };
+    const SPEEDS: AnchorConfig = AnchorConfig {
+        num_futures: 4,
+        speed_min: 0.5,
+        speed_max: 1.5,
+        follow_lanes: true,
+        turns: 1,
+        turn_rate_max: 0.0,
+    };
 
     #[test]
     fn without_lanes_futures_go_straight_at_evenly_spaced_speed_factors() {
@@ -274,6 +322,55 @@ mod tests {
         assert_eq!(gaps, vec![0.0, 0.0, 1.0, 2.0]);
         // Visible steps are shared by every future.
         assert!((0..4).all(|k| anchors[k * 4 + 1] == [-20.0, 0.0, 0.0, 0.0]));
+    }
+
+    #[test]
+    fn straight_futures_fan_out_on_arcs_of_constant_turn_rate() {
+        // Three turn rates (−0.5, 0, 0.5 rad/s) over six futures at one speed: 10 m/s east from
+        // (0, 0), last seen at step 0; step 2 of 1 s.
+        let fan = AnchorConfig { num_futures: 6, follow_lanes: false, turns: 3, turn_rate_max: 0.5, ..SPEEDS };
+        let fan = AnchorConfig { speed_min: 1.0, speed_max: 1.0, ..fan };
+        let states = [state(0, 0.0, 0.0, 10.0, 0.0)];
+        let (anchors, gaps) = future_anchors(&states, AgentKind::Pedestrian, None, 3, 1.0, &fan);
+        assert_eq!(gaps, vec![0.0, 1.0, 2.0]);
+        let at = |k: usize, s: usize| anchors[k * 3 + s];
+        // Future 1 (and 4) is the middle level: straight on, 20 m.
+        assert_eq!(at(1, 2), [20.0, 0.0, 0.0, 0.0]);
+        assert_eq!(at(1, 2), at(4, 2));
+        // Future 2 turns left at 0.5 rad/s: after 2 s on the circle of radius v/ω = 20 m about
+        // (0, 20), heading 1 rad, 20 m of arc from the start.
+        let [x, y, _, h] = at(2, 2);
+        assert!((x - 20.0 * 1f32.sin()).abs() < 1e-3 && (y - 20.0 * (1.0 - 1f32.cos())).abs() < 1e-3, "{:?}", at(2, 2));
+        assert!((h - 1.0).abs() < 1e-5 && (x.hypot(y - 20.0) - 20.0).abs() < 1e-3);
+        // … and after 1 s half as far round.
+        let [x, y, _, h] = at(2, 1);
+        assert!((x - 20.0 * 0.5f32.sin()).abs() < 1e-3 && (y - 20.0 * (1.0 - 0.5f32.cos())).abs() < 1e-3);
+        assert!((h - 0.5).abs() < 1e-5);
+        // Future 0 is its mirror image, to the right.
+        let (l, r) = (at(2, 2), at(0, 2));
+        assert!((l[0] - r[0]).abs() < 1e-5 && (l[1] + r[1]).abs() < 1e-5 && (l[3] + r[3]).abs() < 1e-5, "{l:?} {r:?}");
+        // The visible step is every future's.
+        assert!((0..6).all(|k| at(k, 0) == [0.0, 0.0, 0.0, 0.0]));
+        // One turn level is the straight fan of speeds, exactly.
+        let one = AnchorConfig { turns: 1, ..fan };
+        let straight = AnchorConfig { turn_rate_max: 0.0, ..fan };
+        let (a, _) = future_anchors(&states, AgentKind::Pedestrian, None, 3, 1.0, &one);
+        let (b, _) = future_anchors(&states, AgentKind::Pedestrian, None, 3, 1.0, &straight);
+        assert!(a == b && a.iter().all(|p| p[1] == 0.0 && p[3] == 0.0));
+    }
+
+    #[test]
+    fn a_fan_leaves_lane_routes_and_a_goal_path_as_they_are() {
+        let lanes = lanes();
+        let fan = AnchorConfig { turns: 3, turn_rate_max: 0.5, ..SPEEDS };
+        let states = [state(1, -20.0, 0.5, 10.0, 0.0)];
+        let on_lane = |c: &AnchorConfig| future_anchors(&states, AgentKind::Vehicle, Some(&lanes), 4, 1.0, c).0;
+        assert_eq!(on_lane(&fan), on_lane(&SPEEDS));
+        // Towards a goal (a later visible step) and standing at it after: nothing to turn.
+        let goal = AnchorState { step: 2, position: [-5.0, 0.0, 0.0], velocity: [0.0; 2], heading: None };
+        let towards = [states[0], goal];
+        let no_lanes = |c: &AnchorConfig| future_anchors(&towards, AgentKind::Pedestrian, None, 4, 1.0, c).0;
+        assert_eq!(no_lanes(&fan), no_lanes(&SPEEDS));
     }
 
     #[test]

@@ -38,7 +38,7 @@ enum Command {
     /// Import real datasets (WOMD, WOMD tf.Example, Argoverse 2, INTERACTION, ETH/UCY) as scenes with an index.
     Import(import::ImportArgs),
     /// Train a model (paper defaults), with checkpoints, validation and a model card.
-    Train(train::TrainArgs),
+    Train(Box<train::TrainArgs>),
     /// Marginal and joint metrics of trained weights beside the constant-velocity baseline.
     Eval(eval::EvalArgs),
     /// Figures (SVG) of a model's prediction for every scene of a directory: futures with scores, recorded futures, goal, legend, scale bar.
@@ -61,7 +61,7 @@ fn main() -> anyhow::Result<()> {
         Command::Inspect(args) => inspect::run(args),
         Command::Info(args) => info::run(args),
         Command::Import(args) => import::run(args),
-        Command::Train(args) => train::run(args),
+        Command::Train(args) => train::run(*args),
         Command::Eval(args) => eval::run(args),
         Command::Render(args) => render::run(args),
         Command::Convert(args) => convert::run(args),

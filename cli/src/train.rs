@@ -299,6 +299,11 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     if let (Some(turns), Some(rate)) = (args.anchor_turns, args.anchor_turn_rate) {
         anyhow::ensure!(turns >= 2, "--anchor-turns must be at least 2 for a fan of paths, not {turns}");
         anyhow::ensure!(
+            turns <= model.num_futures,
+            "--anchor-turns {turns} needs at least as many futures (F = {}): future k takes turn rate k mod N",
+            model.num_futures
+        );
+        anyhow::ensure!(
             rate.is_finite() && rate > 0.0,
             "--anchor-turn-rate must be a positive number of radians per second, not {rate}"
         );

@@ -241,6 +241,41 @@ fn eval_anchors_alone_scores_the_anchors_whatever_the_weights() {
     assert!(pooled(&joint, "minADE").iter().zip(&j).any(|(a, b)| (a - b).abs() > 1e-3), "offsets removed");
 }
 
+/// `train --anchor-turns N --anchor-turn-rate R` writes the fan into the model's configuration
+/// (so `eval` and the app build the same anchors); a fan of one path, a non-positive rate and
+/// more turn rates than futures are refused by name, and either flag alone by clap.
+#[test]
+fn train_writes_a_fan_of_turning_anchors_into_the_model() {
+    let dir = temp_dir("fan");
+    let train = |extra: &[&str]| {
+        let mut cmd = bin();
+        cmd.arg("train").args(["--steps", "1", "--batch-size", "1", "--train-synthetic", "2", "--val-synthetic", "1"]);
+        cmd.args(["--futures", "6", "--tasks", "mp", "--id", "fan"]).arg("--run").arg(dir.join("run"));
+        cmd.arg("--export").arg(&dir).args(extra);
+        run(&mut cmd)
+    };
+    let (ok, _, err) = train(&["--anchor-turns", "3", "--anchor-turn-rate", "0.2"]);
+    assert!(ok, "{err}");
+    let card: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("fan.card.json")).expect("card")).expect("JSON");
+    let input = &card["config"]["input"];
+    assert_eq!(
+        (input["anchor_turns"].as_u64(), input["anchor_turn_rate_max"].as_f64()),
+        (Some(3), Some(0.2)),
+        "{card}"
+    );
+    for (extra, named) in [
+        (["--anchor-turns", "1", "--anchor-turn-rate", "0.2"], "--anchor-turns must be at least 2"),
+        (["--anchor-turns", "3", "--anchor-turn-rate", "0"], "--anchor-turn-rate must be a positive"),
+        (["--anchor-turns", "7", "--anchor-turn-rate", "0.2"], "needs at least as many futures"),
+    ] {
+        let (ok, _, err) = train(&extra);
+        assert!(!ok && err.contains(named), "{extra:?}: {err}");
+    }
+    let (ok, _, err) = train(&["--anchor-turns", "3"]);
+    assert!(!ok && err.contains("--anchor-turn-rate"), "{err}");
+}
+
 /// `widen` writes a model of twice the width and heads, with its card, that predicts what the
 /// trained one predicts (Net2WiderNet); a split outside [0, 1] is refused by name.
 #[test]

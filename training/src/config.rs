@@ -493,7 +493,10 @@ mod tests {
         for (k, v) in input.as_object().expect("object") {
             model.insert(k.clone(), v.clone());
         }
-        model.remove("lane_anchors");
+        // (Nor had it the fan of turning anchors, which came after the nesting.)
+        for later in ["lane_anchors", "anchor_turns", "anchor_turn_rate_max"] {
+            model.remove(later);
+        }
         TrainingConfig::fill_defaults(&mut old);
         let back: TrainingConfig = serde_json::from_value(old.clone()).expect("parse an older config");
         assert_eq!(back.decay_from_step, 0);

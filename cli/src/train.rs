@@ -131,6 +131,10 @@ pub struct TrainArgs {
     /// Label smoothing of the classification target.
     #[arg(long, default_value_t = 0.0)]
     label_smoothing: f64,
+    /// Largest rotation of the scene frame drawn for each training sample, in radians, uniform in
+    /// [-A, A] (default π/2, the paper's; π: any heading; 0: none).
+    #[arg(long, value_name = "A", default_value_t = std::f64::consts::FRAC_PI_2)]
+    max_rotation: f64,
     /// Weight of the best-future classification in the loss (the paper: 0.1). It alone decides
     /// which future is the most likely, so what a conditioned model's most likely future does
     /// when the conditioning changes rests on it.
@@ -316,6 +320,11 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     if let Some(stride) = args.time_stride {
         model.input.time_stride = stride;
     }
+    anyhow::ensure!(
+        (0.0..=std::f64::consts::PI).contains(&args.max_rotation),
+        "--max-rotation must lie in [0, π] radians, not {}",
+        args.max_rotation
+    );
     let preset = args.preset.to_possible_value().map(|v| v.get_name().to_string()).unwrap_or_default();
     let config = TrainingConfig::new(model.clone(), args.loss.formulation(), args.tasks, args.steps)
         .with_preset(preset.clone())
@@ -326,6 +335,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .with_average_from_step(args.average_from_step)
         .with_shards(args.shards)
         .with_label_smoothing(args.label_smoothing)
+        .with_max_rotation(args.max_rotation)
         .with_counterfactual_pairs(args.counterfactual_pairs)
         .with_reaction_weight(args.reaction_weight)
         .with_road_weight(args.road_weight)

@@ -276,6 +276,29 @@ fn train_writes_a_fan_of_turning_anchors_into_the_model() {
     assert!(!ok && err.contains("--anchor-turn-rate"), "{err}");
 }
 
+/// `train --max-rotation` sets the augmentation's largest rotation in the run's configuration;
+/// one outside [0, π] is refused by name.
+#[test]
+fn train_takes_the_largest_rotation_of_the_augmentation() {
+    let dir = temp_dir("rotation");
+    let train = |extra: &[&str]| {
+        let mut cmd = bin();
+        cmd.arg("train").args(["--steps", "1", "--batch-size", "1", "--train-synthetic", "2", "--val-synthetic", "1"]);
+        cmd.args(["--tasks", "mp"]).arg("--run").arg(dir.join("run")).args(extra);
+        run(&mut cmd)
+    };
+    let (ok, _, err) = train(&["--max-rotation", "3.1"]);
+    assert!(ok, "{err}");
+    let config: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("run/training.json")).expect("training.json"))
+            .expect("JSON");
+    assert_eq!(config["max_rotation"].as_f64(), Some(3.1), "{config}");
+    for bad in ["--max-rotation=4", "--max-rotation=-0.1"] {
+        let (ok, _, err) = train(&[bad]);
+        assert!(!ok && err.contains("--max-rotation must lie in [0, π]"), "{bad}: {err}");
+    }
+}
+
 /// `widen` writes a model of twice the width and heads, with its card, that predicts what the
 /// trained one predicts (Net2WiderNet); a split outside [0, 1] is refused by name.
 #[test]

@@ -7,7 +7,9 @@
 # runs/eth-ucy/. Skips with a message without ../shared/data. Each batch is split into SHARDS
 # data-parallel shards, one per core (default 2; SHARDS=1 for one whole-batch step). TRAIN_ARGS
 # adds to every `train` command (e.g. TRAIN_ARGS="--anchor-turns 5 --anchor-turn-rate 0.15", the
-# fan of anchors of the README's table); OUT moves the output folder.
+# fan of anchors of the README's table); OUT moves the output folder; VALIDATE_EVERY validates
+# more often than once at the end (e.g. with TRAIN_ARGS="--keep-best minADE", which then exports
+# the best validated weights).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DATA=../shared/data/eth_ucy
@@ -31,7 +33,7 @@ for s in "${SCENES[@]}"; do
   start=$(date +%s)
   $B train --preset small --time-stride 1 --futures 20 --loss marginal --tasks mp \
     --train "$OUT/$s/train" --val "$OUT/$s/val100" --steps "$STEPS" --batch-size 8 --lr 1e-3 \
-    --validate-every "$STEPS" --checkpoint-every 100 --run "$OUT/$s/run" --export "$OUT/$s" --id "$s" \
+    --validate-every "${VALIDATE_EVERY:-$STEPS}" --checkpoint-every 100 --run "$OUT/$s/run" --export "$OUT/$s" --id "$s" \
     --shards "${SHARDS:-2}" ${TRAIN_ARGS:-} > "$OUT/$s/train.log" 2>&1
   echo "$s: trained in $(( $(date +%s) - start )) s"
   # Best-of-20 per pedestrian (the published protocol) and scored jointly, one future index for

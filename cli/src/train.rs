@@ -118,6 +118,12 @@ pub struct TrainArgs {
     /// checkpoints hold both (0: none; a resumed run may add it).
     #[arg(long, default_value_t = 0)]
     average_from_step: usize,
+    /// Keep the weights of the best validation by this metric (minADE, minFDE, MR, mAP,
+    /// minSADE, minSFDE, SMR or overlapRate; bare: at the longest horizon, or e.g. minADE@3s) in
+    /// the run's checkpoints/best and export them in place of the last (or averaged) weights.
+    /// Needs --val or --val-synthetic; a resumed run may add, change or drop it.
+    #[arg(long, value_name = "METRIC")]
+    keep_best: Option<String>,
     /// Data-parallel shards of each batch, one thread and model replica each, gradients summed
     /// (batch norm's batch statistics become per shard). A resumed run may change it.
     #[arg(long, default_value_t = 1)]
@@ -325,6 +331,10 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         "--max-rotation must lie in [0, π] radians, not {}",
         args.max_rotation
     );
+    anyhow::ensure!(
+        args.keep_best.is_none() || !args.val_dirs.is_empty() || args.val_synthetic.is_some(),
+        "--keep-best needs validation scenes to keep the best weights by: --val DIR or --val-synthetic N"
+    );
     let preset = args.preset.to_possible_value().map(|v| v.get_name().to_string()).unwrap_or_default();
     let config = TrainingConfig::new(model.clone(), args.loss.formulation(), args.tasks, args.steps)
         .with_preset(preset.clone())
@@ -333,6 +343,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .with_decay_from_step(args.decay_from_step)
         .with_decay_final_fraction(args.decay_final_fraction)
         .with_average_from_step(args.average_from_step)
+        .with_keep_best(args.keep_best.clone())
         .with_shards(args.shards)
         .with_label_smoothing(args.label_smoothing)
         .with_max_rotation(args.max_rotation)
@@ -401,6 +412,20 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             steps.end() + 1 - steps.start()
         );
     }
+    if let Some(best) = &outcome.best {
+        eprintln!(
+            "the model is the best validated weights: step {} of {} ({} {:.4}, the last validation {})",
+            best.step,
+            outcome.steps,
+            best.metric,
+            best.value,
+            outcome
+                .validation
+                .as_ref()
+                .and_then(|v| v.metrics.get(&best.metric))
+                .map_or("none".to_string(), |v| format!("{v:.4}"))
+        );
+    }
     if let Some(dir) = &args.export {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let id = args.id.clone().unwrap_or_else(|| format!("{:?}", args.loss).to_lowercase());
@@ -466,13 +491,17 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                             args.kind_weights.iter().map(|w| format!("{}×{}", w.kind, w.weight)).collect();
                         format!(", loss weighted {}", w.join(", "))
                     },
-                    match &outcome.averaged {
-                        Some(steps) => format!(
+                    match (&outcome.averaged, &outcome.best) {
+                        (_, Some(best)) => format!(
+                            ", the best validated weights: step {} of {} by {} ({:.4})",
+                            best.step, outcome.steps, best.metric, best.value
+                        ),
+                        (Some(steps), None) => format!(
                             ", the weights averaged over steps {}-{} (stochastic weight averaging)",
                             steps.start(),
                             steps.end()
                         ),
-                        None => String::new(),
+                        (None, None) => String::new(),
                     }
                 ),
                 steps: outcome.steps,
@@ -483,7 +512,11 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                 backend: args.backend.name(),
                 command,
             },
-            validation: outcome.validation.map(|v| v.metrics).unwrap_or_default(),
+            // The exported weights' validation: the kept best's, else the last.
+            validation: match &outcome.best {
+                Some(best) => best.metrics.clone(),
+                None => outcome.validation.map(|v| v.metrics).unwrap_or_default(),
+            },
             validation_data: val_set.map(|v| v.describe()).unwrap_or_else(|| "none".into()),
         };
         let weights_path = dir.join(format!("{id}.{}", weights::FILE_EXTENSION));

@@ -15,6 +15,14 @@ fn temp_dir(tag: &str) -> PathBuf {
     dir
 }
 
+/// `train` on two synthetic training scenes, a batch of one, MP only, into the run directory `run`
+/// (the data and run a test needs beyond that in `extra`).
+fn train_synthetic(run_dir: &Path, steps: usize, extra: &[&str]) -> (bool, String, String) {
+    let mut cmd = bin();
+    cmd.arg("train").args(["--steps", &steps.to_string(), "--batch-size", "1", "--train-synthetic", "2"]);
+    run(cmd.args(["--tasks", "mp"]).arg("--run").arg(run_dir).args(extra))
+}
+
 fn run(cmd: &mut Command) -> (bool, String, String) {
     let out = cmd.output().expect("the binary runs");
     (
@@ -247,12 +255,10 @@ fn eval_anchors_alone_scores_the_anchors_whatever_the_weights() {
 #[test]
 fn train_writes_a_fan_of_turning_anchors_into_the_model() {
     let dir = temp_dir("fan");
+    let export = dir.to_str().expect("a UTF-8 temporary directory");
     let train = |extra: &[&str]| {
-        let mut cmd = bin();
-        cmd.arg("train").args(["--steps", "1", "--batch-size", "1", "--train-synthetic", "2", "--val-synthetic", "1"]);
-        cmd.args(["--futures", "6", "--tasks", "mp", "--id", "fan"]).arg("--run").arg(dir.join("run"));
-        cmd.arg("--export").arg(&dir).args(extra);
-        run(&mut cmd)
+        let args = [&["--val-synthetic", "1", "--futures", "6", "--id", "fan", "--export", export], extra].concat();
+        train_synthetic(&dir.join("run"), 1, &args)
     };
     let (ok, _, err) = train(&["--anchor-turns", "3", "--anchor-turn-rate", "0.2"]);
     assert!(ok, "{err}");
@@ -281,12 +287,7 @@ fn train_writes_a_fan_of_turning_anchors_into_the_model() {
 #[test]
 fn train_takes_the_largest_rotation_of_the_augmentation() {
     let dir = temp_dir("rotation");
-    let train = |extra: &[&str]| {
-        let mut cmd = bin();
-        cmd.arg("train").args(["--steps", "1", "--batch-size", "1", "--train-synthetic", "2", "--val-synthetic", "1"]);
-        cmd.args(["--tasks", "mp"]).arg("--run").arg(dir.join("run")).args(extra);
-        run(&mut cmd)
-    };
+    let train = |extra: &[&str]| train_synthetic(&dir.join("run"), 1, &[&["--val-synthetic", "1"], extra].concat());
     let (ok, _, err) = train(&["--max-rotation", "3.1"]);
     assert!(ok, "{err}");
     let config: serde_json::Value =
@@ -297,6 +298,33 @@ fn train_takes_the_largest_rotation_of_the_augmentation() {
         let (ok, _, err) = train(&[bad]);
         assert!(!ok && err.contains("--max-rotation must lie in [0, π]"), "{bad}: {err}");
     }
+}
+
+/// `train --keep-best METRIC` exports the weights of the run's best validation (its card says which
+/// step and holds that validation's figures, its run keeps them in checkpoints/best); a metric
+/// that is not one and a run without validation scenes are refused by name.
+#[test]
+fn train_keeps_and_exports_the_best_validated_weights() {
+    let dir = temp_dir("best");
+    let export = dir.to_str().expect("a UTF-8 temporary directory");
+    let args = ["--val-synthetic", "1", "--validate-every", "1", "--lr", "0.05", "--id", "best", "--export", export];
+    let (ok, _, err) = train_synthetic(&dir.join("run"), 3, &[&args[..], &["--keep-best", "minADE"]].concat());
+    assert!(ok, "{err}");
+    let read = |path: PathBuf| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(&path).expect("written")).expect("JSON")
+    };
+    let best = read(dir.join("run/checkpoints/best/best.json"));
+    let step = best["step"].as_u64().expect("the best step");
+    assert!((1..=3).contains(&step) && best["metric"].as_str().is_some_and(|m| m.starts_with("minADE@")), "{best}");
+    let card = read(dir.join("best.card.json"));
+    let tasks = card["training"]["tasks"].as_str().expect("tasks");
+    assert!(tasks.contains(&format!("the best validated weights: step {step} of 3 by minADE@")), "{tasks}");
+    assert_eq!(card["validation"], best["metrics"], "the card holds the kept weights' validation");
+    assert!(err.contains(&format!("the model is the best validated weights: step {step} of 3")), "{err}");
+    let (ok, _, err) = train_synthetic(&dir.join("bad"), 1, &["--val-synthetic", "1", "--keep-best", "ADE"]);
+    assert!(!ok && err.contains("\"ADE\" is not a validation metric"), "{err}");
+    let (ok, _, err) = train_synthetic(&dir.join("none"), 1, &["--keep-best", "minADE"]);
+    assert!(!ok && err.contains("--keep-best needs validation scenes"), "{err}");
 }
 
 /// `widen` writes a model of twice the width and heads, with its card, that predicts what the

@@ -170,6 +170,12 @@ pub struct TrainingConfig {
     /// the step the run resumes from. Default: 0.
     #[config(default = 0)]
     pub average_from_step: usize,
+    /// Keep the best validated weights by this validation metric (`minADE`, `minADE@3s`, …:
+    /// [`crate::best_checkpoint`]) in `RUN/checkpoints/best` and export them in place of the last
+    /// (or averaged) weights; needs a validation set. A resumed run may add, change or drop it,
+    /// like `steps`. Default: none (the last weights are the model).
+    #[config(default = "None")]
+    pub keep_best: Option<String>,
     /// Data-parallel shards of each batch, each on its own thread with its own replica of the
     /// model, gradients summed (`crate::shards`). Batch norm's batch statistics are then per
     /// shard. Default: 1 (the whole batch on one thread).
@@ -290,6 +296,7 @@ impl TrainingConfig {
         given.entry("decay_from_step").or_insert(defaults.decay_from_step.into());
         given.entry("decay_final_fraction").or_insert(defaults.decay_final_fraction.into());
         given.entry("average_from_step").or_insert(defaults.average_from_step.into());
+        given.entry("keep_best").or_insert(serde_json::Value::Null);
         given.entry("shards").or_insert(defaults.shards.into());
         given.entry("counterfactual_pairs").or_insert(defaults.counterfactual_pairs.into());
         given.entry("reaction_weight").or_insert(defaults.reaction_weight.into());
@@ -364,6 +371,9 @@ impl TrainingConfig {
                 "the weight average starts at step {} but the run ends at {}",
                 self.average_from_step, self.steps
             ));
+        }
+        if let Some(metric) = &self.keep_best {
+            crate::best_checkpoint::check_name(metric)?;
         }
         if 2 * self.counterfactual_pairs > self.batch_size {
             return Err(format!(
@@ -513,6 +523,15 @@ mod tests {
             serde_json::from_str(&serde_json::to_string(&today).expect("json")).expect("value");
         TrainingConfig::fill_defaults(&mut today);
         assert_eq!(old, today);
+    }
+
+    #[test]
+    fn keep_best_names_a_validation_metric() {
+        let c = TrainingConfig::new(ModelConfig::small(), LossFormulation::Joint, Tasks::Multitask, 10);
+        assert!(c.clone().with_keep_best(Some("minADE".into())).check().is_ok());
+        assert!(c.clone().with_keep_best(Some("mAP@3s".into())).check().is_ok());
+        let refused = c.with_keep_best(Some("ade@3s".into())).check().unwrap_err();
+        assert!(refused.contains("\"ade@3s\" is not a validation metric"), "{refused}");
     }
 
     #[test]

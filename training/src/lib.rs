@@ -1,12 +1,13 @@
 //! Native training and evaluation of the Scene Transformer (`model`): the data a run reads
 //! ([`dataset`]), the batches it builds ([`sampler`]), the optimiser step ([`optimizer`]), the loop
 //! with its log and checkpoints ([`trainer`], [`checkpoint`]; the weight average it may export:
-//! [`weight_average`]) and the metrics tables
+//! [`weight_average`]; the best validated weights it may export instead: [`best_checkpoint`]) and the metrics tables
 //! ([`evaluate`]; what goal conditioning learned: [`goal_path`]); the counterfactual pairs' reaction
 //! loss ([`reaction_loss`]); the browsable evaluation report of `eval --report` ([`report`]). The `scene-transformer` CLI only parses flags, picks the device and shows
 //! progress.
 
 pub mod av_dependence;
+pub mod best_checkpoint;
 pub mod checkpoint;
 pub mod config;
 pub mod counterfactual;

@@ -2,6 +2,7 @@
 //! Adam with linear warm-up, a JSON-lines metrics log, validation every N steps and atomic
 //! checkpoints every N steps, resumable to the step.
 
+use crate::best_checkpoint::{self, BestValidation};
 use crate::checkpoint::{self, CheckpointError, CheckpointState};
 use crate::config::TrainingConfig;
 use crate::dataset::SceneSet;
@@ -49,6 +50,8 @@ pub enum TrainError {
     InitWeights { path: PathBuf, reason: String },
     #[error("weight average: {0}")]
     Average(#[from] model::artifact::weights::WeightsError),
+    #[error("{0}")]
+    KeepBest(String),
 }
 
 /// One logged optimiser step.
@@ -104,8 +107,11 @@ pub struct TrainOutcome {
     pub wall_seconds: f64,
     /// Training throughput of this segment.
     pub scenes_per_second: f64,
-    /// The last validation, if a validation set was given.
+    /// The last validation, if a validation set was given (of the last or averaged weights).
     pub validation: Option<ValidationRecord>,
+    /// With [`TrainingConfig::keep_best`]: the validation of the kept weights, [`Self::model`]
+    /// ([`crate::best_checkpoint`]).
+    pub best: Option<BestValidation>,
 }
 
 /// The headline figures of an evaluation, keyed `metric@horizon` (and `cv_` for the baseline).
@@ -186,6 +192,9 @@ pub fn train(
     if train_set.is_empty() {
         return Err(TrainError::EmptyTrainingSet);
     }
+    if config.keep_best.is_some() && validation.is_none() {
+        return Err(TrainError::Config("keep_best needs a validation set to keep the best weights by".into()));
+    }
     let io = |path: &Path| {
         let path = path.to_path_buf();
         move |source| TrainError::Io { path, source }
@@ -202,7 +211,8 @@ pub fn train(
                 let mut v: serde_json::Value = serde_json::from_str(text).unwrap_or_default();
                 TrainingConfig::fill_defaults(&mut v);
                 if let Some(o) = v.as_object_mut() {
-                    for schedule in ["steps", "decay_from_step", "decay_final_fraction", "average_from_step", "shards"]
+                    for schedule in
+                        ["steps", "decay_from_step", "decay_final_fraction", "average_from_step", "shards", "keep_best"]
                     {
                         o.remove(schedule);
                     }
@@ -258,6 +268,31 @@ pub fn train(
         elapsed_before = ckpt.state.elapsed_seconds;
     }
     let mut log = MetricsLog::open(run, resume.then_some(start))?;
+    // The best a resumed run had seen by its checkpoint's step, by the metric it keeps now; any
+    // other (a fresh run's leftover, a later step's, another metric's) goes. A run that keeps
+    // none leaves the directory alone.
+    let mut best = None;
+    if let Some(spec) = &config.keep_best {
+        if resume {
+            best = best_checkpoint::read(run)?
+                .filter(|b| b.step <= start && (&b.metric == spec || b.metric.starts_with(&format!("{spec}@"))));
+        }
+        if best.is_none() {
+            best_checkpoint::remove(run)?;
+        }
+    }
+    let keep_if_best =
+        |model: &SceneTransformer, v: &ValidationRecord, best: &mut Option<BestValidation>| -> Result<(), TrainError> {
+            let Some(spec) = &config.keep_best else { return Ok(()) };
+            if best.as_ref().is_some_and(|b| !b.beaten_by(&v.metrics)) {
+                return Ok(());
+            }
+            let metric = best_checkpoint::resolve(spec, &v.metrics).map_err(TrainError::KeepBest)?;
+            let kept = BestValidation { step: v.step, value: v.metrics[&metric], metric, metrics: v.metrics.clone() };
+            best_checkpoint::save(run, model, &config.model, &kept)?;
+            *best = Some(kept);
+            Ok(())
+        };
     let loss_config = StepLoss {
         loss: LossConfig::new(config.loss)
             .with_classification_weight(config.classification_weight)
@@ -343,6 +378,7 @@ pub fn train(
             {
                 log.write("validation", &v)?;
                 observer.validation(&v);
+                keep_if_best(&model, &v, &mut best)?;
                 last_validation = Some(v);
             }
             if (config.checkpoint_every > 0 && done.is_multiple_of(config.checkpoint_every)) || last {
@@ -362,14 +398,23 @@ pub fn train(
     let seconds = began.elapsed().as_secs_f64();
     let steps_run = config.steps.saturating_sub(start);
     let averaged = average.as_ref().map(|a| a.first_step()..=a.last_step());
-    let model = match &average {
+    let mut model = match &average {
         Some(mean) => mean.model(&model)?,
         None => model.valid(),
     };
     if let Some(v) = validate(&model, config.steps)? {
         log.write("validation", &v)?;
         observer.validation(&v);
+        keep_if_best(&model, &v, &mut best)?;
         last_validation = Some(v);
+    }
+    if config.keep_best.is_some() {
+        // The kept weights, read back as they were written (the last validation left the best).
+        let (kept, record) = best_checkpoint::load(run, &config.model, device)?.ok_or_else(|| {
+            TrainError::KeepBest(format!("{} has no best weights", best_checkpoint::best_dir(run).display()))
+        })?;
+        model = kept;
+        best = Some(record);
     }
     Ok(TrainOutcome {
         model,
@@ -378,5 +423,6 @@ pub fn train(
         wall_seconds: elapsed_before + seconds,
         scenes_per_second: (steps_run * config.batch_size) as f64 / seconds.max(1e-9),
         validation: last_validation,
+        best,
     })
 }

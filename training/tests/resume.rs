@@ -121,3 +121,55 @@ fn weight_average_is_the_mean_of_the_steps_and_survives_a_resume() {
         std::fs::remove_dir_all(dir).ok();
     }
 }
+
+/// With `keep_best`, a run exports the weights of its best validation (the first of the lowest
+/// minADE at the longest horizon among those it logged), as written to `checkpoints/best`, not its
+/// last weights; it needs a validation set; and a run resumed after its best validation keeps it.
+#[test]
+fn keep_best_exports_the_best_validated_weights_and_survives_a_resume() {
+    let _turn = ONE_RUN_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let device = Device::flex();
+    let scenes = SceneSet::synthetic(13, Split::Train, 0, 3).materialize().expect("scenes");
+    let val = SceneSet::synthetic(13, Split::Val, 0, 2).materialize().expect("validation scenes");
+    // A learning rate far too high for the model (0.3), so that later steps validate worse and
+    // the best is not the last (at 0.05 each step was better than the one before).
+    let kept =
+        |steps| config(steps).with_learning_rate(0.3).with_validate_every(1).with_keep_best(Some("minADE".into()));
+    let err = train(&kept(4), &scenes, None, &tmp("best-none"), false, &device, &mut Silent).err().expect("refused");
+    assert!(err.to_string().contains("needs a validation set"), "{err}");
+    let straight = tmp("best-straight");
+    let whole = train(&kept(4), &scenes, Some(&val), &straight, false, &device, &mut Silent).expect("train");
+    let best = whole.best.clone().expect("a best validation");
+    assert!(best.metric.starts_with("minADE@"), "{}", best.metric);
+    let log = std::fs::read_to_string(straight.join("metrics.jsonl")).expect("log");
+    let validations: Vec<(u64, f64)> = log
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter(|v| v["kind"] == "validation")
+        .map(|v| (v["step"].as_u64().expect("step"), v["metrics"][&best.metric].as_f64().expect("the metric")))
+        .collect();
+    assert_eq!(validations.iter().map(|v| v.0).collect::<Vec<_>>(), vec![1, 2, 3, 4]);
+    let first_lowest = validations.iter().fold(validations[0], |b, &v| if v.1 < b.1 { v } else { b });
+    assert_eq!((best.step as u64, best.value), first_lowest, "{validations:?}");
+    assert!(best.step < 4, "the best is the last validation, the test shows nothing: {validations:?}");
+    assert_eq!(whole.validation.as_ref().map(|v| v.step), Some(4), "the last validation is the last step's");
+    let read = |path: std::path::PathBuf| {
+        let bytes = std::fs::read(&path).expect("weights");
+        parameter_values(&model::artifact::weights::from_bytes(&bytes, &device).expect("weights").1)
+    };
+    let exported = parameter_values(&whole.model);
+    assert_eq!(read(straight.join("checkpoints/best/model.stw")), exported);
+    let last = read(straight.join("checkpoints/step-000004/model.stw"));
+    let moved = last.iter().zip(&exported).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    assert!(moved > 1e-4, "the exported weights are the last ones (they differ by {moved})");
+    let split = tmp("best-split");
+    train(&kept(2), &scenes, Some(&val), &split, false, &device, &mut Silent).expect("first half");
+    let resumed = train(&kept(4), &scenes, Some(&val), &split, true, &device, &mut Silent).expect("resume");
+    assert_eq!(resumed.best.as_ref().map(|b| b.step), Some(best.step));
+    let diff =
+        exported.iter().zip(&parameter_values(&resumed.model)).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    assert!(diff < 1e-5, "the resumed run's best weights differ by {diff}");
+    for dir in [straight, split] {
+        std::fs::remove_dir_all(dir).ok();
+    }
+}

@@ -124,6 +124,10 @@ pub struct TrainArgs {
     /// Needs --val or --val-synthetic; a resumed run may add, change or drop it.
     #[arg(long, value_name = "METRIC")]
     keep_best: Option<String>,
+    /// The validation's horizons in seconds, comma-separated (default: 3, 5, 8 where the
+    /// validation scenes' future reaches, as `eval`'s --horizons).
+    #[arg(long, value_delimiter = ',', value_name = "SECONDS")]
+    val_horizons: Option<Vec<f32>>,
     /// Data-parallel shards of each batch, one thread and model replica each, gradients summed
     /// (batch norm's batch statistics become per shard). A resumed run may change it.
     #[arg(long, default_value_t = 1)]
@@ -344,6 +348,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .with_decay_final_fraction(args.decay_final_fraction)
         .with_average_from_step(args.average_from_step)
         .with_keep_best(args.keep_best.clone())
+        .with_validation_horizons(args.val_horizons.clone())
         .with_shards(args.shards)
         .with_label_smoothing(args.label_smoothing)
         .with_max_rotation(args.max_rotation)
@@ -404,7 +409,10 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         outcome.scenes_per_second,
         args.run.display()
     );
-    if let Some(steps) = &outcome.averaged {
+    // The weight average is the model unless an earlier validation's weights were kept instead.
+    let exported_average =
+        outcome.averaged.as_ref().filter(|_| outcome.best.as_ref().is_none_or(|b| b.step == outcome.steps));
+    if let Some(steps) = exported_average {
         eprintln!(
             "the model is the mean of the weights after steps {} to {} ({} steps)",
             steps.start(),
@@ -491,18 +499,24 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                             args.kind_weights.iter().map(|w| format!("{}×{}", w.kind, w.weight)).collect();
                         format!(", loss weighted {}", w.join(", "))
                     },
-                    match (&outcome.averaged, &outcome.best) {
-                        (_, Some(best)) => format!(
-                            ", the best validated weights: step {} of {} by {} ({:.4})",
-                            best.step, outcome.steps, best.metric, best.value
-                        ),
-                        (Some(steps), None) => format!(
-                            ", the weights averaged over steps {}-{} (stochastic weight averaging)",
-                            steps.start(),
-                            steps.end()
-                        ),
-                        (None, None) => String::new(),
-                    }
+                    format!(
+                        "{}{}",
+                        match exported_average {
+                            Some(steps) => format!(
+                                ", the weights averaged over steps {}-{} (stochastic weight averaging)",
+                                steps.start(),
+                                steps.end()
+                            ),
+                            None => String::new(),
+                        },
+                        match &outcome.best {
+                            Some(best) => format!(
+                                ", the best validated weights: step {} of {} by {} ({:.4})",
+                                best.step, outcome.steps, best.metric, best.value
+                            ),
+                            None => String::new(),
+                        }
+                    )
                 ),
                 steps: outcome.steps,
                 batch_size: args.batch_size,

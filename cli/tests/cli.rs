@@ -301,30 +301,36 @@ fn train_takes_the_largest_rotation_of_the_augmentation() {
 }
 
 /// `train --keep-best METRIC` exports the weights of the run's best validation (its card says which
-/// step and holds that validation's figures, its run keeps them in checkpoints/best); a metric
-/// that is not one and a run without validation scenes are refused by name.
+/// step and holds that validation's figures, its run keeps them in checkpoints/best), validated
+/// at the horizons `--val-horizons` names; a metric that is not one, a run without validation
+/// scenes and a horizon that is not a positive time are refused by name.
 #[test]
 fn train_keeps_and_exports_the_best_validated_weights() {
     let dir = temp_dir("best");
     let export = dir.to_str().expect("a UTF-8 temporary directory");
     let args = ["--val-synthetic", "1", "--validate-every", "1", "--lr", "0.05", "--id", "best", "--export", export];
-    let (ok, _, err) = train_synthetic(&dir.join("run"), 3, &[&args[..], &["--keep-best", "minADE"]].concat());
+    let kept = ["--keep-best", "minADE", "--val-horizons", "4.8"];
+    let (ok, _, err) = train_synthetic(&dir.join("run"), 3, &[&args[..], &kept].concat());
     assert!(ok, "{err}");
     let read = |path: PathBuf| -> serde_json::Value {
         serde_json::from_str(&std::fs::read_to_string(&path).expect("written")).expect("JSON")
     };
     let best = read(dir.join("run/checkpoints/best/best.json"));
     let step = best["step"].as_u64().expect("the best step");
-    assert!((1..=3).contains(&step) && best["metric"].as_str().is_some_and(|m| m.starts_with("minADE@")), "{best}");
+    assert!((1..=3).contains(&step) && best["metric"] == "minADE@4.8s", "{best}");
+    let horizons: Vec<&String> = best["metrics"].as_object().expect("figures").keys().collect();
+    assert!(horizons.iter().all(|k| !k.contains('@') || k.ends_with("@4.8s")), "{horizons:?}");
     let card = read(dir.join("best.card.json"));
     let tasks = card["training"]["tasks"].as_str().expect("tasks");
-    assert!(tasks.contains(&format!("the best validated weights: step {step} of 3 by minADE@")), "{tasks}");
+    assert!(tasks.contains(&format!("the best validated weights: step {step} of 3 by minADE@4.8s")), "{tasks}");
     assert_eq!(card["validation"], best["metrics"], "the card holds the kept weights' validation");
     assert!(err.contains(&format!("the model is the best validated weights: step {step} of 3")), "{err}");
     let (ok, _, err) = train_synthetic(&dir.join("bad"), 1, &["--val-synthetic", "1", "--keep-best", "ADE"]);
     assert!(!ok && err.contains("\"ADE\" is not a validation metric"), "{err}");
     let (ok, _, err) = train_synthetic(&dir.join("none"), 1, &["--keep-best", "minADE"]);
     assert!(!ok && err.contains("--keep-best needs validation scenes"), "{err}");
+    let (ok, _, err) = train_synthetic(&dir.join("late"), 1, &["--val-synthetic", "1", "--val-horizons", "3,0"]);
+    assert!(!ok && err.contains("validation horizon 0 is not a positive number"), "{err}");
 }
 
 /// `widen` writes a model of twice the width and heads, with its card, that predicts what the

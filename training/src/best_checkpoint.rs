@@ -14,8 +14,8 @@
 //! the steps). In a run that averages weights ([`crate::weight_average`]) the validations during
 //! training see the live weights and the last one the average; the best of them is kept.
 
-use crate::checkpoint::{self, CheckpointError};
-use model::artifact::weights::{self, Precision};
+use crate::checkpoint::{self, CheckpointError, io};
+use model::artifact::weights;
 use model::{ModelConfig, SceneTransformer};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -92,10 +92,6 @@ pub fn best_dir(run: &Path) -> PathBuf {
     checkpoint::checkpoints_dir(run).join("best")
 }
 
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> CheckpointError + '_ {
-    move |source| CheckpointError::Io { path: path.to_path_buf(), source }
-}
-
 /// Replaces the run's best weights with `model`, validated as `best` says.
 pub fn save(
     run: &Path,
@@ -104,20 +100,9 @@ pub fn save(
     best: &BestValidation,
 ) -> Result<(), CheckpointError> {
     let dir = best_dir(run);
-    let tmp = dir.with_extension("partial");
-    if tmp.exists() {
-        std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
-    }
-    std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
-    let bytes = weights::to_bytes(model, config, Precision::F32)
-        .map_err(|e| CheckpointError::Invalid { path: tmp.clone(), reason: e.to_string() })?;
-    std::fs::write(tmp.join("model.stw"), bytes).map_err(io(&tmp))?;
+    let weights = checkpoint::weights_file(model, config, &dir)?;
     let json = serde_json::to_vec_pretty(best).expect("best validation serialises");
-    std::fs::write(tmp.join("best.json"), json).map_err(io(&tmp))?;
-    if dir.exists() {
-        std::fs::remove_dir_all(&dir).map_err(io(&dir))?;
-    }
-    std::fs::rename(&tmp, &dir).map_err(io(&dir))
+    checkpoint::write_dir_atomically(&dir, &[("model.stw", &weights), ("best.json", &json)])
 }
 
 /// The run's best validation so far, if it kept one (`best.json` alone; [`load`] reads the weights).

@@ -6,6 +6,7 @@
 //! RUN/checkpoints/step-000400/ model.stw (weights), optimizer.bin (Adam state), state.json,
 //!                               average.stw (the weight average, when the run keeps one)
 //! RUN/checkpoints/latest       the name of the newest complete checkpoint
+//! RUN/checkpoints/best/        the best validated weights, with `keep_best` (crate::best_checkpoint)
 //! ```
 //!
 //! A checkpoint directory is written under a temporary name and renamed into place, then
@@ -26,7 +27,7 @@ pub enum CheckpointError {
     Invalid { path: PathBuf, reason: String },
 }
 
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> CheckpointError + '_ {
+pub(crate) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> CheckpointError + '_ {
     move |source| CheckpointError::Io { path: path.to_path_buf(), source }
 }
 
@@ -50,6 +51,34 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError
     std::fs::rename(&tmp, path).map_err(io(path))
 }
 
+/// Writes `files` (name, bytes) as the directory `final_dir`: under `<final_dir>.partial`, then
+/// renamed into place, an older `final_dir` replaced, so that a reader finds the old directory or
+/// the new one whole.
+pub(crate) fn write_dir_atomically(final_dir: &Path, files: &[(&str, &[u8])]) -> Result<(), CheckpointError> {
+    let tmp = final_dir.with_extension("partial");
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
+    }
+    std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
+    for (name, bytes) in files {
+        std::fs::write(tmp.join(name), bytes).map_err(io(&tmp))?;
+    }
+    if final_dir.exists() {
+        std::fs::remove_dir_all(final_dir).map_err(io(final_dir))?;
+    }
+    std::fs::rename(&tmp, final_dir).map_err(io(final_dir))
+}
+
+/// `model`'s weights file (f32), an error naming the directory `dir` it is for.
+pub(crate) fn weights_file(
+    model: &SceneTransformer,
+    config: &ModelConfig,
+    dir: &Path,
+) -> Result<Vec<u8>, CheckpointError> {
+    weights::to_bytes(model, config, Precision::F32)
+        .map_err(|e| CheckpointError::Invalid { path: dir.to_path_buf(), reason: e.to_string() })
+}
+
 /// The checkpoints directory of a run.
 pub fn checkpoints_dir(run: &Path) -> PathBuf {
     run.join("checkpoints")
@@ -67,27 +96,16 @@ pub fn save(
     let dir = checkpoints_dir(run);
     std::fs::create_dir_all(&dir).map_err(io(&dir))?;
     let name = format!("step-{:06}", state.step);
-    let tmp = dir.join(format!("{name}.partial"));
-    if tmp.exists() {
-        std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
-    }
-    std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
-    let weights = weights::to_bytes(model, config, Precision::F32)
-        .map_err(|e| CheckpointError::Invalid { path: tmp.clone(), reason: e.to_string() })?;
-    std::fs::write(tmp.join("model.stw"), weights).map_err(io(&tmp))?;
-    if let Some(average) = average {
-        let bytes = weights::to_bytes(average, config, Precision::F32)
-            .map_err(|e| CheckpointError::Invalid { path: tmp.clone(), reason: e.to_string() })?;
-        std::fs::write(tmp.join("average.stw"), bytes).map_err(io(&tmp))?;
-    }
-    std::fs::write(tmp.join("optimizer.bin"), optimizer).map_err(io(&tmp))?;
-    let json = serde_json::to_vec_pretty(state).expect("state serialises");
-    std::fs::write(tmp.join("state.json"), json).map_err(io(&tmp))?;
     let final_dir = dir.join(&name);
-    if final_dir.exists() {
-        std::fs::remove_dir_all(&final_dir).map_err(io(&final_dir))?;
+    let weights = weights_file(model, config, &final_dir)?;
+    let mean = average.map(|a| weights_file(a, config, &final_dir)).transpose()?;
+    let json = serde_json::to_vec_pretty(state).expect("state serialises");
+    let mut files: Vec<(&str, &[u8])> =
+        vec![("model.stw", &weights), ("optimizer.bin", optimizer), ("state.json", &json)];
+    if let Some(mean) = &mean {
+        files.push(("average.stw", mean));
     }
-    std::fs::rename(&tmp, &final_dir).map_err(io(&final_dir))?;
+    write_dir_atomically(&final_dir, &files)?;
     write_atomically(&dir.join("latest"), name.as_bytes())?;
     prune(&dir, 2)?;
     Ok(final_dir)

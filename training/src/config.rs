@@ -176,6 +176,12 @@ pub struct TrainingConfig {
     /// like `steps`. Default: none (the last weights are the model).
     #[config(default = "None")]
     pub keep_best: Option<String>,
+    /// The validation's horizons in seconds (e.g. `[4.8]` for ETH/UCY's 12 future steps at
+    /// 0.4 s); none: WOMD's 3, 5 and 8 s where the validation scenes' future reaches, as `eval`
+    /// scores by default. They name the validation's figures (`minADE@4.8s`) and so the metric
+    /// [`Self::keep_best`] reads. Default: none.
+    #[config(default = "None")]
+    pub validation_horizons: Option<Vec<f32>>,
     /// Data-parallel shards of each batch, each on its own thread with its own replica of the
     /// model, gradients summed (`crate::shards`). Batch norm's batch statistics are then per
     /// shard. Default: 1 (the whole batch on one thread).
@@ -297,6 +303,7 @@ impl TrainingConfig {
         given.entry("decay_final_fraction").or_insert(defaults.decay_final_fraction.into());
         given.entry("average_from_step").or_insert(defaults.average_from_step.into());
         given.entry("keep_best").or_insert(serde_json::Value::Null);
+        given.entry("validation_horizons").or_insert(serde_json::Value::Null);
         given.entry("shards").or_insert(defaults.shards.into());
         given.entry("counterfactual_pairs").or_insert(defaults.counterfactual_pairs.into());
         given.entry("reaction_weight").or_insert(defaults.reaction_weight.into());
@@ -374,6 +381,14 @@ impl TrainingConfig {
         }
         if let Some(metric) = &self.keep_best {
             crate::best_checkpoint::check_name(metric)?;
+        }
+        if let Some(horizons) = &self.validation_horizons {
+            if horizons.is_empty() {
+                return Err("validation horizons: none given".into());
+            }
+            if let Some(h) = horizons.iter().find(|h| !(h.is_finite() && **h > 0.0)) {
+                return Err(format!("validation horizon {h} is not a positive number of seconds"));
+            }
         }
         if 2 * self.counterfactual_pairs > self.batch_size {
             return Err(format!(
@@ -530,8 +545,12 @@ mod tests {
         let c = TrainingConfig::new(ModelConfig::small(), LossFormulation::Joint, Tasks::Multitask, 10);
         assert!(c.clone().with_keep_best(Some("minADE".into())).check().is_ok());
         assert!(c.clone().with_keep_best(Some("mAP@3s".into())).check().is_ok());
-        let refused = c.with_keep_best(Some("ade@3s".into())).check().unwrap_err();
+        let refused = c.clone().with_keep_best(Some("ade@3s".into())).check().unwrap_err();
         assert!(refused.contains("\"ade@3s\" is not a validation metric"), "{refused}");
+        assert!(c.clone().with_validation_horizons(Some(vec![4.8])).check().is_ok());
+        let refused = c.clone().with_validation_horizons(Some(vec![3.0, -1.0])).check().unwrap_err();
+        assert!(refused.contains("validation horizon -1 is not a positive number"), "{refused}");
+        assert!(c.with_validation_horizons(Some(vec![])).check().unwrap_err().contains("none given"));
     }
 
     #[test]

@@ -274,8 +274,9 @@ pub fn train(
     let mut best = None;
     if let Some(spec) = &config.keep_best {
         if resume {
+            // (The same metric: the name resolves to it among that validation's own figures.)
             best = best_checkpoint::read(run)?
-                .filter(|b| b.step <= start && (&b.metric == spec || b.metric.starts_with(&format!("{spec}@"))));
+                .filter(|b| b.step <= start && best_checkpoint::resolve(spec, &b.metrics).is_ok_and(|m| m == b.metric));
         }
         if best.is_none() {
             best_checkpoint::remove(run)?;
@@ -310,7 +311,7 @@ pub fn train(
         kind_weights: config.kind_weight_table(),
     };
     let warmup = config.warmup_steps(train_set.len());
-    let eval_options = EvalOptions::default();
+    let eval_options = EvalOptions { horizons: config.validation_horizons.clone(), ..EvalOptions::default() };
     let validate = |model: &SceneTransformer, step: usize| -> Result<Option<ValidationRecord>, TrainError> {
         let Some(set) = validation else { return Ok(None) };
         let report = evaluate(model, &config.model, config.loss, set, &eval_options, device)?;

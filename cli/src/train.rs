@@ -453,7 +453,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                     Some(init) => format!("{}, starting from the weights {}", train_set.describe(), init.display()),
                 },
                 tasks: format!(
-                    "{}{}{}{}{}",
+                    "{}{}{}{}{}{}",
                     match args.counterfactual_pairs {
                         0 => args.tasks.as_str().to_string(),
                         p => format!(
@@ -499,24 +499,21 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                             args.kind_weights.iter().map(|w| format!("{}×{}", w.kind, w.weight)).collect();
                         format!(", loss weighted {}", w.join(", "))
                     },
-                    format!(
-                        "{}{}",
-                        match exported_average {
-                            Some(steps) => format!(
-                                ", the weights averaged over steps {}-{} (stochastic weight averaging)",
-                                steps.start(),
-                                steps.end()
-                            ),
-                            None => String::new(),
-                        },
-                        match &outcome.best {
-                            Some(best) => format!(
-                                ", the best validated weights: step {} of {} by {} ({:.4})",
-                                best.step, outcome.steps, best.metric, best.value
-                            ),
-                            None => String::new(),
-                        }
-                    )
+                    match exported_average {
+                        Some(steps) => format!(
+                            ", the weights averaged over steps {}-{} (stochastic weight averaging)",
+                            steps.start(),
+                            steps.end()
+                        ),
+                        None => String::new(),
+                    },
+                    match &outcome.best {
+                        Some(best) => format!(
+                            ", the best validated weights: step {} of {} by {} ({:.4})",
+                            best.step, outcome.steps, best.metric, best.value
+                        ),
+                        None => String::new(),
+                    }
                 ),
                 steps: outcome.steps,
                 batch_size: args.batch_size,
